@@ -1,0 +1,1 @@
+"""graspability package."""
