@@ -1,0 +1,5 @@
+"""Simulation: an emulated Dynamixel chain on a pseudo-terminal and the climbing world behind it."""
+
+from robot.sim._load_model import LoadModel
+
+__all__ = ["LoadModel"]

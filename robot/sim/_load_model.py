@@ -1,0 +1,24 @@
+"""The seam between the emulated servo chain and the simulated world behind it."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Protocol
+
+
+class LoadModel(Protocol):
+    """What the servos feel: the emulator asks it once per physics tick.
+
+    The emulator owns the servos (goal following, torque enable, limits, faults); the load model
+    owns the robot and the wall (which feet grip, where the base is, what gravity loads each joint).
+    """
+
+    def horn_torques(
+        self, horn_positions_rad: Mapping[int, float], torque_enabled: Mapping[int, bool], dt_s: float
+    ) -> dict[int, float]:
+        """External load torque [N·m] at each servo's horn, by Dynamixel ID.
+
+        ``horn_positions_rad`` is each servo's present horn angle [rad, 0 at tick 2048]; IDs absent
+        from the result carry no load. ``dt_s`` is the time since the previous call [s].
+        """
+        ...
