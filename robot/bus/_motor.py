@@ -1,8 +1,9 @@
 """One motor on the bus, and the conversion between its horn and the joint it drives.
 
-The bus is the only place where ticks exist; past it everything is SI. The conversion from the
-servo horn (the motor's output shaft, in rad from its centre tick 2048) to the joint goes through the
-reducer and the mounting, and is needed by both the bus and the simulated robot, so it lives here once.
+The bus is the only place where ticks exist; past it everything is SI. The conversion from
+the servo horn (the motor's output shaft, in rad from its centre tick 2048) to the joint goes
+through the reducer and the mounting, and is needed by both the bus and the simulated robot,
+so it lives here once.
 """
 
 from __future__ import annotations

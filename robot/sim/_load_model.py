@@ -14,7 +14,10 @@ class LoadModel(Protocol):
     """
 
     def horn_torques(
-        self, horn_positions_rad: Mapping[int, float], torque_enabled: Mapping[int, bool], dt_s: float
+        self,
+        horn_positions_rad: Mapping[int, float],
+        torque_enabled: Mapping[int, bool],
+        dt_s: float,
     ) -> dict[int, float]:
         """External load torque [N·m] at each servo's horn, by Dynamixel ID.
 
