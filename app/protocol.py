@@ -1,0 +1,528 @@
+"""The whole wire protocol between a client (console, script, status page) and the robot server.
+
+Every message is one JSON object in one WebSocket text frame on ``/ws``, a pydantic model with a
+literal ``type``. Client messages form the discriminated union :data:`ClientMessage`, server
+messages :data:`ServerMessage`. Units are SI, frames are in the field names (``_world`` is the
+world frame W, ``_base`` the base frame B, see ``docs/architecture.md``).
+
+Message flow
+------------
+1. The client connects and sends :class:`Hello` first (``version`` = :data:`PROTOCOL_VERSION`,
+   optional control ``token``). A wrong version, a first message that is not a hello, or a
+   malformed hello gets :class:`HelloRefused` and the socket is closed (code
+   :data:`CLOSE_REFUSED`).
+2. The server answers :class:`Welcome` (session id, the client's role, telemetry rate) and then a
+   :class:`LeaseState`. With the right token and a free lease the client is the ``controller``;
+   otherwise it is an ``observer``. An observer may later send :class:`TakeControl` with the token.
+3. The server streams :class:`Telemetry` to every client at the configured rate (50 Hz default).
+4. Every command (anything with an ``id``) gets exactly one :class:`Ack`: ``accepted`` or refused
+   with a machine-readable ``code`` (see :class:`RefusalCode`; codes from the robot's own checks
+   are passed through) and a human ``message``. A :class:`PreviewFoothold` request gets its
+   :class:`Ack` followed by a :class:`FootholdPreview` carrying the same ``id``.
+   A message that cannot be parsed gets an ``Ack`` with ``accepted=false`` and the ``id`` if one
+   could be read; nothing reaches the robot.
+5. The controller sends :class:`Heartbeat` at least every 0.2 s. Without any message from the
+   controller for :data:`HEARTBEAT_TIMEOUT_S` the server stops the robot (freeze and hold, grips
+   stay closed) and frees the lease; a :class:`LeaseState` tells every client. Reconnecting never
+   replays old commands: the server keeps no command queue across connections.
+6. :class:`JogLimb` is a reference velocity that expires after :data:`JOG_EXPIRY_S` unless renewed
+   by another ``jog_limb`` for the same limb.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from enum import StrEnum
+from typing import Annotated, Any, Literal
+
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
+
+__all__ = [
+    "CLIENT_TYPES",
+    "CLOSE_REFUSED",
+    "HEARTBEAT_TIMEOUT_S",
+    "JOG_EXPIRY_S",
+    "JOINT_NAMES",
+    "LIMB_NAMES",
+    "MAX_BASE_STEP_M",
+    "MAX_BASE_SPEED_M_S",
+    "MAX_COORDINATE_M",
+    "MAX_JOG_SPEED_M_S",
+    "PROTOCOL_VERSION",
+    "UNIT_NORMAL_TOLERANCE",
+    "Ack",
+    "ClientMessage",
+    "Command",
+    "FaultReport",
+    "FootholdPreview",
+    "GripState",
+    "Grip",
+    "Heartbeat",
+    "Hello",
+    "HelloRefused",
+    "JogLimb",
+    "JointName",
+    "JointTelemetry",
+    "LeaseState",
+    "LimbName",
+    "LimbTelemetry",
+    "MoveBase",
+    "PreviewFoothold",
+    "PrimitiveStatus",
+    "ProtocolError",
+    "RebootJoint",
+    "RefusalCode",
+    "Release",
+    "Role",
+    "SelectSwingLimb",
+    "ServerMessage",
+    "SetFoothold",
+    "Stop",
+    "TakeControl",
+    "Telemetry",
+    "TorqueOff",
+    "Welcome",
+    "encode",
+    "parse_client_message",
+    "parse_server_message",
+]
+
+PROTOCOL_VERSION = 1
+"""Bumped on any incompatible change; checked in the hello."""
+
+HEARTBEAT_TIMEOUT_S = 0.5
+"""Silence from the controller after which the server stops the robot and frees the lease [s]."""
+
+JOG_EXPIRY_S = 0.5
+"""A jog reference velocity holds this long unless renewed [s]."""
+
+MAX_JOG_SPEED_M_S = 0.05
+"""Largest foot reference speed a jog may ask for [m/s] (per component and in norm)."""
+
+MAX_BASE_STEP_M = 0.10
+"""Largest base displacement one move_base may ask for [m]."""
+
+MAX_BASE_SPEED_M_S = 0.05
+"""Largest base speed a move_base may ask for [m/s]."""
+
+MAX_COORDINATE_M = 100.0
+"""Bound on any position coordinate [m]; a foothold farther away is a typo, not a target."""
+
+UNIT_NORMAL_TOLERANCE = 1e-3
+"""How far from 1 a surface normal's length may be before it is refused."""
+
+CLOSE_REFUSED = 4001
+"""WebSocket close code after a :class:`HelloRefused`."""
+
+LimbName = Literal["limb_0", "limb_1", "limb_2", "limb_3"]
+LIMB_NAMES: tuple[LimbName, ...] = ("limb_0", "limb_1", "limb_2", "limb_3")
+
+JointName = Literal[
+    "limb_0_yaw", "limb_0_pitch1", "limb_0_pitch2", "limb_0_wrist", "limb_0_gripper",
+    "limb_1_yaw", "limb_1_pitch1", "limb_1_pitch2", "limb_1_wrist", "limb_1_gripper",
+    "limb_2_yaw", "limb_2_pitch1", "limb_2_pitch2", "limb_2_wrist", "limb_2_gripper",
+    "limb_3_yaw", "limb_3_pitch1", "limb_3_pitch2", "limb_3_wrist", "limb_3_gripper",
+]  # fmt: skip
+"""Every servo on the chain: 4 joints and the gripper servo of each limb."""
+JOINT_NAMES: tuple[JointName, ...] = tuple(
+    f"{limb}_{part}"  # type: ignore[misc]
+    for limb in LIMB_NAMES
+    for part in ("yaw", "pitch1", "pitch2", "wrist", "gripper")
+)
+
+Role = Literal["controller", "observer"]
+GripState = Literal["open", "opening", "closing", "closed", "slipping", "unknown"]
+
+Coordinate = Annotated[float, Field(allow_inf_nan=False, ge=-MAX_COORDINATE_M, le=MAX_COORDINATE_M)]
+PointM = tuple[Coordinate, Coordinate, Coordinate]
+UnitComponent = Annotated[float, Field(allow_inf_nan=False, ge=-1.0 - UNIT_NORMAL_TOLERANCE,
+                                       le=1.0 + UNIT_NORMAL_TOLERANCE)]
+JogComponent = Annotated[float, Field(allow_inf_nan=False, ge=-MAX_JOG_SPEED_M_S,
+                                      le=MAX_JOG_SPEED_M_S)]
+BaseStepComponent = Annotated[float, Field(allow_inf_nan=False, ge=-MAX_BASE_STEP_M,
+                                           le=MAX_BASE_STEP_M)]
+CommandId = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.:\-]+$")]
+Token = Annotated[str, Field(min_length=1, max_length=256)]
+
+
+def _unit(value: tuple[float, float, float]) -> tuple[float, float, float]:
+    norm = math.sqrt(sum(c * c for c in value))
+    if abs(norm - 1.0) > UNIT_NORMAL_TOLERANCE:
+        raise ValueError(f"normal must be a unit vector (length {norm:.4g})")
+    return (value[0] / norm, value[1] / norm, value[2] / norm)
+
+
+def _norm_at_most(limit: float, what: str) -> AfterValidator:
+    def check(value: tuple[float, float, float]) -> tuple[float, float, float]:
+        norm = math.sqrt(sum(c * c for c in value))
+        if norm > limit:
+            raise ValueError(f"{what} {norm:.4g} exceeds {limit}")
+        return value
+
+    return AfterValidator(check)
+
+
+UnitVector = Annotated[tuple[UnitComponent, UnitComponent, UnitComponent], AfterValidator(_unit)]
+"""A direction; its length must be 1 within :data:`UNIT_NORMAL_TOLERANCE` (then normalised)."""
+JogVelocity = Annotated[tuple[JogComponent, JogComponent, JogComponent],
+                        _norm_at_most(MAX_JOG_SPEED_M_S, "jog speed [m/s]")]
+BaseStep = Annotated[tuple[BaseStepComponent, BaseStepComponent, BaseStepComponent],
+                     _norm_at_most(MAX_BASE_STEP_M, "base step [m]")]
+
+
+class RefusalCode(StrEnum):
+    """Why the server refused a message (the robot's own checks add codes of their own)."""
+
+    MALFORMED = "malformed"  # not JSON, not an object, or no/invalid ``type`` field
+    UNKNOWN_TYPE = "unknown_type"  # ``type`` is not a client message
+    INVALID_VALUE = "invalid_value"  # a field is missing, extra, out of range or of the wrong kind
+    WRONG_VERSION = "wrong_version"  # hello with another protocol version
+    HELLO_REQUIRED = "hello_required"  # first message was not a hello, or a second hello
+    BAD_TOKEN = "bad_token"  # control token wrong
+    NO_LEASE = "no_lease"  # an observer sent a command that needs control
+    LEASE_TAKEN = "lease_taken"  # another client holds control
+    ROBOT_UNAVAILABLE = "robot_unavailable"  # the robot system is not running
+    BUSY = "busy"  # the command queue is full; nothing was enqueued
+
+
+class _Message(BaseModel):
+    """Strict, frozen, no extra fields: a wrong field is an error, never silently dropped."""
+
+    model_config = ConfigDict(strict=True, extra="forbid", frozen=True)
+
+
+class _Command(_Message):
+    """A client command: it carries a client ``id`` and gets exactly one :class:`Ack`."""
+
+    id: CommandId
+
+
+# ---------------------------------------------------------------- client -> server
+
+
+class Hello(_Message):
+    """First message of every connection: protocol version and, to control, the token."""
+
+    type: Literal["hello"] = "hello"
+    version: int
+    token: Token | None = None
+    client: Annotated[str, Field(max_length=64)] = ""
+
+
+class TakeControl(_Command):
+    """An observer asks for the control lease (needs the token; refused while someone holds it)."""
+
+    type: Literal["take_control"] = "take_control"
+    token: Token
+
+
+class SelectSwingLimb(_Command):
+    """Choose the limb the next foothold, jog, grip and release apply to by default."""
+
+    type: Literal["select_swing_limb"] = "select_swing_limb"
+    limb: LimbName
+
+
+class SetFoothold(_Command):
+    """Swing ``limb`` to ``point_world_m`` [m, W] with the palm on a surface of unit normal
+    ``normal_world`` (outward, W). The robot checks reach, limits, torques and stability."""
+
+    type: Literal["set_foothold"] = "set_foothold"
+    limb: LimbName
+    point_world_m: PointM
+    normal_world: UnitVector
+
+
+class PreviewFoothold(_Command):
+    """Ask what a :class:`SetFoothold` would do, without moving.
+
+    Answered by an :class:`Ack`, then a :class:`FootholdPreview` with the same ``id``.
+    """
+
+    type: Literal["preview_foothold"] = "preview_foothold"
+    limb: LimbName
+    point_world_m: PointM
+    normal_world: UnitVector
+
+
+class JogLimb(_Command):
+    """Move ``limb``'s foot at reference velocity ``velocity_base_m_s`` [m/s, B] for
+    :data:`JOG_EXPIRY_S` unless renewed; zero velocity ends the jog."""
+
+    type: Literal["jog_limb"] = "jog_limb"
+    limb: LimbName
+    velocity_base_m_s: JogVelocity
+
+
+class MoveBase(_Command):
+    """Move the base by ``displacement_base_m`` [m, B] at ``speed_m_s`` with all grips holding."""
+
+    type: Literal["move_base"] = "move_base"
+    displacement_base_m: BaseStep
+    speed_m_s: Annotated[float, Field(allow_inf_nan=False, gt=0.0, le=MAX_BASE_SPEED_M_S)] = 0.01
+
+
+class Grip(_Command):
+    """Close ``limb``'s gripper (bite, then hook)."""
+
+    type: Literal["grip"] = "grip"
+    limb: LimbName
+
+
+class Release(_Command):
+    """Open ``limb``'s gripper. Refused unless the remaining grips keep the robot stable with
+    margin; ``override_min_grips`` allows fewer than three grips (still needs stability)."""
+
+    type: Literal["release"] = "release"
+    limb: LimbName
+    override_min_grips: bool = False
+
+
+class Stop(_Command):
+    """Freeze and hold: motion stops, grippers stay closed, torque stays on."""
+
+    type: Literal["stop"] = "stop"
+
+
+class TorqueOff(_Command):
+    """Cut servo torque (all servos, or ``joints``). Deliberate: ``confirm`` must be ``true``."""
+
+    type: Literal["torque_off"] = "torque_off"
+    confirm: Literal[True]
+    joints: Annotated[tuple[JointName, ...], Field(max_length=20)] | None = None
+
+
+class RebootJoint(_Command):
+    """Reboot a faulted servo; the robot restores mode, limits and goal before torque returns."""
+
+    type: Literal["reboot_joint"] = "reboot_joint"
+    joint: JointName
+
+
+class Heartbeat(_Command):
+    """Keeps the lease alive; send at least every 0.2 s (timeout :data:`HEARTBEAT_TIMEOUT_S`)."""
+
+    type: Literal["heartbeat"] = "heartbeat"
+
+
+Command = Annotated[
+    TakeControl | SelectSwingLimb | SetFoothold | PreviewFoothold | JogLimb | MoveBase | Grip
+    | Release | Stop | TorqueOff | RebootJoint | Heartbeat,
+    Field(discriminator="type"),
+]
+"""Every client message that carries an ``id`` and gets an :class:`Ack`."""
+
+ClientMessage = Annotated[
+    Hello | TakeControl | SelectSwingLimb | SetFoothold | PreviewFoothold | JogLimb | MoveBase
+    | Grip | Release | Stop | TorqueOff | RebootJoint | Heartbeat,
+    Field(discriminator="type"),
+]
+"""Anything a client may send."""
+
+
+# ---------------------------------------------------------------- server -> client
+
+
+class Welcome(_Message):
+    """Answer to an accepted hello."""
+
+    type: Literal["welcome"] = "welcome"
+    version: int = PROTOCOL_VERSION
+    session_id: str
+    role: Role
+    telemetry_rate_hz: float
+    limbs: tuple[LimbName, ...] = LIMB_NAMES
+    joints: tuple[JointName, ...] = JOINT_NAMES
+
+
+class HelloRefused(_Message):
+    """Answer to a bad first message; the server closes the socket right after."""
+
+    type: Literal["hello_refused"] = "hello_refused"
+    code: str
+    message: str
+    server_version: int = PROTOCOL_VERSION
+
+
+class LeaseState(_Message):
+    """Sent to a client whenever its role or the lease holder changes."""
+
+    type: Literal["lease"] = "lease"
+    role: Role
+    controlled: bool
+    reason: str = ""
+
+
+class Ack(_Message):
+    """The one answer to every command: accepted, or refused with ``code`` and ``message``."""
+
+    type: Literal["ack"] = "ack"
+    id: str | None
+    command: str | None = None
+    accepted: bool
+    code: str | None = None
+    message: str = ""
+
+
+class FootholdPreview(_Message):
+    """What a foothold would do: reach, graspability, predicted stability and torque margins."""
+
+    type: Literal["foothold_preview"] = "foothold_preview"
+    id: str
+    limb: LimbName
+    point_world_m: tuple[float, float, float]
+    reachable: bool
+    feasible: bool
+    code: str | None = None
+    message: str = ""
+    joint_positions_rad: dict[str, float] | None = None
+    graspability_score: float | None = None
+    graspable: bool | None = None
+    stability_margin_m: float | None = None
+    min_torque_margin_nm: float | None = None
+    torque_margins_nm: dict[str, float] | None = None
+
+
+class JointTelemetry(_Message):
+    """One servo's state, in joint units (after the reducer)."""
+
+    name: str
+    position_rad: float
+    velocity_rad_s: float
+    current_a: float
+    torque_nm: float
+    torque_limit_nm: float | None = None
+    torque_margin_nm: float | None = None
+    temperature_c: float | None = None
+    power_w: float | None = None
+    torque_enabled: bool | None = None
+    fault: str | None = None
+
+
+class LimbTelemetry(_Message):
+    """Contact and grip of one limb's foot."""
+
+    limb: LimbName
+    contact: bool
+    grip: GripState
+    foot_world_m: tuple[float, float, float] | None = None
+
+
+class FaultReport(_Message):
+    """An active servo or safety fault."""
+
+    source: str
+    code: str
+    message: str
+
+
+class PrimitiveStatus(_Message):
+    """The motion primitive the robot is executing."""
+
+    name: str
+    limb: str | None = None
+    progress: Annotated[float, Field(ge=0.0, le=1.0)]
+
+
+class Telemetry(_Message):
+    """One snapshot of the robot, streamed at the telemetry rate."""
+
+    type: Literal["telemetry"] = "telemetry"
+    seq: int
+    time_s: float
+    """Seconds since the session started (server clock)."""
+    joints: tuple[JointTelemetry, ...]
+    power_total_w: float | None = None
+    faults: tuple[FaultReport, ...] = ()
+    T_world_base: tuple[tuple[float, float, float, float], ...] | None = None
+    """Base pose as a 4x4 row-major homogeneous transform (base frame B in world W)."""
+    limbs: tuple[LimbTelemetry, ...] = ()
+    stability_margin_m: float | None = None
+    primitive: PrimitiveStatus | None = None
+    swing_limb: LimbName | None = None
+    controlled: bool = False
+
+
+ServerMessage = Annotated[
+    Welcome | HelloRefused | LeaseState | Ack | FootholdPreview | Telemetry,
+    Field(discriminator="type"),
+]
+"""Anything the server sends."""
+
+
+_CLIENT_ADAPTER: TypeAdapter[Any] = TypeAdapter(ClientMessage)
+_SERVER_ADAPTER: TypeAdapter[Any] = TypeAdapter(ServerMessage)
+CLIENT_TYPES: frozenset[str] = frozenset(
+    model.model_fields["type"].default
+    for model in (Hello, TakeControl, SelectSwingLimb, SetFoothold, PreviewFoothold, JogLimb,
+                  MoveBase, Grip, Release, Stop, TorqueOff, RebootJoint, Heartbeat)
+)
+_MAX_MESSAGE_CHARS = 16_384
+
+
+class ProtocolError(ValueError):
+    """A client message that cannot be accepted; ``code`` is a :class:`RefusalCode`.
+
+    ``message_id`` and ``message_type`` are what could be read of the offending message.
+    """
+
+    def __init__(self, code: RefusalCode, message: str, *, message_id: str | None = None,
+                 message_type: str | None = None) -> None:
+        super().__init__(message)
+        self.code = code
+        self.message_id = message_id
+        self.message_type = message_type
+
+
+def _describe(error: ValidationError) -> str:
+    parts = []
+    for item in error.errors()[:3]:
+        where = ".".join(str(p) for p in item["loc"][1:]) or "message"
+        parts.append(f"{where}: {item['msg']}")
+    return "; ".join(parts)
+
+
+def parse_client_message(raw: str | bytes) -> Hello | Command:
+    """Parse and validate one client frame; raise :class:`ProtocolError` naming what is wrong."""
+    if len(raw) > _MAX_MESSAGE_CHARS:
+        raise ProtocolError(RefusalCode.MALFORMED, f"message over {_MAX_MESSAGE_CHARS} characters")
+    try:
+        data = json.loads(raw)
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise ProtocolError(RefusalCode.MALFORMED, f"not JSON: {exc}") from None
+    if not isinstance(data, dict):
+        raise ProtocolError(RefusalCode.MALFORMED, "a message must be a JSON object")
+    raw_id = data.get("id")
+    message_id = raw_id if isinstance(raw_id, str) and len(raw_id) <= 64 else None
+    kind = data.get("type")
+    if not isinstance(kind, str):
+        raise ProtocolError(RefusalCode.MALFORMED, "a message needs a string 'type'",
+                            message_id=message_id)
+    if kind not in CLIENT_TYPES:
+        raise ProtocolError(
+            RefusalCode.UNKNOWN_TYPE,
+            f"unknown message type {kind[:40]!r}; expected one of "
+            + ", ".join(sorted(CLIENT_TYPES)),
+            message_id=message_id,
+        )
+    try:
+        message: Hello | Command = _CLIENT_ADAPTER.validate_json(raw)
+    except ValidationError as exc:
+        raise ProtocolError(RefusalCode.INVALID_VALUE, f"{kind}: {_describe(exc)}",
+                            message_id=message_id, message_type=kind) from None
+    return message
+
+
+def parse_server_message(raw: str | bytes) -> Welcome | HelloRefused | LeaseState | Ack | \
+        FootholdPreview | Telemetry:
+    """Parse one server frame (for clients); raises ``pydantic.ValidationError`` if invalid."""
+    result: Welcome | HelloRefused | LeaseState | Ack | FootholdPreview | Telemetry = (
+        _SERVER_ADAPTER.validate_json(raw)
+    )
+    return result
+
+
+def encode(message: BaseModel) -> str:
+    """One message as the JSON text of a WebSocket frame."""
+    return message.model_dump_json()
