@@ -46,7 +46,6 @@ __all__ = [
     "JOINT_NAMES",
     "LIMB_NAMES",
     "MAX_BASE_STEP_M",
-    "MAX_BASE_SPEED_M_S",
     "MAX_COORDINATE_M",
     "MAX_JOG_SPEED_M_S",
     "PROTOCOL_VERSION",
@@ -82,6 +81,7 @@ __all__ = [
     "TakeControl",
     "Telemetry",
     "TorqueOff",
+    "TorqueOn",
     "Welcome",
     "encode",
     "parse_client_message",
@@ -102,9 +102,6 @@ MAX_JOG_SPEED_M_S = 0.05
 
 MAX_BASE_STEP_M = 0.10
 """Largest base displacement one move_base may ask for [m]."""
-
-MAX_BASE_SPEED_M_S = 0.05
-"""Largest base speed a move_base may ask for [m/s]."""
 
 MAX_COORDINATE_M = 100.0
 """Bound on any position coordinate [m]; a foothold farther away is a typo, not a target."""
@@ -247,20 +244,21 @@ class PreviewFoothold(_Command):
 
 
 class JogLimb(_Command):
-    """Move ``limb``'s foot at reference velocity ``velocity_base_m_s`` [m/s, B] for
-    :data:`JOG_EXPIRY_S` unless renewed; zero velocity ends the jog."""
+    """Move ``limb``'s foot at reference velocity ``velocity_world_m_s`` [m/s, W] for
+    :data:`JOG_EXPIRY_S` unless renewed; zero velocity holds the foot."""
 
     type: Literal["jog_limb"] = "jog_limb"
     limb: LimbName
-    velocity_base_m_s: JogVelocity
+    velocity_world_m_s: JogVelocity
 
 
 class MoveBase(_Command):
-    """Move the base by ``displacement_base_m`` [m, B] at ``speed_m_s`` with all grips holding."""
+    """Move the base by ``displacement_world_m`` [m, W] with all grips holding; ``duration_s``
+    [s] (optional) stretches the motion beyond the fastest one the joint limits allow."""
 
     type: Literal["move_base"] = "move_base"
-    displacement_base_m: BaseStep
-    speed_m_s: Annotated[float, Field(allow_inf_nan=False, gt=0.0, le=MAX_BASE_SPEED_M_S)] = 0.01
+    displacement_world_m: BaseStep
+    duration_s: Annotated[float, Field(allow_inf_nan=False, gt=0.0, le=600.0)] | None = None
 
 
 class Grip(_Command):
@@ -286,11 +284,16 @@ class Stop(_Command):
 
 
 class TorqueOff(_Command):
-    """Cut servo torque (all servos, or ``joints``). Deliberate: ``confirm`` must be ``true``."""
+    """Cut torque on every servo. Deliberate: ``confirm`` must be ``true``."""
 
     type: Literal["torque_off"] = "torque_off"
     confirm: Literal[True]
-    joints: Annotated[tuple[JointName, ...], Field(max_length=20)] | None = None
+
+
+class TorqueOn(_Command):
+    """Bring torque back on every servo, holding the present positions."""
+
+    type: Literal["torque_on"] = "torque_on"
 
 
 class RebootJoint(_Command):
@@ -308,14 +311,14 @@ class Heartbeat(_Command):
 
 Command = Annotated[
     TakeControl | SelectSwingLimb | SetFoothold | PreviewFoothold | JogLimb | MoveBase | Grip
-    | Release | Stop | TorqueOff | RebootJoint | Heartbeat,
+    | Release | Stop | TorqueOff | TorqueOn | RebootJoint | Heartbeat,
     Field(discriminator="type"),
 ]
 """Every client message that carries an ``id`` and gets an :class:`Ack`."""
 
 ClientMessage = Annotated[
     Hello | TakeControl | SelectSwingLimb | SetFoothold | PreviewFoothold | JogLimb | MoveBase
-    | Grip | Release | Stop | TorqueOff | RebootJoint | Heartbeat,
+    | Grip | Release | Stop | TorqueOff | TorqueOn | RebootJoint | Heartbeat,
     Field(discriminator="type"),
 ]
 """Anything a client may send."""
@@ -456,7 +459,7 @@ _SERVER_ADAPTER: TypeAdapter[Any] = TypeAdapter(ServerMessage)
 CLIENT_TYPES: frozenset[str] = frozenset(
     model.model_fields["type"].default
     for model in (Hello, TakeControl, SelectSwingLimb, SetFoothold, PreviewFoothold, JogLimb,
-                  MoveBase, Grip, Release, Stop, TorqueOff, RebootJoint, Heartbeat)
+                  MoveBase, Grip, Release, Stop, TorqueOff, TorqueOn, RebootJoint, Heartbeat)
 )
 _MAX_MESSAGE_CHARS = 16_384
 
