@@ -17,7 +17,7 @@ RNG = np.random.default_rng(7)
 
 def _open3d_xyz(path: Path) -> np.ndarray:
     """What open3d reads, with non-finite points removed, as float32."""
-    cloud = o3d.io.read_point_cloud(str(path), remove_nan_points=True, remove_infinite_points=True)
+    cloud = o3d.io.read_point_cloud(path, remove_nan_points=True, remove_infinite_points=True)
     return np.asarray(cloud.points).astype(np.float32)
 
 
@@ -40,6 +40,9 @@ MIXED_DTYPE = np.dtype([("intensity", "<f4"), ("x", "<f4"), ("y", "<f4"), ("z", 
                         ("pad", "u1", (4,)), ("rgb", "<u4")])  # fmt: skip
 
 
+MIXED_NAMES = ("intensity", "x", "y", "z", "pad", "rgb")
+
+
 def _mixed_records(xyz: np.ndarray) -> np.ndarray:
     record = np.zeros(len(xyz), dtype=MIXED_DTYPE)
     record["intensity"] = RNG.random(len(xyz))
@@ -55,7 +58,7 @@ def _write_binary_pcd(path: Path, xyz: np.ndarray) -> None:
 
 def _compressed_payload(xyz: np.ndarray) -> bytes:
     record = _mixed_records(xyz)
-    columns = b"".join(np.ascontiguousarray(record[name]).tobytes() for name in MIXED_DTYPE.names)
+    columns = b"".join(np.ascontiguousarray(record[name]).tobytes() for name in MIXED_NAMES)
     packed = lzf.compress(columns)
     return np.array([len(packed), len(columns)], "<u4").tobytes() + packed
 
@@ -92,7 +95,7 @@ def test_binary_compressed_written_by_open3d_with_nans(tmp_path: Path) -> None:
     cloud.normals = o3d.utility.Vector3dVector(RNG.random((len(xyz), 3)))
     for mode, compressed in (("binary_compressed", True), ("binary", False)):
         path = tmp_path / f"{mode}.pcd"
-        assert o3d.io.write_point_cloud(str(path), cloud, compressed=compressed)
+        assert o3d.io.write_point_cloud(path, cloud, compressed=compressed)
         assert f"DATA {mode}".encode() in path.read_bytes()[:1000]
         ours = load_point_cloud(path)
         assert len(ours) == len(xyz) - 4
@@ -132,7 +135,7 @@ def test_ply_matches_open3d(tmp_path: Path, ascii_format: bool) -> None:
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz))
     cloud.colors = o3d.utility.Vector3dVector(RNG.random((len(xyz), 3)))
     path = tmp_path / "cloud.ply"
-    assert o3d.io.write_point_cloud(str(path), cloud, write_ascii=ascii_format)
+    assert o3d.io.write_point_cloud(path, cloud, write_ascii=ascii_format)
     ours = load_point_cloud(path)
     assert np.array_equal(ours, _open3d_xyz(path))
     np.testing.assert_allclose(ours, xyz, atol=1e-6)
@@ -141,9 +144,7 @@ def test_ply_matches_open3d(tmp_path: Path, ascii_format: bool) -> None:
 def test_xyz_matches_open3d(tmp_path: Path) -> None:
     xyz = _terrain_like(800).astype(np.float64)
     path = tmp_path / "cloud.xyz"
-    assert o3d.io.write_point_cloud(
-        str(path), o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz))
-    )
+    assert o3d.io.write_point_cloud(path, o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz)))
     assert np.array_equal(load_point_cloud(path), _open3d_xyz(path))
 
 
@@ -276,7 +277,9 @@ def test_single_finite_point_among_nans(tmp_path: Path) -> None:
 
 def test_collinear_points(tmp_path: Path) -> None:
     t = np.linspace(-1.0, 1.0, 200, dtype=np.float32)[:, None]
-    xyz = (np.float32([0.3, -0.2, 0.9]) * t + np.float32([0.1, 0.2, 0.3])).astype(np.float32)
+    xyz = (
+        np.array([0.3, -0.2, 0.9], np.float32) * t + np.array([0.1, 0.2, 0.3], np.float32)
+    ).astype(np.float32)
     path = tmp_path / "line.pcd"
     _write_binary_pcd(path, xyz)
     message = _error(path)
@@ -285,7 +288,7 @@ def test_collinear_points(tmp_path: Path) -> None:
 
 def test_all_points_identical(tmp_path: Path) -> None:
     path = tmp_path / "same.pcd"
-    _write_compressed_pcd(path, np.tile(np.float32([0.5, 0.5, 0.5]), (30, 1)))
+    _write_compressed_pcd(path, np.tile(np.array([0.5, 0.5, 0.5], np.float32), (30, 1)))
     message = _error(path)
     assert "identical" in message and "planar-degenerate" in message
 
@@ -325,6 +328,6 @@ def test_malformed_text_row(tmp_path: Path) -> None:
 def test_truncated_binary_ply(tmp_path: Path) -> None:
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(_terrain_like(100).astype(float)))
     path = tmp_path / "cut.ply"
-    assert o3d.io.write_point_cloud(str(path), cloud)
+    assert o3d.io.write_point_cloud(path, cloud)
     path.write_bytes(path.read_bytes()[:-7])
     assert "truncated" in _error(path)
