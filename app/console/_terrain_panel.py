@@ -1,0 +1,151 @@
+"""The terrain in the scene: the scan, its colour-scored candidates, clusters and a legend."""
+
+from __future__ import annotations
+
+import logging
+import threading
+
+import numpy as np
+import numpy.typing as npt
+import viser
+
+from ._colormap import GRASPABLE_RGB, legend_html, score_colors
+from ._downsample import display_indices
+from ._picking import pick_point_along_ray
+from ._terrain_map import TerrainMap
+
+logger = logging.getLogger(__name__)
+
+SCAN_RGB: tuple[int, int, int] = (150, 150, 150)
+
+
+def view_direction(points: npt.NDArray[np.floating]) -> npt.NDArray[np.float64]:
+    """Unit normal (3,) of the cloud's best-fit plane, pointing up-ish (+z side): the camera
+    looks at a wall from outside."""
+    pts = np.asarray(points, dtype=np.float64)
+    if len(pts) < 3:
+        return np.array([0.0, 0.0, 1.0])
+    sample = pts[:: max(1, len(pts) // 20_000)]
+    _, _, vt = np.linalg.svd(sample - sample.mean(axis=0), full_matrices=False)
+    normal = vt[-1]
+    if normal[2] < 0.0 or (abs(normal[2]) < 1e-9 and normal[1] < 0.0):
+        normal = -normal
+    return normal / np.linalg.norm(normal)
+
+
+class TerrainPanel:
+    """Owns ``/terrain/...`` and the legend; ``pick`` turns a click ray into a scan point.
+
+    Scores arrive as percent; point sizes are metres; positions go out as float32 (mm
+    precision near the origin, where W's terrain lives).
+    """
+
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        *,
+        max_display_points: int = 200_000,
+        graspable_threshold: float | None = None,
+        order: float = 10.0,
+    ) -> None:
+        self._server = server
+        self._max_display_points = max_display_points
+        self._lock = threading.Lock()
+        self._map: TerrainMap | None = None
+        self._pick_points = np.zeros((0, 3), dtype=np.float32)
+        self.legend = server.gui.add_html(
+            legend_html(graspable_threshold=graspable_threshold), order=order
+        )
+        self.summary = server.gui.add_markdown("_no terrain loaded_", order=order + 0.1)
+        self.show_scan = server.gui.add_checkbox("Show raw scan", True, order=order + 0.2)
+        self.show_scan.on_update(self._on_show_scan)
+        self._scan_handle: viser.PointCloudHandle | None = None
+
+    @property
+    def terrain(self) -> TerrainMap | None:
+        """The map on screen (None before the first ``show``)."""
+        with self._lock:
+            return self._map
+
+    def show(self, terrain: TerrainMap, *, graspable_threshold: float | None = None) -> None:
+        """Replace what is drawn by ``terrain`` (one atomic scene update)."""
+        scan_idx = display_indices(terrain.scan_points, self._max_display_points)
+        scan = terrain.scan_points[scan_idx]
+        cand_idx = display_indices(
+            terrain.points, self._max_display_points, keep=terrain.graspable
+        )
+        cand = terrain.points[cand_idx]
+        colors = score_colors(terrain.score_percent[cand_idx])
+        size_m = float(max(terrain.voxel_size_m, 0.001))
+        pick = np.concatenate([scan, cand]).astype(np.float32)
+        with self._server.atomic():
+            self._scan_handle = self._server.scene.add_point_cloud(
+                "/terrain/scan", scan, SCAN_RGB, point_size=size_m * 0.8,
+                precision="float32", point_shape="circle", point_shading="flat",
+                visible=self.show_scan.value,
+            )
+            self._server.scene.add_point_cloud(
+                "/terrain/score", cand, colors, point_size=size_m * 1.4,
+                precision="float32", point_shape="circle", point_shading="flat",
+            )
+            self._server.scene.add_point_cloud(
+                "/terrain/clusters", terrain.clusters.astype(np.float32).reshape(-1, 3),
+                GRASPABLE_RGB, point_size=max(0.012, 5 * size_m), precision="float32",
+                point_shape="diamond", point_shading="flat",
+            )
+        if graspable_threshold is not None:
+            self.legend.content = legend_html(graspable_threshold=graspable_threshold)
+        n_grasp = int(terrain.graspable.sum())
+        self.summary.content = (
+            f"**{terrain.label or 'terrain'}**: {len(terrain.scan_points):,} scan points, "
+            f"{len(terrain.points):,} candidates, {n_grasp:,} graspable, "
+            f"{len(terrain.clusters)} clusters (voxel {terrain.voxel_size_m * 1000:.1f} mm)"
+        )
+        with self._lock:
+            self._map = terrain
+            self._pick_points = pick
+        logger.info("terrain shown: %d scan, %d candidates", len(scan), len(cand))
+
+    def pick(
+        self, ray_origin: npt.ArrayLike, ray_direction: npt.ArrayLike
+    ) -> npt.NDArray[np.float64] | None:
+        """The drawn scan point (3,) m nearest the camera along the ray, or None if missed."""
+        with self._lock:
+            pts, terrain = self._pick_points, self._map
+        if terrain is None:
+            return None
+        radius = max(terrain.voxel_size_m * 2.0, 0.003)
+        idx = pick_point_along_ray(pts, ray_origin, ray_direction, radius_m=radius)
+        return None if idx is None else pts[idx].astype(np.float64)
+
+    def frame_camera(
+        self,
+        points: npt.NDArray[np.floating] | None = None,
+        client: viser.ClientHandle | None = None,
+    ) -> None:
+        """Point the initial (or one client's) camera at ``points`` (default: the terrain on
+        screen) from outside the wall."""
+        if points is None:
+            terrain = self.terrain
+            if terrain is None:
+                return
+            points = terrain.scan_points
+        pts = np.asarray(points, dtype=np.float64)
+        if len(pts) == 0:
+            return
+        center = 0.5 * (pts.min(axis=0) + pts.max(axis=0)).astype(np.float64)
+        extent = float(np.max(pts.max(axis=0) - pts.min(axis=0)))
+        position = center + view_direction(pts) * max(extent * 1.3, 0.3)
+        if client is None:
+            self._server.initial_camera.position = tuple(position)
+            self._server.initial_camera.look_at = tuple(center)
+            self._server.initial_camera.up = (0.0, 0.0, 1.0)
+        else:
+            with client.atomic():
+                client.camera.position = position
+                client.camera.look_at = center
+                client.camera.up_direction = (0.0, 0.0, 1.0)
+
+    def _on_show_scan(self, _event: viser.GuiEvent) -> None:
+        if self._scan_handle is not None:
+            self._scan_handle.visible = self.show_scan.value
