@@ -1,0 +1,206 @@
+"""The state estimator: base pose from the stance kinematics, and each limb's grip state.
+
+The base pose ``T_world_base`` is the rigid fit of the feet as the kinematics puts them in the
+base frame to where those feet were in the world when they gripped (feet that grip do not
+move). A gripped foot whose fitted world position drifts from its grip-time position is
+slipping. Grip states come from the gripper servo (position, current) and the last command.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+logger = logging.getLogger(__name__)
+
+GripState = Literal["open", "closing", "gripped", "opening", "slipping"]
+GripIntent = Literal["close", "open"] | None
+HOLDING_STATES: frozenset[str] = frozenset({"gripped", "slipping"})
+
+
+def rigid_fit(
+    points_base: NDArray[np.float64],
+    points_world: NDArray[np.float64],
+    *,
+    gravity_base: NDArray[np.float64] | None = None,
+    gravity_world: NDArray[np.float64] | None = None,
+    gravity_weight: float = 1.0,
+    prior_rotation: NDArray[np.float64] | None = None,
+) -> NDArray[np.float64]:
+    """``T_world_base`` (4, 4) that best maps ``points_base`` (N, 3) onto ``points_world`` [m].
+
+    Least squares (Kabsch). A measured gravity direction (``gravity_base`` ↔ ``gravity_world``)
+    adds one direction pair, weighted by ``gravity_weight`` [m²], so two feet and an IMU fix the
+    pose. When the points alone (and no gravity) leave the rotation undetermined, fewer than
+    three non-collinear points, the ``prior_rotation`` (3, 3) is kept and only the translation
+    is fitted.
+    """
+    base = np.asarray(points_base, dtype=float).reshape(-1, 3)
+    world = np.asarray(points_world, dtype=float).reshape(-1, 3)
+    if base.shape != world.shape or base.shape[0] == 0:
+        raise ValueError(
+            f"need matching non-empty (N, 3) point sets, got {base.shape}, {world.shape}"
+        )
+    centroid_base = base.mean(axis=0)
+    centroid_world = world.mean(axis=0)
+    cross = (base - centroid_base).T @ (world - centroid_world)
+    have_gravity = gravity_base is not None and gravity_world is not None
+    if have_gravity:
+        g_b = np.asarray(gravity_base, dtype=float)
+        g_w = np.asarray(gravity_world, dtype=float)
+        direction_pair = np.outer(g_b / np.linalg.norm(g_b), g_w / np.linalg.norm(g_w))
+        cross = cross + gravity_weight * direction_pair
+    singular = np.linalg.svd(cross, compute_uv=False)
+    determined = singular.size == 3 and singular[1] > 1e-9 * max(singular[0], 1e-12)
+    if determined:
+        u, _, vt = np.linalg.svd(cross)
+        d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
+        rotation = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+    else:
+        rotation = np.eye(3) if prior_rotation is None else np.asarray(prior_rotation, dtype=float)
+    transform = np.eye(4)
+    transform[:3, :3] = rotation
+    transform[:3, 3] = centroid_world - rotation @ centroid_base
+    return transform
+
+
+def classify_grip(
+    previous: GripState,
+    intent: GripIntent,
+    position_rad: float,
+    current_a: float,
+    *,
+    open_rad: float,
+    closed_rad: float,
+    tolerance_rad: float,
+    grip_current_a: float,
+    drifting: bool,
+) -> GripState:
+    """A gripper's state from its servo and the last command (``intent``).
+
+    Closing ends in ``gripped`` at the closed position or when the current reaches
+    ``grip_current_a`` (spines bit on rock), and stays gripped (the worm gear holds) until told
+    to open; a gripped foot that is ``drifting`` is ``slipping``. With no command yet, the
+    position alone decides.
+    """
+    if intent is None:
+        nearer_closed = abs(position_rad - closed_rad) < abs(position_rad - open_rad)
+        if not nearer_closed:
+            return "open"
+        return "slipping" if drifting else "gripped"
+    if intent == "open":
+        return "open" if abs(position_rad - open_rad) <= tolerance_rad else "opening"
+    holding = previous in HOLDING_STATES
+    closed = abs(position_rad - closed_rad) <= tolerance_rad
+    if holding or closed or abs(current_a) >= grip_current_a:
+        return "slipping" if drifting else "gripped"
+    return "closing"
+
+
+@dataclass(frozen=True)
+class PoseEstimate:
+    """One estimate: base pose, each foot in W, and each holding foot's drift from its anchor."""
+
+    T_world_base: NDArray[np.float64]
+    feet_world: dict[str, NDArray[np.float64]]
+    drift_m: dict[str, float]
+
+
+class BasePoseEstimator:
+    """Remembers where each gripping foot is in the world and fits the base pose to them.
+
+    ``anchor(limb, ...)`` is called when a grip closes, ``forget(limb)`` when it opens.
+    ``slip_threshold_m`` [m] is the drift that marks a foot slipping; the worst drifting foot
+    is left out of the fit while at least three others remain.
+    """
+
+    def __init__(self, T_world_base: NDArray[np.float64], slip_threshold_m: float = 0.01) -> None:
+        self._T_world_base = np.asarray(T_world_base, dtype=float).copy()
+        if self._T_world_base.shape != (4, 4):
+            raise ValueError(f"T_world_base must be (4, 4), got {self._T_world_base.shape}")
+        if slip_threshold_m <= 0:
+            raise ValueError("slip_threshold_m must be > 0")
+        self.slip_threshold_m = slip_threshold_m
+        self._anchors: dict[str, NDArray[np.float64]] = {}
+
+    @property
+    def T_world_base(self) -> NDArray[np.float64]:
+        """The latest base pose estimate (4, 4), a copy."""
+        return self._T_world_base.copy()
+
+    @property
+    def anchors(self) -> dict[str, NDArray[np.float64]]:
+        """Grip-time world positions [m] of the feet that hold, by limb (copies)."""
+        return {limb: point.copy() for limb, point in self._anchors.items()}
+
+    def anchor(self, limb: str, foot_base: NDArray[np.float64]) -> None:
+        """Remember where ``limb``'s foot (given in B) is in W now: it has just gripped."""
+        self._anchors[limb] = self._to_world(foot_base)
+        logger.debug("anchored %s at %s", limb, self._anchors[limb])
+
+    def forget(self, limb: str) -> None:
+        """The foot let go: it no longer fixes the base."""
+        self._anchors.pop(limb, None)
+
+    def reset(
+        self, T_world_base: NDArray[np.float64], feet_base: Mapping[str, NDArray[np.float64]]
+    ) -> None:
+        """Set the pose and re-anchor the given feet (B) at it."""
+        self._T_world_base = np.asarray(T_world_base, dtype=float).copy()
+        self._anchors = {limb: self._to_world(p) for limb, p in feet_base.items()}
+
+    def update(
+        self,
+        feet_base: Mapping[str, NDArray[np.float64]],
+        gravity_base: NDArray[np.float64] | None = None,
+        gravity_world: NDArray[np.float64] | None = None,
+    ) -> PoseEstimate:
+        """Fit the base pose to the anchored feet (B positions from forward kinematics)."""
+        anchored = [limb for limb in self._anchors if limb in feet_base]
+        drift: dict[str, float] = {}
+        if anchored:
+            self._T_world_base = self._fit(anchored, feet_base, gravity_base, gravity_world)
+            drift = self._drift(anchored, feet_base)
+            worst = max(anchored, key=lambda limb: drift[limb])
+            if drift[worst] > self.slip_threshold_m and len(anchored) >= 4:
+                # one foot sliding drags the fit: fit to the others and measure it against them
+                steady = [limb for limb in anchored if limb != worst]
+                self._T_world_base = self._fit(steady, feet_base, gravity_base, gravity_world)
+                drift = self._drift(anchored, feet_base)
+        feet_world = {limb: self._to_world(p) for limb, p in feet_base.items()}
+        return PoseEstimate(self.T_world_base, feet_world, drift)
+
+    def _fit(
+        self,
+        limbs: list[str],
+        feet_base: Mapping[str, NDArray[np.float64]],
+        gravity_base: NDArray[np.float64] | None,
+        gravity_world: NDArray[np.float64] | None,
+    ) -> NDArray[np.float64]:
+        base = np.array([feet_base[limb] for limb in limbs], dtype=float)
+        world = np.array([self._anchors[limb] for limb in limbs], dtype=float)
+        return rigid_fit(
+            base,
+            world,
+            gravity_base=gravity_base,
+            gravity_world=gravity_world,
+            gravity_weight=0.01,
+            prior_rotation=self._T_world_base[:3, :3],
+        )
+
+    def _drift(
+        self, limbs: list[str], feet_base: Mapping[str, NDArray[np.float64]]
+    ) -> dict[str, float]:
+        return {
+            limb: float(np.linalg.norm(self._to_world(feet_base[limb]) - self._anchors[limb]))
+            for limb in limbs
+        }
+
+    def _to_world(self, point_base: NDArray[np.float64]) -> NDArray[np.float64]:
+        p = np.asarray(point_base, dtype=float)
+        return np.asarray(self._T_world_base[:3, :3] @ p + self._T_world_base[:3, 3])
