@@ -1,0 +1,239 @@
+"""Every session to an MCAP file: commands, acknowledgements, telemetry, faults, terrain, robot.
+
+Messages are JSON with a JSON-schema per channel (what the ``mcap`` tools and Foxglove read);
+the terrain goes out as ``foxglove.PointCloud`` so Foxglove draws it. Writing happens in the
+recorder's own thread: :meth:`SessionRecorder.log` only enqueues, so the event loop and the
+control loop never wait on the disk. The chunk in progress is closed, flushed and fsynced at least
+every ``flush_interval_s``, so a crash loses at most that much and a cut file still plays.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import logging
+import os
+import queue
+import threading
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap.writer import CompressionType, Writer
+from numpy.typing import NDArray
+from pydantic import BaseModel, TypeAdapter
+
+from app import protocol
+
+__all__ = ["TOPICS", "SessionRecorder", "point_cloud_message"]
+
+logger = logging.getLogger(__name__)
+
+
+def _envelope(name: str, inner: dict[str, Any]) -> dict[str, Any]:
+    return {
+        "title": name,
+        "type": "object",
+        "properties": {"client": {"type": "string"}, "message": inner},
+        "required": ["client", "message"],
+    }
+
+
+_POINT_CLOUD_SCHEMA: dict[str, Any] = {
+    "title": "foxglove.PointCloud",
+    "type": "object",
+    "properties": {
+        "timestamp": {"type": "object", "properties": {"sec": {"type": "integer"},
+                                                       "nsec": {"type": "integer"}}},
+        "frame_id": {"type": "string"},
+        "pose": {"type": "object"},
+        "point_stride": {"type": "integer"},
+        "fields": {"type": "array", "items": {"type": "object", "properties": {
+            "name": {"type": "string"}, "offset": {"type": "integer"},
+            "type": {"type": "integer"}}}},
+        "data": {"type": "string", "contentEncoding": "base64"},
+    },
+}
+
+_OBJECT: dict[str, Any] = {"type": "object"}
+
+TOPICS: dict[str, tuple[str, dict[str, Any]]] = {
+    "/session": ("limbero.Session", _OBJECT),
+    "/robot/description": ("limbero.RobotDescription", {
+        "type": "object",
+        "properties": {"urdf": {"type": "string"}, "description": {"type": "object"}},
+    }),
+    "/client/command": ("limbero.ClientCommand",
+                        _envelope("limbero.ClientCommand",
+                                  TypeAdapter(protocol.ClientMessage).json_schema())),
+    "/client/invalid": ("limbero.InvalidMessage", {
+        "type": "object",
+        "properties": {"client": {"type": "string"}, "raw": {"type": "string"},
+                       "code": {"type": "string"}, "reason": {"type": "string"}},
+    }),
+    "/server/ack": ("limbero.Ack", _envelope("limbero.Ack", protocol.Ack.model_json_schema())),
+    "/server/preview": ("limbero.FootholdPreview",
+                        _envelope("limbero.FootholdPreview",
+                                  protocol.FootholdPreview.model_json_schema())),
+    "/lease": ("limbero.Lease", {
+        "type": "object",
+        "properties": {"holder": {"type": ["string", "null"]}, "event": {"type": "string"}},
+    }),
+    "/telemetry": ("limbero.Telemetry", protocol.Telemetry.model_json_schema()),
+    "/faults": ("limbero.Faults", {
+        "type": "object",
+        "properties": {"faults": {"type": "array",
+                                  "items": protocol.FaultReport.model_json_schema()}},
+    }),
+    "/terrain/points": ("foxglove.PointCloud", _POINT_CLOUD_SCHEMA),
+    "/terrain/scores": ("foxglove.PointCloud", _POINT_CLOUD_SCHEMA),
+    "/terrain/summary": ("limbero.TerrainSummary", _OBJECT),
+}
+"""Every channel of a session file: topic -> (schema name, JSON schema)."""
+
+_FLOAT32 = 7  # foxglove.NumericType.FLOAT32
+
+
+def point_cloud_message(points: NDArray[np.floating[Any]], *, frame_id: str = "world",
+                        fields: Mapping[str, NDArray[Any]] | None = None,
+                        stamp_ns: int | None = None) -> dict[str, Any]:
+    """A ``foxglove.PointCloud`` message (JSON form) of ``points`` (N,3) [m] plus extra float32
+    ``fields`` of shape (N,) each (e.g. ``{"score": ...}``)."""
+    points = np.asarray(points, dtype=np.float32)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise ValueError(f"points must have shape (N, 3), got {points.shape}")
+    columns = [points[:, 0], points[:, 1], points[:, 2]]
+    names = ["x", "y", "z"]
+    for name, raw_values in (fields or {}).items():
+        values = np.asarray(raw_values, dtype=np.float32).reshape(-1)
+        if values.shape[0] != points.shape[0]:
+            raise ValueError(f"field {name!r} has {values.shape[0]} values for "
+                             f"{points.shape[0]} points")
+        columns.append(values)
+        names.append(name)
+    packed = np.ascontiguousarray(np.stack(columns, axis=1), dtype="<f4")
+    stamp = time.time_ns() if stamp_ns is None else stamp_ns
+    return {
+        "timestamp": {"sec": stamp // 1_000_000_000, "nsec": stamp % 1_000_000_000},
+        "frame_id": frame_id,
+        "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0},
+                 "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}},
+        "point_stride": 4 * len(names),
+        "fields": [{"name": n, "offset": 4 * i, "type": _FLOAT32} for i, n in enumerate(names)],
+        "data": base64.b64encode(packed.tobytes()).decode("ascii"),
+    }
+
+
+@dataclass(frozen=True)
+class _Entry:
+    topic: str
+    log_time_ns: int
+    data: bytes
+
+
+_STOP = object()
+
+
+class SessionRecorder:
+    """Writes one session file from its own thread.
+
+    Parameters
+    ----------
+    path : the ``.mcap`` file to create (its folder is created).
+    flush_interval_s : longest time [s] a logged message waits before it is on disk.
+    max_queue : messages buffered before new ones are dropped (counted in :attr:`dropped`).
+    """
+
+    def __init__(self, path: Path, *, flush_interval_s: float = 0.5, max_queue: int = 50_000):
+        if not 0 < flush_interval_s <= 1.0:
+            raise ValueError(f"flush_interval_s must be in (0, 1], got {flush_interval_s}")
+        self.path = Path(path)
+        self._flush_interval_s = flush_interval_s
+        self._queue: queue.Queue[_Entry | object] = queue.Queue(maxsize=max_queue)
+        self._thread: threading.Thread | None = None
+        self.dropped = 0
+        self.written = 0
+
+    def start(self) -> None:
+        """Create the file, write the header and the channels, start the writer thread."""
+        if self._thread is not None:
+            raise RuntimeError("recorder already started")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        stream = open(self.path, "wb")  # closed by the writer thread
+        writer = Writer(stream, compression=CompressionType.ZSTD, chunk_size=256 * 1024)
+        writer.start(profile="", library="limbero-console")
+        channels: dict[str, int] = {}
+        for topic, (schema_name, schema) in TOPICS.items():
+            schema_id = writer.register_schema(schema_name, "jsonschema",
+                                               json.dumps(schema).encode())
+            channels[topic] = writer.register_channel(topic, "json", schema_id)
+        writer.flush()
+        self._thread = threading.Thread(target=self._run, args=(writer, stream, channels),
+                                        name="mcap-recorder", daemon=True)
+        self._thread.start()
+        logger.info("recording session to %s", self.path)
+
+    def log(self, topic: str, message: BaseModel | Mapping[str, Any], *,
+            log_time_ns: int | None = None) -> None:
+        """Queue one message for ``topic`` (thread-safe, never blocks)."""
+        if topic not in TOPICS:
+            raise ValueError(f"unknown topic {topic!r}; topics: {', '.join(TOPICS)}")
+        if isinstance(message, BaseModel):
+            data = message.model_dump_json().encode()
+        else:
+            data = json.dumps(message, separators=(",", ":"), allow_nan=False).encode()
+        entry = _Entry(topic, time.time_ns() if log_time_ns is None else log_time_ns, data)
+        try:
+            self._queue.put_nowait(entry)
+        except queue.Full:
+            self.dropped += 1
+            if self.dropped == 1 or self.dropped % 1000 == 0:
+                logger.error("recorder queue full: %d messages dropped", self.dropped)
+
+    def stop(self) -> None:
+        """Write what is queued, finish the file (summary and footer) and join the thread."""
+        if self._thread is None:
+            return
+        self._queue.put(_STOP)
+        self._thread.join(timeout=10.0)
+        self._thread = None
+
+    def _run(self, writer: Writer, stream: Any, channels: dict[str, int]) -> None:
+        last_flush = time.monotonic()
+        pending = False
+        sequence: dict[str, int] = {}
+        try:
+            while True:
+                timeout = max(0.0, self._flush_interval_s - (time.monotonic() - last_flush))
+                try:
+                    item = self._queue.get(timeout=timeout if pending else None)
+                except queue.Empty:
+                    item = None
+                if item is _STOP:
+                    break
+                if isinstance(item, _Entry):
+                    seq = sequence.get(item.topic, 0)
+                    sequence[item.topic] = seq + 1
+                    writer.add_message(channels[item.topic], item.log_time_ns, item.data,
+                                       item.log_time_ns, sequence=seq)
+                    self.written += 1
+                    if not pending:
+                        pending = True
+                        last_flush = time.monotonic()
+                if pending and time.monotonic() - last_flush >= self._flush_interval_s:
+                    writer.flush()
+                    os.fsync(stream.fileno())
+                    pending = False
+                    last_flush = time.monotonic()
+        except Exception:
+            logger.exception("recorder failed; the file holds what was flushed")
+        finally:
+            try:
+                writer.finish()
+            finally:
+                stream.close()
+            logger.info("session file %s closed (%d messages, %d dropped)", self.path,
+                        self.written, self.dropped)
