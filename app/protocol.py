@@ -129,7 +129,8 @@ JOINT_NAMES: tuple[JointName, ...] = tuple(
 )
 
 Role = Literal["controller", "observer"]
-GripState = Literal["open", "opening", "closing", "closed", "slipping", "unknown"]
+GripState = Literal["open", "opening", "closing", "gripped", "slipping", "unknown"]
+"""As robot.control estimates it; ``gripped`` and ``slipping`` hold the rock."""
 
 Coordinate = Annotated[float, Field(allow_inf_nan=False, ge=-MAX_COORDINATE_M, le=MAX_COORDINATE_M)]
 PointM = tuple[Coordinate, Coordinate, Coordinate]

@@ -118,7 +118,7 @@ def test_server_messages_round_trip() -> None:
                                  current_a=0.2, torque_nm=1.5, torque_margin_nm=20.0),),
         faults=(p.FaultReport(source="limb_0_pitch1", code="overload", message="overload"),),
         T_world_base=((1, 0, 0, 0), (0, 1, 0, 0), (0, 0, 1, 0.1), (0, 0, 0, 1)),
-        limbs=(p.LimbTelemetry(limb="limb_0", contact=True, grip="closed"),),
+        limbs=(p.LimbTelemetry(limb="limb_0", contact=True, grip="gripped"),),
         primitive=p.PrimitiveStatus(name="swing", limb="limb_0", progress=0.5),
     )
     messages = [
