@@ -1,0 +1,30 @@
+"""Limb kinematics in the base frame: FK, analytic IK, Jacobians and static joint torques.
+
+The foot is the palm centre (see :mod:`robot.kinematics._chain` for the joint conventions).
+"""
+
+from robot.kinematics._chain import LimbChain, limb_chain, point_jacobian
+from robot.kinematics._forward import LimbFK, limb_forward
+from robot.kinematics._inverse import limb_inverse
+from robot.kinematics._jacobian import limb_angular_jacobian, limb_jacobian
+from robot.kinematics._torques import (
+    limb_com_in_base,
+    limb_gravity_torques,
+    limb_joint_torques,
+    limb_link_masses,
+)
+
+__all__ = [
+    "LimbChain",
+    "LimbFK",
+    "limb_angular_jacobian",
+    "limb_chain",
+    "limb_com_in_base",
+    "limb_forward",
+    "limb_gravity_torques",
+    "limb_inverse",
+    "limb_jacobian",
+    "limb_joint_torques",
+    "limb_link_masses",
+    "point_jacobian",
+]

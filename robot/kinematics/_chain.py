@@ -1,0 +1,90 @@
+"""The limb as a chain of joint axes in the base frame: the one place its geometry is written down.
+
+A limb hangs off the base at its mount (``mount_xyz_in_base_m``, yawed ``mount_yaw_deg`` about B's
+z). The yaw joint turns about B's z through the mount; every link then lies in the vertical plane
+spanned by the radial unit vector ``r = (cos(psi + q0), sin(psi + q0), 0)`` and B's z. The three
+pitch joints (pitch1, pitch2, wrist) turn about ``a = r x z``, so a positive angle lifts the distal
+link from ``r`` towards ``+z`` (away from the wall). Absolute link angles in that plane are
+``theta_thigh = q1``, ``theta_shank = q1 + q2``, ``theta_gripper = q1 + q2 + q3``.
+
+The **foot** is the palm centre, where the gripper touches the rock: ``wrist_to_palm_m`` from the
+wrist axis along the gripper direction ``g = cos(theta_gripper) r + sin(theta_gripper) z``. The
+palm normal points from the palm back into the gripper, ``-g``; it equals the surface's outward
+normal when the palm lies flat on the surface. The passive palm yaw turns about that normal
+through the foot, so it moves neither the foot nor the normal.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from robot._description import LimbDescription
+
+
+class LimbChain(NamedTuple):
+    """Joint origins and axes of one limb at a configuration, all in the base frame B [m].
+
+    ``origins_in_base (4,3)``: a point on each joint axis (yaw at the mount, then pitch1, pitch2,
+    wrist). ``axes_in_base (4,3)``: unit joint axes. ``foot_in_base (3,)``: palm centre.
+    ``palm_normal_in_base (3,)``: unit palm normal. ``radial_in_base (3,)``: the limb plane's ``r``.
+    ``link_angles_rad (3,)``: absolute in-plane angles of thigh, shank, gripper.
+    """
+
+    origins_in_base: np.ndarray
+    axes_in_base: np.ndarray
+    foot_in_base: np.ndarray
+    palm_normal_in_base: np.ndarray
+    radial_in_base: np.ndarray
+    link_angles_rad: np.ndarray
+
+
+def as_joint_vector(q: object) -> np.ndarray:
+    """``q`` as a float ``(4,)`` array; raises ``ValueError`` naming the shape otherwise."""
+    arr = np.asarray(q, dtype=float)
+    if arr.shape != (4,):
+        raise ValueError(f"q must have shape (4,) [yaw, pitch1, pitch2, wrist], got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"q must be finite, got {arr.tolist()}")
+    return arr
+
+
+def limb_chain(limb: LimbDescription, q: object) -> LimbChain:
+    """Joint origins/axes, foot and palm normal of ``limb`` at joint angles ``q`` [rad]."""
+    q0, q1, q2, q3 = as_joint_vector(q).tolist()
+    geo = limb.geometry
+    phi = limb.mount_yaw_rad + q0
+    c, s = math.cos(phi), math.sin(phi)
+    radial = np.array([c, s, 0.0])
+    up = np.array([0.0, 0.0, 1.0])
+    pitch_axis = np.array([s, -c, 0.0])  # r x z
+    t1 = q1
+    t2 = q1 + q2
+    t3 = q1 + q2 + q3
+    mount = np.array(limb.mount_xyz_in_base_m, dtype=float)
+    o_pitch1 = mount + geo.yaw_to_pitch1_m * radial
+    o_pitch2 = o_pitch1 + geo.thigh_m * (math.cos(t1) * radial + math.sin(t1) * up)
+    o_wrist = o_pitch2 + geo.shank_m * (math.cos(t2) * radial + math.sin(t2) * up)
+    gripper_dir = math.cos(t3) * radial + math.sin(t3) * up
+    foot = o_wrist + geo.wrist_to_palm_m * gripper_dir
+    return LimbChain(
+        origins_in_base=np.stack([mount, o_pitch1, o_pitch2, o_wrist]),
+        axes_in_base=np.stack([up, pitch_axis, pitch_axis, pitch_axis]),
+        foot_in_base=foot,
+        palm_normal_in_base=-gripper_dir,
+        radial_in_base=radial,
+        link_angles_rad=np.array([t1, t2, t3]),
+    )
+
+
+def point_jacobian(chain: LimbChain, point_in_base: np.ndarray, last_joint: int = 3) -> np.ndarray:
+    """``(3,4)`` d(point)/dq [m/rad] of a point fixed to the link after joint ``last_joint``.
+
+    Column j is ``axis_j x (point - origin_j)`` for the joints up to ``last_joint``, zero beyond.
+    """
+    jac = np.zeros((3, 4))
+    for j in range(last_joint + 1):
+        jac[:, j] = np.cross(chain.axes_in_base[j], point_in_base - chain.origins_in_base[j])
+    return jac

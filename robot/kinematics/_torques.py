@@ -1,0 +1,73 @@
+"""Joint torques from forces at the foot and from the limb's own weight (statics, J^T f)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from robot._description import LimbDescription
+from robot.kinematics._chain import LimbChain, limb_chain, point_jacobian
+
+
+def limb_joint_torques(
+    limb: LimbDescription,
+    q: object,
+    force_in_base: object,
+    moment_in_base: object | None = None,
+) -> np.ndarray:
+    """``(4,)`` joint torques [N·m] the joints must apply so the foot pushes on the world with
+    ``force_in_base`` [N, B] (and ``moment_in_base`` [N·m, B], optional): ``J^T f + Jw^T m``.
+
+    Sign convention: torque is what each motor applies to its distal link. The world's reaction
+    on the foot is the negative of ``force_in_base``.
+    """
+    chain = limb_chain(limb, q)
+    force = np.asarray(force_in_base, dtype=float).reshape(3)
+    tau = point_jacobian(chain, chain.foot_in_base).T @ force
+    if moment_in_base is not None:
+        tau = tau + chain.axes_in_base @ np.asarray(moment_in_base, dtype=float).reshape(3)
+    return tau
+
+
+def limb_link_masses(
+    limb: LimbDescription, chain: LimbChain
+) -> list[tuple[float, np.ndarray, int]]:
+    """Lumped masses of a limb as ``(mass_kg, position_in_base, last_joint_moving_it)``."""
+    m = limb.masses
+    geo = limb.geometry
+    t1, t2, t3 = chain.link_angles_rad.tolist()
+    radial = chain.radial_in_base
+    up = np.array([0.0, 0.0, 1.0])
+    o_pitch1, o_pitch2, o_wrist = chain.origins_in_base[1:]
+    thigh_mid = o_pitch1 + 0.5 * geo.thigh_m * (math.cos(t1) * radial + math.sin(t1) * up)
+    shank_mid = o_pitch2 + 0.5 * geo.shank_m * (math.cos(t2) * radial + math.sin(t2) * up)
+    gripper_mid = 0.5 * (o_wrist + chain.foot_in_base)
+    return [
+        (m.shoulder_kg, o_pitch1, 0),
+        (m.thigh_kg, thigh_mid, 1),
+        (m.shank_kg, shank_mid, 2),
+        (m.wrist_kg, o_wrist, 2),
+        (m.gripper_kg, gripper_mid, 3),
+    ]
+
+
+def limb_com_in_base(limb: LimbDescription, q: object) -> np.ndarray:
+    """Centre of mass of the whole limb [m, B] at joint angles ``q``."""
+    parts = limb_link_masses(limb, limb_chain(limb, q))
+    total = sum(mass for mass, _, _ in parts)
+    return sum((mass * pos for mass, pos, _ in parts), np.zeros(3)) / total
+
+
+def limb_gravity_torques(limb: LimbDescription, q: object, gravity_in_base: object) -> np.ndarray:
+    """``(4,)`` joint torques [N·m] that hold the limb's own weight (base held fixed).
+
+    ``gravity_in_base`` is the gravity acceleration [m/s^2] expressed in B.
+    """
+    chain = limb_chain(limb, q)
+    g = np.asarray(gravity_in_base, dtype=float).reshape(3)
+    tau = np.zeros(4)
+    for mass, pos, last in limb_link_masses(limb, chain):
+        # the motors must cancel gravity's generalised force J^T (m g)
+        tau -= point_jacobian(chain, pos, last).T @ (mass * g)
+    return tau
