@@ -1,0 +1,124 @@
+"""The robot in the scene: URDF posed from telemetry, gravity, support polygon, margin."""
+
+from __future__ import annotations
+
+import io
+import logging
+
+import numpy as np
+import numpy.typing as npt
+import viser
+import viser.transforms as vtf
+from viser.extras import ViserUrdf
+
+from app import protocol
+
+from ._support import polygon_segments, project_along, support_polygon_order
+
+logger = logging.getLogger(__name__)
+
+GRAVITY_WORLD = np.array([0.0, 0.0, -9.81])
+"""W's gravity (docs/architecture.md); the scan frame of the robot's terrain is W."""
+
+SUPPORT_RGB = (0, 200, 80)
+UNSTABLE_RGB = (230, 30, 30)
+GRIP_RGB: dict[str, tuple[int, int, int]] = {
+    "closed": (0, 170, 60), "closing": (240, 170, 0), "opening": (240, 170, 0),
+    "open": (120, 120, 120), "slipping": (230, 30, 30), "unknown": (160, 60, 200),
+}
+
+
+def load_urdf(urdf_text: str) -> object:
+    """Parse URDF text (primitive geometry) into a ``yourdfpy.URDF`` with a scene graph."""
+    import yourdfpy  # noqa: PLC0415  (heavy: only the modes that draw a robot pay for it)
+
+    return yourdfpy.URDF.load(io.StringIO(urdf_text), build_scene_graph=True, load_meshes=True)
+
+
+def pose_of(t_world_base: npt.ArrayLike) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """4x4 ``T_world_base`` → (wxyz, position m) for a viser node."""
+    t = np.asarray(t_world_base, dtype=np.float64).reshape(4, 4)
+    wxyz = np.asarray(vtf.SO3.from_matrix(t[:3, :3]).wxyz, dtype=np.float64)
+    return wxyz, t[:3, 3].copy()
+
+
+class RobotView:
+    """Owns ``/robot`` (URDF under the base frame), ``/gravity`` and ``/support/...``.
+
+    ``update(telemetry)`` poses everything from one snapshot in one atomic update; joint
+    names in telemetry are matched to the URDF's actuated joints by name.
+    """
+
+    def __init__(self, server: viser.ViserServer, urdf_text: str | None) -> None:
+        self._server = server
+        self._base = server.scene.add_frame("/robot", show_axes=False)
+        self._urdf: ViserUrdf | None = None
+        self._joint_names: tuple[str, ...] = ()
+        if urdf_text:
+            try:
+                urdf = load_urdf(urdf_text)
+                self._urdf = ViserUrdf(server, urdf, root_node_name="/robot")  # type: ignore[arg-type]
+                self._joint_names = self._urdf.get_actuated_joint_names()
+            except Exception as exc:  # a bad URDF costs the model, not the console
+                logger.warning("robot URDF not drawn: %s", exc)
+        self._feet = server.scene.add_point_cloud(
+            "/support/feet", np.zeros((1, 3), np.float32), (0, 0, 0), point_size=0.02,
+            precision="float32", point_shape="circle", visible=False,
+        )
+        self._last_margin: float | None = None
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """The URDF's actuated joints, in ``update_cfg`` order."""
+        return self._joint_names
+
+    def update(self, telemetry: protocol.Telemetry) -> None:
+        """Pose the robot, gravity arrow, support polygon and margin label from ``telemetry``."""
+        by_name = {j.name: j.position_rad for j in telemetry.joints}
+        base_pos = np.zeros(3)
+        with self._server.atomic():
+            if telemetry.T_world_base is not None:
+                wxyz, base_pos = pose_of(telemetry.T_world_base)
+                self._base.wxyz = wxyz
+                self._base.position = base_pos
+            if self._urdf is not None and self._joint_names:
+                cfg = np.array([by_name.get(n, 0.0) for n in self._joint_names])
+                self._urdf.update_cfg(cfg)
+            self._draw_support(telemetry, base_pos)
+
+    def _draw_support(
+        self, telemetry: protocol.Telemetry, base_pos: npt.NDArray[np.float64]
+    ) -> None:
+        gripping = [
+            limb for limb in telemetry.limbs
+            if limb.foot_world_m is not None and limb.grip in {"closed", "slipping"}
+        ]
+        margin = telemetry.stability_margin_m
+        stable = margin is not None and margin > 0.0
+        g_dir = GRAVITY_WORLD / np.linalg.norm(GRAVITY_WORLD)
+        arrow = np.stack([base_pos, base_pos + g_dir * 0.12])[None, :, :].astype(np.float32)
+        self._server.scene.add_arrows(
+            "/gravity", arrow, (40, 40, 200), shaft_radius=0.003, head_radius=0.008,
+            head_length=0.02,
+        )
+        if gripping:
+            feet = np.array([limb.foot_world_m for limb in gripping], dtype=np.float64)
+            order = support_polygon_order(feet, GRAVITY_WORLD)
+            hull = project_along(feet[order], GRAVITY_WORLD, base_pos)
+            self._server.scene.add_line_segments(
+                "/support/polygon", polygon_segments(hull),
+                SUPPORT_RGB if stable else UNSTABLE_RGB, thickness=0.004,
+            )
+            self._feet.points = feet.astype(np.float32)
+            self._feet.colors = np.array(
+                [GRIP_RGB.get(limb.grip, (0, 0, 0)) for limb in gripping], dtype=np.uint8
+            )
+            self._feet.visible = True
+        else:
+            self._feet.visible = False
+        if margin != self._last_margin:
+            text = "margin: n/a" if margin is None else f"margin {margin * 1000:.0f} mm"
+            self._server.scene.add_label(
+                "/support/margin", text, position=tuple(base_pos + np.array([0.0, 0.0, 0.08])),
+            )
+            self._last_margin = margin
