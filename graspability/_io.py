@@ -488,3 +488,43 @@ def _is_name(token: str) -> bool:
     except ValueError:
         return True
     return False
+
+
+# ------------------------------------------------------------------------------------ writing
+
+
+def write_pcd(points: np.ndarray, path: str | os.PathLike[str]) -> Path:
+    """Write (N, 3) points as a ``DATA binary`` PCD with fields ``x y z`` (float32).
+
+    The file appears whole or not at all: it is written next to ``path`` and renamed into
+    place, so a failed write never leaves a half file that a later load would call truncated.
+
+    Raises
+    ------
+    ValueError
+        ``points`` is not a non-empty (N, 3) array of finite values.
+    OSError
+        The file cannot be written.
+    """
+    array = np.asarray(points)
+    if array.ndim != 2 or array.shape[1] != 3 or len(array) == 0:
+        raise ValueError(f"points must be a non-empty (N, 3) array, got shape {array.shape}")
+    if not np.isfinite(array).all():
+        raise ValueError("points must be finite (no NaN or inf)")
+    xyz = np.ascontiguousarray(array, dtype="<f4")
+    header = (
+        "# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\n"
+        f"TYPE F F F\nCOUNT 1 1 1\nWIDTH {len(xyz)}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\n"
+        f"POINTS {len(xyz)}\nDATA binary\n"
+    ).encode("ascii")
+    target = Path(path)
+    partial = target.with_name(f".{target.name}.{os.getpid()}.partial")
+    try:
+        with partial.open("wb") as stream:
+            stream.write(header)
+            stream.write(xyz.tobytes())
+        os.replace(partial, target)
+    finally:
+        partial.unlink(missing_ok=True)
+    logger.debug("%s: wrote %d points", target, len(xyz))
+    return target
