@@ -1,5 +1,6 @@
 """Simulation: an emulated Dynamixel chain on a pseudo-terminal and the climbing world behind it."""
 
+from robot.sim._emulator import EmulatedChain, Exchange
 from robot.sim._load_model import LoadModel
 
-__all__ = ["LoadModel"]
+__all__ = ["EmulatedChain", "Exchange", "LoadModel"]
