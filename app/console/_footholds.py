@@ -36,7 +36,7 @@ class FootholdMarks:
     def show_target(self, point: npt.ArrayLike, state: str) -> None:
         """Mark the foothold under preview; ``state`` is 'pending', 'ok' or 'bad'."""
         color = {"pending": TARGET_PENDING_RGB, "ok": TARGET_OK_RGB}.get(state, TARGET_BAD_RGB)
-        p = tuple(float(c) for c in np.asarray(point, dtype=np.float64).reshape(3))
+        p = np.asarray(point, dtype=np.float64).reshape(3)
         self._server.scene.add_icosphere("/footholds/target", radius=0.008, color=color,
                                          position=p)
 
@@ -55,8 +55,8 @@ class FootholdMarks:
 
     def add_step(self, limb: str, point_world_m: npt.ArrayLike) -> StepRecord:
         """Number and draw a new step (dot + label with the step number)."""
-        p = tuple(float(c) for c in np.asarray(point_world_m, dtype=np.float64).reshape(3))
-        record = StepRecord(len(self.steps) + 1, limb, (p[0], p[1], p[2]))
+        p = np.asarray(point_world_m, dtype=np.float64).reshape(3)
+        record = StepRecord(len(self.steps) + 1, limb, (float(p[0]), float(p[1]), float(p[2])))
         self.steps.append(record)
         name = f"/footholds/step_{record.number}"
         with self._server.atomic():

@@ -11,7 +11,7 @@ LIMB_LABELS: dict[str, str] = {
     "limb_2": "2 rear-right", "limb_3": "3 front-right",
 }
 GRIP_WORDS: dict[str, str] = {
-    "closed": "🟢 gripping", "closing": "🟡 closing", "opening": "🟡 opening",
+    "gripped": "🟢 gripping", "closing": "🟡 closing", "opening": "🟡 opening",
     "open": "⚪ open", "slipping": "🔴 SLIPPING", "unknown": "🟣 unknown",
 }
 

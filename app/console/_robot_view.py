@@ -23,7 +23,7 @@ GRAVITY_WORLD = np.array([0.0, 0.0, -9.81])
 SUPPORT_RGB = (0, 200, 80)
 UNSTABLE_RGB = (230, 30, 30)
 GRIP_RGB: dict[str, tuple[int, int, int]] = {
-    "closed": (0, 170, 60), "closing": (240, 170, 0), "opening": (240, 170, 0),
+    "gripped": (0, 170, 60), "closing": (240, 170, 0), "opening": (240, 170, 0),
     "open": (120, 120, 120), "slipping": (230, 30, 30), "unknown": (160, 60, 200),
 }
 
@@ -91,7 +91,7 @@ class RobotView:
     ) -> None:
         gripping = [
             limb for limb in telemetry.limbs
-            if limb.foot_world_m is not None and limb.grip in {"closed", "slipping"}
+            if limb.foot_world_m is not None and limb.grip in {"gripped", "slipping"}
         ]
         margin = telemetry.stability_margin_m
         stable = margin is not None and margin > 0.0
