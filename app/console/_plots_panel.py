@@ -103,6 +103,19 @@ class PlotsPanel:
         self.torque_plot.data = tuple(a[keep] for a in torque)
         return True
 
+    def show_window(
+        self,
+        times_s: np.ndarray,
+        power_w: np.ndarray,
+        torques_nm: dict[str, np.ndarray],
+    ) -> None:
+        """Playback: draw given samples (times (M,), power (M,), limb → (4, M) torques)."""
+        if len(times_s) < 2:
+            return
+        self.power_plot.data = (times_s, power_w)
+        limb_torques = torques_nm[str(self.limb.value)]
+        self.torque_plot.data = (times_s, *(row for row in limb_torques))
+
     def latest_power_w(self) -> float | None:
         """The last buffered total power [W] (None before any telemetry)."""
         with self._lock:
