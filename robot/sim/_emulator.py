@@ -108,6 +108,8 @@ class EmulatedChain:
         self._parser = PacketParser()
         self._drop = 0
         self._corrupt = 0
+        self._drop_by_id: dict[int, int] = {}
+        self._corrupt_by_id: dict[int, int] = {}
         self._exchanges: deque[Exchange] = deque(maxlen=100_000)
         self._master: int | None = None
         self._slave: int | None = None
@@ -183,15 +185,23 @@ class EmulatedChain:
         self.stop()
 
     # ---- fault injection (thread-safe) ---------------------------------------------------
-    def drop_replies(self, n: int) -> None:
-        """Swallow the next ``n`` status packets (as if the reply never came)."""
+    def drop_replies(self, n: int, servo_id: int | None = None) -> None:
+        """Swallow the next ``n`` status packets (of ``servo_id`` only, if given)."""
         with self._lock:
-            self._drop += int(n)
+            if servo_id is None:
+                self._drop += int(n)
+            else:
+                self._servo(servo_id)
+                self._drop_by_id[servo_id] = self._drop_by_id.get(servo_id, 0) + int(n)
 
-    def corrupt_replies(self, n: int) -> None:
-        """Send the next ``n`` status packets with a wrong CRC."""
+    def corrupt_replies(self, n: int, servo_id: int | None = None) -> None:
+        """Send the next ``n`` status packets (of ``servo_id`` only, if given) with a wrong CRC."""
         with self._lock:
-            self._corrupt += int(n)
+            if servo_id is None:
+                self._corrupt += int(n)
+            else:
+                self._servo(servo_id)
+                self._corrupt_by_id[servo_id] = self._corrupt_by_id.get(servo_id, 0) + int(n)
 
     def inject_overload(self, servo_id: int) -> None:
         """Latch an overload on ``servo_id`` now: torque off, Hardware Error Status bit 5."""
@@ -299,13 +309,19 @@ class EmulatedChain:
                 servo.step(dt, float(loads.get(sid, 0.0)))
 
     def _reply(self, servo: EmulatedServo, error: int, params: bytes = b"") -> bytes:
+        if self._drop_by_id.get(servo.id, 0) > 0:
+            self._drop_by_id[servo.id] -= 1
+            return b""
         if self._drop > 0:
             self._drop -= 1
             return b""
         packet = build_status(servo.id, error, params)
+        if self._corrupt_by_id.get(servo.id, 0) > 0:
+            self._corrupt_by_id[servo.id] -= 1
+            return packet[:-1] + bytes(((packet[-1] + 1) & 0xFF,))
         if self._corrupt > 0:
             self._corrupt -= 1
-            packet = packet[:-1] + bytes(((packet[-1] + 1) & 0xFF,))
+            return packet[:-1] + bytes(((packet[-1] + 1) & 0xFF,))
         return packet
 
     def _listening(self, servo_id: int) -> EmulatedServo | None:
