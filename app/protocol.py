@@ -14,6 +14,8 @@ Message flow
 2. The server answers :class:`Welcome` (session id, the client's role, telemetry rate) and then a
    :class:`LeaseState`. With the right token and a free lease the client is the ``controller``;
    otherwise it is an ``observer``. An observer may later send :class:`TakeControl` with the token.
+   A wrong token is refused (observers connect without one). :class:`Stop` needs the token but
+   not the lease: any client that showed the token can stop the robot.
 3. The server streams :class:`Telemetry` to every client at the configured rate (50 Hz default).
 4. Every command (anything with an ``id``) gets exactly one :class:`Ack`: ``accepted`` or refused
    with a machine-readable ``code`` (see :class:`RefusalCode`; codes from the robot's own checks
@@ -200,11 +202,16 @@ class _Command(_Message):
 
 
 class Hello(_Message):
-    """First message of every connection: protocol version and, to control, the token."""
+    """First message of every connection: protocol version and, to control, the token.
+
+    With the token the client takes the lease if it is free, unless ``observe`` is set: then it
+    only watches, but may still send :class:`Stop` (a status page's stop button).
+    """
 
     type: Literal["hello"] = "hello"
     version: int
     token: Token | None = None
+    observe: bool = False
     client: Annotated[str, Field(max_length=64)] = ""
 
 

@@ -90,7 +90,7 @@ def test_refusal_keeps_the_id_when_it_can_be_read() -> None:
 
 def test_every_command_type_round_trips() -> None:
     commands: list[p.Hello | p.Command] = [
-        p.Hello(version=p.PROTOCOL_VERSION, token="t"),
+        p.Hello(version=p.PROTOCOL_VERSION, token="t", observe=True),
         p.TakeControl(id="a", token="t"),
         p.SelectSwingLimb(id="b", limb="limb_1"),
         p.SetFoothold(id="c", limb="limb_0", point_world_m=(0, 0, 0), normal_world=(0, 0, 1)),
