@@ -6,7 +6,7 @@ import argparse
 import logging
 
 from ._robot_link import RobotLink, http_base_of
-from ._robot_rest import ServerUnavailableError, fetch_terrain, fetch_urdf
+from ._robot_rest import ServerUnavailableError, TerrainPoller, fetch_urdf
 from ._serve import start_viser, url_of, wait_until_interrupted
 from ._teleop_app import TeleopApp
 
@@ -21,32 +21,44 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--port", type=int, default=8080, help="console port (default 8080)")
 
 
-def open_console(robot_url: str, token: str | None, port: int,
-                 *, timeout_s: float = 20.0) -> tuple[TeleopApp, RobotLink]:
-    """Fetch the URDF and terrain, start viser and the link; the caller closes both."""
-    base = http_base_of(robot_url)
-    urdf = fetch_urdf(base, timeout_s=timeout_s, token=token)
-    terrain = fetch_terrain(base, timeout_s=timeout_s, token=token)
-    server = start_viser(port)
-    link = RobotLink(robot_url, token)
-    app = TeleopApp(server, link, urdf_text=urdf, terrain=terrain)
-    link.start()
-    return app, link
+class ConsoleSession:
+    """A running teleoperation console: viser, the app, the link and the terrain poller."""
+
+    def __init__(self, robot_url: str, token: str | None, port: int,
+                 *, timeout_s: float = 20.0) -> None:
+        base = http_base_of(robot_url)
+        urdf = fetch_urdf(base, timeout_s=timeout_s, token=token)
+        self.server = start_viser(port)
+        self.link = RobotLink(robot_url, token)
+        self.app = TeleopApp(self.server, self.link, urdf_text=urdf, terrain=None)
+        self.poller = TerrainPoller(base, self.app.set_terrain, token=token)
+        self.link.start()
+        self.poller.start()
+
+    @property
+    def url(self) -> str:
+        """The console's URL."""
+        return url_of(self.server)
+
+    def close(self) -> None:
+        """Stop everything this session started."""
+        self.poller.stop()
+        self.app.close()
+        self.link.stop()
+        self.server.stop()
 
 
 def run(args: argparse.Namespace) -> int:
     """Serve the console until Ctrl+C; 2 when the robot URL is bad or the server is away."""
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     try:
-        app, link = open_console(args.robot, args.token, args.port)
+        session = ConsoleSession(args.robot, args.token, args.port)
     except (ValueError, ServerUnavailableError) as exc:
         print(f"limbero console: {exc}")
         return 2
-    print(f"console: {url_of(app.server)}", flush=True)
+    print(f"console: {session.url}", flush=True)
     try:
         wait_until_interrupted()
     finally:
-        app.close()
-        link.stop()
-        app.server.stop()
+        session.close()
     return 0

@@ -4,7 +4,9 @@ scored terrain (everything else goes over ``/ws``)."""
 from __future__ import annotations
 
 import logging
+import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 import httpx
@@ -14,7 +16,7 @@ from ._terrain_map import TerrainMap
 logger = logging.getLogger(__name__)
 
 ROBOT_URDF_ROUTE = "/api/robot/urdf"
-TERRAIN_ROUTE = "/api/terrain"
+TERRAIN_ROUTE = "/api/terrain/map"
 
 
 class ServerUnavailableError(RuntimeError):
@@ -50,11 +52,55 @@ def fetch_urdf(http_base: str, *, timeout_s: float = 20.0, token: str | None = N
 
 def fetch_terrain(http_base: str, *, timeout_s: float = 20.0,
                   token: str | None = None) -> TerrainMap | None:
-    """The server's scored terrain, or None when the server has none (404)."""
+    """The server's scored terrain, or None while it has none (404: still scoring)."""
     try:
         response = _get(http_base, TERRAIN_ROUTE, timeout_s, token)
     except httpx.HTTPStatusError as exc:
         if exc.response.status_code == 404:
             return None
         raise
-    return TerrainMap.from_json(response.json(), label="robot terrain")
+    return TerrainMap.from_json(response.json())
+
+
+class TerrainPoller:
+    """Fetches the server's map in a thread until one exists (the simulated wall is scored
+    at start-up), then every ``recheck_s`` for a newer one; hands each new map to
+    ``on_map``."""
+
+    def __init__(self, http_base: str, on_map: Callable[[TerrainMap], None], *,
+                 token: str | None = None, period_s: float = 0.5, recheck_s: float = 5.0):
+        self._base = http_base
+        self._on_map = on_map
+        self._token = token
+        self._period_s = period_s
+        self._recheck_s = recheck_s
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="terrain-poll", daemon=True)
+        self._seen: tuple[str, int] | None = None
+
+    def start(self) -> None:
+        """Start polling."""
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop polling (returns within one request timeout)."""
+        self._stop.set()
+        self._thread.join(timeout=6.0)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            wait = self._period_s if self._seen is None else self._recheck_s
+            try:
+                terrain = fetch_terrain(self._base, timeout_s=2.0, token=self._token)
+            except (ServerUnavailableError, httpx.HTTPError, ValueError) as exc:
+                logger.info("terrain not fetched: %s", exc)
+                terrain = None
+            if terrain is not None:
+                key = (terrain.label, len(terrain.points))
+                if key != self._seen:
+                    self._seen = key
+                    try:
+                        self._on_map(terrain)
+                    except Exception:
+                        logger.exception("showing the terrain failed")
+            self._stop.wait(wait)

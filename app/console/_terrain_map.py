@@ -9,6 +9,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from ._clusters import cluster_centroids
+
 logger = logging.getLogger(__name__)
 
 
@@ -56,20 +58,21 @@ class TerrainMap:
 
     @classmethod
     def from_json(cls, data: dict[str, Any], label: str = "") -> TerrainMap:
-        """From the server's REST terrain document (lists of numbers, see ``_robot_rest``)."""
+        """From the server's ``GET /api/terrain/map`` document (``points_m``, ``score``,
+        ``graspable``; no clusters: they are found here from the graspable points)."""
         try:
-            points = np.asarray(data["points_world_m"], dtype=np.float32).reshape(-1, 3)
-            scan = np.asarray(data.get("scan_points_world_m", points), dtype=np.float32)
+            points = np.asarray(data["points_m"], dtype=np.float32).reshape(-1, 3)
+            graspable = np.asarray(data["graspable"], dtype=bool).reshape(-1)
+            voxel = float(data.get("voxel_size_m", 0.002))
+            stride = max(1, int(data.get("stride", 1)))
             return cls(
-                scan_points=scan.reshape(-1, 3),
+                scan_points=points,
                 points=points,
                 score_percent=np.asarray(data["score"], dtype=np.float64).reshape(-1),
-                graspable=np.asarray(data["graspable"], dtype=bool).reshape(-1),
-                clusters=np.asarray(
-                    data.get("clusters_world_m", []), dtype=np.float32
-                ).reshape(-1, 3),
-                voxel_size_m=float(data.get("voxel_size_m", 0.002)),
-                label=label,
+                graspable=graspable,
+                clusters=cluster_centroids(points[graspable], link_m=4.0 * voxel * stride),
+                voxel_size_m=voxel,
+                label=label or str(data.get("name", "")),
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f"terrain document is not a scored terrain: {exc}") from exc

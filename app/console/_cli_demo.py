@@ -1,0 +1,33 @@
+"""``limbero demo [--port P]``: the simulated robot and the console on the synthetic field."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+
+from ._demo import Demo
+from ._serve import wait_until_interrupted
+
+logger = logging.getLogger(__name__)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Console port."""
+    parser.add_argument("--port", type=int, default=8080, help="console port (default 8080)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Start both, print the one URL and the token, serve until Ctrl+C."""
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        demo = Demo(args.port)
+    except (RuntimeError, ValueError, OSError) as exc:
+        print(f"limbero demo: {exc}")
+        return 1
+    print(f"LIMBERO demo: open {demo.url}  (control token {demo.sim.token}; Ctrl+C ends)",
+          flush=True)
+    try:
+        wait_until_interrupted()
+    finally:
+        demo.close()
+    return 0
