@@ -49,6 +49,8 @@ class ServerSettings(BaseSettings):
     recorder_flush_s: Annotated[float, Field(gt=0.0, le=1.0)] = 0.5
     """A crash loses at most this much of the session (the MCAP chunk in progress) [s]."""
     max_upload_bytes: Annotated[int, Field(gt=0)] = 64 * 1024 * 1024
+    console_url: str = "http://127.0.0.1:8080/"
+    """Where the status page links to the console (``limbero console`` serves on 8080)."""
 
     @field_validator("host")
     @classmethod

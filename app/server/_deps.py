@@ -1,0 +1,56 @@
+"""FastAPI dependencies, declared once as ``Annotated`` aliases the routers use."""
+
+from __future__ import annotations
+
+import hmac
+from typing import Annotated
+
+from fastapi import Depends, Header, HTTPException, status
+from starlette.requests import HTTPConnection
+
+from app.server._hub import ServerHub
+from app.server._robot_link import RobotLink
+from app.server._settings import ServerSettings
+from app.server._terrain import TerrainService
+
+__all__ = ["AuthorizedDep", "HubDep", "RobotDep", "SettingsDep", "TerrainDep"]
+
+
+def _hub(connection: HTTPConnection) -> ServerHub:
+    hub: ServerHub = connection.app.state.hub
+    return hub
+
+
+def _settings(connection: HTTPConnection) -> ServerSettings:
+    settings: ServerSettings = connection.app.state.settings
+    return settings
+
+
+def _terrain(connection: HTTPConnection) -> TerrainService:
+    terrain: TerrainService = connection.app.state.terrain
+    return terrain
+
+
+def _robot(connection: HTTPConnection) -> RobotLink:
+    robot: RobotLink = connection.app.state.robot
+    return robot
+
+
+HubDep = Annotated[ServerHub, Depends(_hub)]
+SettingsDep = Annotated[ServerSettings, Depends(_settings)]
+TerrainDep = Annotated[TerrainService, Depends(_terrain)]
+RobotDep = Annotated[RobotLink, Depends(_robot)]
+
+
+def _authorized(settings: SettingsDep,
+                authorization: Annotated[str | None, Header()] = None) -> None:
+    """Routes that change the server need ``Authorization: Bearer <control token>``."""
+    scheme, _, token = (authorization or "").partition(" ")
+    if scheme.lower() != "bearer" or not hmac.compare_digest(token.encode(),
+                                                             settings.token.encode()):
+        raise HTTPException(status.HTTP_401_UNAUTHORIZED,
+                            detail="send 'Authorization: Bearer <control token>'",
+                            headers={"WWW-Authenticate": "Bearer"})
+
+
+AuthorizedDep = Annotated[None, Depends(_authorized)]

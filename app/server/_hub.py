@@ -1,0 +1,319 @@
+"""The hub: every connected client, the control lease, the command path and the telemetry pump.
+
+Everything here runs on the server's event loop. A command is parsed, checked against the
+lease, handed to ``RobotSystem.submit`` (which checks it synchronously and never waits on
+hardware) and acknowledged, in the order received; the hub keeps no command queue, so nothing
+is ever replayed to a new connection. Two tasks run beside the clients: the telemetry pump
+(robot snapshot → every client and the recorder, at the configured rate) and the lease watchdog
+(a controller silent for the heartbeat timeout stops the robot and loses the lease).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import itertools
+import logging
+import time
+import uuid
+from collections import Counter
+from typing import Any
+
+from app import protocol
+from app.server._clients import ClientSession
+from app.server._commands import to_robot_command
+from app.server._lease import ControlLease, LeaseRefused
+from app.server._recorder import SessionRecorder
+from app.server._robot_link import RobotLink
+from app.server._settings import ServerSettings
+from app.server._telemetry import fault_reports, telemetry_from_state
+from robot.control import commands as robot_commands
+
+__all__ = ["ServerHub"]
+
+logger = logging.getLogger(__name__)
+
+_WATCHDOG_PERIOD_S = 0.02
+_OBSERVER_COMMANDS = frozenset({"preview_foothold", "take_control"})
+
+
+class ServerHub:
+    """Clients, lease, command dispatch and telemetry for one server (one session)."""
+
+    def __init__(self, settings: ServerSettings, robot: RobotLink,
+                 recorder: SessionRecorder | None) -> None:
+        self.settings = settings
+        self.robot = robot
+        self.recorder = recorder
+        self.session_id = uuid.uuid4().hex[:12]
+        self.lease = ControlLease(settings.token, settings.heartbeat_timeout_s)
+        self.clients: dict[str, ClientSession] = {}
+        self.submitted: Counter[str] = Counter()
+        """Commands handed to the robot, by protocol type (what reached ``submit``)."""
+        self.telemetry_sent = 0
+        self.last_telemetry: protocol.Telemetry | None = None
+        self.swing_limb: protocol.LimbName | None = None
+        self._ids = itertools.count(1)
+        self._started_s = time.monotonic()
+        self._faults: tuple[protocol.FaultReport, ...] = ()
+        self._tasks: list[asyncio.Task[None]] = []
+
+    # ------------------------------------------------------------------ lifecycle
+
+    async def start(self) -> None:
+        """Start the telemetry pump and the lease watchdog (the robot is already running)."""
+        loop = asyncio.get_running_loop()
+        self._tasks = [loop.create_task(self._pump_telemetry(), name="telemetry"),
+                       loop.create_task(self._watch_lease(), name="lease-watchdog")]
+
+    async def stop(self) -> None:
+        """Stop the tasks and close every client."""
+        for task in self._tasks:
+            task.cancel()
+        for task in self._tasks:
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
+        for client in list(self.clients.values()):
+            await client.stop_sender()
+            with contextlib.suppress(Exception):
+                await client.websocket.close(code=1001)
+        self.clients.clear()
+
+    def uptime_s(self) -> float:
+        """Seconds since the session started."""
+        return time.monotonic() - self._started_s
+
+    # ------------------------------------------------------------------ connections
+
+    def connect(self, websocket: Any, first_frame: str | bytes
+                ) -> ClientSession | protocol.HelloRefused:
+        """Check the hello; return the new client or the refusal to send before closing."""
+        client_id = f"client-{next(self._ids)}"
+        try:
+            hello = protocol.parse_client_message(first_frame)
+        except protocol.ProtocolError as exc:
+            self._record_invalid(client_id, first_frame, exc.code, str(exc))
+            return protocol.HelloRefused(code=exc.code, message=f"first message: {exc}")
+        if not isinstance(hello, protocol.Hello):
+            return protocol.HelloRefused(code=protocol.RefusalCode.HELLO_REQUIRED,
+                                         message=f"first message must be a hello, got {hello.type}")
+        self._record("/client/command", client_id, hello.model_dump(exclude={"token"}))
+        if hello.version != protocol.PROTOCOL_VERSION:
+            return protocol.HelloRefused(
+                code=protocol.RefusalCode.WRONG_VERSION,
+                message=f"server speaks protocol {protocol.PROTOCOL_VERSION}, "
+                f"the client {hello.version}")
+        if hello.token is not None and not self.lease.token_ok(hello.token):
+            return protocol.HelloRefused(
+                code=protocol.RefusalCode.BAD_TOKEN,
+                message="wrong control token (connect without one to watch)")
+        client = ClientSession(client_id, websocket, name=hello.client,
+                               authenticated=hello.token is not None)
+        self.clients[client_id] = client
+        client.start_sender()
+        reason = ""
+        if client.authenticated and not hello.observe:
+            try:
+                self.lease.acquire(client_id, hello.token, time.monotonic())
+                client.controller = True
+                self._record("/lease", None, {"holder": client_id, "event": "granted"})
+            except LeaseRefused as exc:
+                reason = str(exc)
+        role: protocol.Role = "controller" if client.controller else "observer"
+        client.send_reply(protocol.encode(protocol.Welcome(
+            session_id=self.session_id, role=role,
+            telemetry_rate_hz=self.settings.telemetry_rate_hz)))
+        client.send_reply(protocol.encode(protocol.LeaseState(
+            role=role, controlled=self.lease.holder is not None, reason=reason)))
+        logger.info("%s connected (%s, %s)", client_id, hello.client or "unnamed", role)
+        if client.controller:
+            self._broadcast_lease(except_id=client_id, reason=f"{client_id} took control")
+        return client
+
+    async def disconnect(self, client: ClientSession) -> None:
+        """Forget a client; a controller that leaves stops the robot and frees the lease."""
+        self.clients.pop(client.client_id, None)
+        await client.stop_sender()
+        if self.lease.release(client.client_id):
+            self._stop_robot(f"controller {client.client_id} disconnected")
+            self._record("/lease", None, {"holder": None, "event": "controller disconnected"})
+            self._broadcast_lease(reason="the controller disconnected")
+        logger.info("%s disconnected", client.client_id)
+
+    # ------------------------------------------------------------------ commands
+
+    def handle_frame(self, client: ClientSession, raw: str | bytes) -> None:
+        """Parse, check, submit and acknowledge one client frame (never raises)."""
+        try:
+            message = protocol.parse_client_message(raw)
+        except protocol.ProtocolError as exc:
+            self._record_invalid(client.client_id, raw, exc.code, str(exc))
+            self._ack(client, exc.message_id, exc.message_type, exc.code, str(exc))
+            return
+        if isinstance(message, protocol.Hello):
+            self._record("/client/command", client.client_id, message.model_dump(exclude={"token"}))
+            self._ack(client, None, "hello", protocol.RefusalCode.HELLO_REQUIRED,
+                      "hello was already accepted on this connection")
+            return
+        self._record("/client/command", client.client_id,
+                     message.model_dump(exclude={"token"} if message.type == "take_control"
+                                        else None))
+        now = time.monotonic()
+        holds = self.lease.renew(client.client_id, now)
+        client.controller = holds
+        try:
+            self._dispatch(client, message, holds, now)
+        except Exception as exc:  # a bug must not take the server down; say what happened
+            logger.exception("command %s from %s failed", message.type, client.client_id)
+            self._ack(client, message.id, message.type, "internal_error",
+                      f"the server failed on this command: {type(exc).__name__}")
+
+    def _dispatch(self, client: ClientSession, message: protocol.Command, holds: bool,
+                  now: float) -> None:
+        if isinstance(message, protocol.TakeControl):
+            self._take_control(client, message, now)
+            return
+        if isinstance(message, protocol.PreviewFoothold):
+            self._preview(client, message)
+            return
+        if isinstance(message, protocol.Stop) and client.authenticated:
+            pass  # anyone with the token may stop the robot, lease or not
+        elif not holds:
+            code = protocol.RefusalCode.NO_LEASE
+            why = ("you are observing; send take_control with the token to command"
+                   if self.lease.holder is None else "another client holds control")
+            self._ack(client, message.id, message.type, code, why)
+            return
+        if isinstance(message, protocol.Heartbeat):
+            self._ack(client, message.id, message.type, None, "alive")
+            return
+        if not self.robot.running:
+            self._ack(client, message.id, message.type,
+                      protocol.RefusalCode.ROBOT_UNAVAILABLE, "the robot system is not running")
+            return
+        try:
+            command = to_robot_command(message)
+        except ValueError as exc:
+            self._ack(client, message.id, message.type,
+                      protocol.RefusalCode.INVALID_VALUE, str(exc))
+            return
+        self.submitted[message.type] += 1
+        result = self.robot.submit(command)
+        if result.accepted and isinstance(message, protocol.SelectSwingLimb):
+            self.swing_limb = message.limb
+        self._ack(client, message.id, message.type, None if result.accepted else result.code,
+                  result.message)
+
+    def _take_control(self, client: ClientSession, message: protocol.TakeControl,
+                      now: float) -> None:
+        try:
+            self.lease.acquire(client.client_id, message.token, now)
+        except LeaseRefused as exc:
+            self._ack(client, message.id, message.type, exc.code, str(exc))
+            return
+        client.authenticated = client.controller = True
+        self._record("/lease", None, {"holder": client.client_id, "event": "granted"})
+        self._ack(client, message.id, message.type, None, "you hold control")
+        self._broadcast_lease(reason=f"{client.client_id} took control")
+
+    def _preview(self, client: ClientSession, message: protocol.PreviewFoothold) -> None:
+        if not self.robot.running:
+            self._ack(client, message.id, message.type,
+                      protocol.RefusalCode.ROBOT_UNAVAILABLE, "the robot system is not running")
+            return
+        preview = self.robot.preview(message)
+        self._ack(client, message.id, message.type, None, "preview follows")
+        self._record("/server/preview", client.client_id, preview.model_dump())
+        client.send_reply(protocol.encode(preview))
+
+    def _ack(self, client: ClientSession, message_id: str | None, kind: str | None,
+             code: str | None, text: str) -> None:
+        """Answer a command: accepted when ``code`` is ``None``, else refused with ``code``."""
+        ack = protocol.Ack(id=message_id, command=kind, accepted=code is None,
+                           code=None if code is None else str(code), message=text)
+        self._record("/server/ack", client.client_id, ack.model_dump())
+        client.send_reply(protocol.encode(ack))
+
+    # ------------------------------------------------------------------ lease
+
+    def _broadcast_lease(self, *, except_id: str | None = None, reason: str = "") -> None:
+        controlled = self.lease.holder is not None
+        for client in self.clients.values():
+            if client.client_id == except_id:
+                continue
+            client.controller = self.lease.is_holder(client.client_id)
+            role: protocol.Role = "controller" if client.controller else "observer"
+            client.send_reply(protocol.encode(protocol.LeaseState(role=role, controlled=controlled,
+                                                                  reason=reason)))
+
+    def _stop_robot(self, why: str) -> None:
+        if not self.robot.running:
+            return
+        result = self.robot.submit(robot_commands.Stop())
+        self.submitted["stop"] += 1
+        logger.warning("robot stopped: %s (%s)", why, result.message or result.code)
+
+    async def _watch_lease(self) -> None:
+        while True:
+            await asyncio.sleep(_WATCHDOG_PERIOD_S)
+            expired = self.lease.expire(time.monotonic())
+            if expired is None:
+                continue
+            timeout = self.settings.heartbeat_timeout_s
+            self._stop_robot(f"no heartbeat from {expired} for {timeout} s")
+            self._record("/lease", None, {"holder": None, "event": f"{expired} heartbeat lost"})
+            self._broadcast_lease(reason="heartbeat lost: the robot stopped, control is free")
+
+    # ------------------------------------------------------------------ telemetry
+
+    async def _pump_telemetry(self) -> None:
+        period = 1.0 / self.settings.telemetry_rate_hz
+        loop = asyncio.get_running_loop()
+        deadline = loop.time()
+        seq = 0
+        while True:
+            deadline += period
+            delay = deadline - loop.time()
+            if delay < -period:  # fell behind (a long GC pause): skip, do not burst
+                deadline = loop.time()
+                delay = 0.0
+            await asyncio.sleep(max(0.0, delay))
+            if not self.robot.running:
+                continue
+            try:
+                state = self.robot.state()
+                telemetry = telemetry_from_state(
+                    state, seq=seq, time_s=self.uptime_s(), swing_limb=self.swing_limb,
+                    controlled=self.lease.holder is not None)
+            except Exception:
+                logger.exception("telemetry snapshot failed")
+                continue
+            seq += 1
+            self.last_telemetry = telemetry
+            text = protocol.encode(telemetry)
+            for client in self.clients.values():
+                client.send_telemetry(text)
+            self.telemetry_sent += 1
+            if self.recorder is not None:
+                self.recorder.log("/telemetry", telemetry)
+            faults = fault_reports(state)
+            if faults != self._faults:
+                self._faults = faults
+                self._record("/faults", None, {"faults": [f.model_dump() for f in faults]})
+
+    # ------------------------------------------------------------------ recording
+
+    def _record(self, topic: str, client_id: str | None, message: dict[str, Any]) -> None:
+        if self.recorder is None:
+            return
+        if topic in {"/client/command", "/server/ack", "/server/preview"}:
+            self.recorder.log(topic, {"client": client_id or "", "message": message})
+        else:
+            self.recorder.log(topic, message)
+
+    def _record_invalid(self, client_id: str, raw: str | bytes, code: str, reason: str) -> None:
+        if self.recorder is None:
+            return
+        text = raw if isinstance(raw, str) else raw.decode("utf-8", "replace")
+        self.recorder.log("/client/invalid", {"client": client_id, "raw": text[:2048],
+                                              "code": str(code), "reason": reason})

@@ -1,0 +1,228 @@
+"""Terrain scoring jobs: an uploaded scan scored in a worker process, never in the event loop.
+
+A job runs ``graspability.assess`` in its own (spawned) process, so neither the event loop nor
+the control loop competes with it for the interpreter lock; progress and the result come back
+over a queue. The result is kept as arrays in memory (the map the console shows) and recorded.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing as mp
+import queue
+import re
+import threading
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+import graspability
+from app.server._recorder import SessionRecorder, point_cloud_message
+
+__all__ = ["ScoredMap", "TerrainJob", "TerrainService"]
+
+logger = logging.getLogger(__name__)
+
+JobState = Literal["queued", "running", "done", "failed"]
+_SUFFIXES = frozenset({".pcd", ".ply", ".xyz", ".csv", ".npy"})
+_NAME = re.compile(r"^[A-Za-z0-9_.\-]{1,100}$")
+
+
+@dataclass(frozen=True)
+class ScoredMap:
+    """A scored terrain: candidate points [m, scan frame], their score [%] and graspability."""
+
+    name: str
+    points_m: NDArray[np.float32]
+    score: NDArray[np.float32]
+    graspable: NDArray[np.bool_]
+    seconds: dict[str, float]
+    voxel_size_m: float
+
+
+@dataclass
+class TerrainJob:
+    """One scoring job and where it is."""
+
+    job_id: str
+    name: str
+    state: JobState = "queued"
+    progress: float = 0.0
+    message: str = ""
+    created_s: float = field(default_factory=time.time)
+    finished_s: float | None = None
+    result: ScoredMap | None = None
+
+    def summary(self) -> dict[str, Any]:
+        """The job as JSON for the REST API."""
+        out: dict[str, Any] = {"job_id": self.job_id, "name": self.name, "state": self.state,
+                               "progress": round(self.progress, 4), "message": self.message,
+                               "created_s": self.created_s, "finished_s": self.finished_s}
+        if self.result is not None:
+            out.update(points=int(self.result.points_m.shape[0]),
+                       graspable=int(self.result.graspable.sum()), seconds=self.result.seconds)
+        return out
+
+
+def _score_in_worker(path: str, gripper_name: str, out: Any) -> None:
+    """Worker-process entry: load, assess, send progress and the arrays back over ``out``."""
+    try:
+        if path.endswith(".npy"):
+            points = np.load(path).astype(np.float32)
+        else:
+            points = graspability.load_point_cloud(path)
+        out.put(("points", points))
+        out.put(("progress", 0.05, f"{points.shape[0]} points loaded"))
+        gripper = graspability.load_gripper(gripper_name)
+        settings = graspability.load_matching_settings(gripper_name)
+
+        def progress(*args: Any) -> None:
+            numbers = [a for a in args if isinstance(a, (int, float))]
+            if numbers:
+                out.put(("progress", 0.05 + 0.9 * float(numbers[-1]), str(args[0])))
+
+        scored = graspability.assess(points, gripper, settings, progress=progress)
+        out.put(("done", np.asarray(scored.points_input, dtype=np.float32),
+                 np.asarray(scored.score_float, dtype=np.float32),
+                 np.asarray(scored.graspable, dtype=bool), dict(scored.seconds),
+                 float(scored.voxel_size)))
+    except Exception as exc:  # sent to the parent, which reports it on the job
+        out.put(("failed", f"{type(exc).__name__}: {exc}"))
+
+
+class TerrainService:
+    """Uploaded scans, their scoring jobs and the latest scored map.
+
+    Parameters
+    ----------
+    upload_dir : where uploaded scans are stored for the worker to read.
+    gripper : gripper preset the scans are scored for.
+    recorder : the session recorder (terrain and scores go into the session file), or ``None``.
+    """
+
+    def __init__(self, upload_dir: Path, gripper: str, recorder: SessionRecorder | None) -> None:
+        self._upload_dir = Path(upload_dir)
+        self._gripper = gripper
+        self._recorder = recorder
+        self._jobs: dict[str, TerrainJob] = {}
+        self._lock = threading.Lock()
+        self._workers: list[tuple[mp.process.BaseProcess, threading.Thread]] = []
+        self.latest: ScoredMap | None = None
+
+    def jobs(self) -> list[TerrainJob]:
+        """Every job, oldest first."""
+        with self._lock:
+            return list(self._jobs.values())
+
+    def job(self, job_id: str) -> TerrainJob:
+        """One job; ``KeyError`` naming the id if there is none."""
+        with self._lock:
+            if job_id not in self._jobs:
+                raise KeyError(f"no terrain job {job_id!r}")
+            return self._jobs[job_id]
+
+    def submit_scan(self, filename: str, data: bytes) -> TerrainJob:
+        """Store an uploaded scan and start scoring it; ``ValueError`` for a bad name or empty
+        body (nothing is stored then)."""
+        if not _NAME.match(filename) or Path(filename).suffix.lower() not in _SUFFIXES:
+            raise ValueError(f"filename {filename!r} must be a plain name ending in one of "
+                             f"{', '.join(sorted(_SUFFIXES))}")
+        if not data:
+            raise ValueError("the uploaded scan is empty")
+        job = TerrainJob(job_id=uuid.uuid4().hex[:10], name=filename)
+        self._upload_dir.mkdir(parents=True, exist_ok=True)
+        path = self._upload_dir / f"{job.job_id}-{filename}"
+        path.write_bytes(data)
+        self._start(job, path)
+        return job
+
+    def submit_points(self, name: str, points_m: NDArray[np.floating[Any]]) -> TerrainJob:
+        """Score an in-memory cloud (N,3) [m] (the simulated wall's terrain)."""
+        points = np.asarray(points_m, dtype=np.float32)
+        if points.ndim != 2 or points.shape[1] != 3 or points.shape[0] == 0:
+            raise ValueError(f"points must have shape (N, 3) with N > 0, got {points.shape}")
+        job = TerrainJob(job_id=uuid.uuid4().hex[:10], name=name)
+        self._upload_dir.mkdir(parents=True, exist_ok=True)
+        path = self._upload_dir / f"{job.job_id}-{name}.npy"
+        np.save(path, points)
+        self._start(job, path)
+        return job
+
+    def wait(self, job_id: str, timeout_s: float) -> TerrainJob:
+        """Block until the job ends or ``timeout_s`` passes (for scripts and tests)."""
+        deadline = time.monotonic() + timeout_s
+        job = self.job(job_id)
+        while job.state in {"queued", "running"} and time.monotonic() < deadline:
+            time.sleep(0.02)
+        return job
+
+    def close(self) -> None:
+        """Stop running workers (their jobs fail) and join the monitor threads."""
+        for process, thread in self._workers:
+            if process.is_alive():
+                process.terminate()
+            process.join(timeout=5.0)
+            thread.join(timeout=5.0)
+        self._workers.clear()
+
+    def _start(self, job: TerrainJob, path: Path) -> None:
+        with self._lock:
+            self._jobs[job.job_id] = job
+        context = mp.get_context("spawn")
+        out: Any = context.Queue()
+        process = context.Process(target=_score_in_worker, args=(str(path), self._gripper, out),
+                                  name=f"score-{job.job_id}", daemon=True)
+        process.start()
+        job.state = "running"
+        thread = threading.Thread(target=self._monitor, args=(job, process, out),
+                                  name=f"score-monitor-{job.job_id}", daemon=True)
+        thread.start()
+        self._workers.append((process, thread))
+        logger.info("scoring %s in worker pid %s", job.name, process.pid)
+
+    def _monitor(self, job: TerrainJob, process: mp.process.BaseProcess, out: Any) -> None:
+        while True:
+            try:
+                item = out.get(timeout=0.2)
+            except queue.Empty:
+                if not process.is_alive():
+                    job.state, job.message = "failed", f"worker exited ({process.exitcode})"
+                    break
+                continue
+            if item[0] == "points":
+                self._record_points(job.name, item[1])
+            elif item[0] == "progress":
+                job.progress, job.message = float(item[1]), str(item[2])
+            elif item[0] == "failed":
+                job.state, job.message = "failed", str(item[1])
+                break
+            else:
+                _, points, score, graspable, seconds, voxel = item
+                job.result = ScoredMap(job.name, points, score, graspable, seconds, voxel)
+                job.state, job.progress, job.message = "done", 1.0, "scored"
+                self.latest = job.result
+                self._record(job.result)
+                break
+        job.finished_s = time.time()
+        process.join(timeout=5.0)
+        logger.info("terrain job %s %s: %s", job.job_id, job.state, job.message)
+
+    def _record_points(self, name: str, points: NDArray[np.float32]) -> None:
+        if self._recorder is not None:
+            self._recorder.log("/terrain/points", point_cloud_message(points))
+            self._recorder.log("/terrain/summary", {"name": name, "scan_points": len(points)})
+
+    def _record(self, scored: ScoredMap) -> None:
+        if self._recorder is None:
+            return
+        self._recorder.log("/terrain/scores", point_cloud_message(
+            scored.points_m, fields={"score": scored.score,
+                                     "graspable": scored.graspable.astype(np.float32)}))
+        self._recorder.log("/terrain/summary", {
+            "name": scored.name, "points": int(scored.points_m.shape[0]),
+            "graspable": int(scored.graspable.sum()), "seconds": scored.seconds})
