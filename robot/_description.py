@@ -32,7 +32,14 @@ LIMB_NAMES: tuple[str, ...] = ("limb_0", "limb_1", "limb_2", "limb_3")
 JOINT_SUFFIXES: tuple[str, ...] = ("yaw", "pitch1", "pitch2", "wrist")
 """Joint order within a limb, also the order of every per-limb ``q`` vector."""
 VALID_BAUDRATES: tuple[int, ...] = (
-    9600, 57600, 115200, 1000000, 2000000, 3000000, 4000000, 4500000
+    9600,
+    57600,
+    115200,
+    1000000,
+    2000000,
+    3000000,
+    4000000,
+    4500000,
 )
 OperatingMode = Literal["position", "extended_position", "current_based_position"]
 

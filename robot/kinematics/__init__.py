@@ -8,6 +8,8 @@ from robot.kinematics._forward import LimbFK, limb_forward
 from robot.kinematics._inverse import limb_inverse
 from robot.kinematics._jacobian import limb_angular_jacobian, limb_jacobian
 from robot.kinematics._torques import (
+    foot_torques_for_chain,
+    gravity_torques_for_chain,
     limb_com_in_base,
     limb_gravity_torques,
     limb_joint_torques,
@@ -17,6 +19,8 @@ from robot.kinematics._torques import (
 __all__ = [
     "LimbChain",
     "LimbFK",
+    "foot_torques_for_chain",
+    "gravity_torques_for_chain",
     "limb_angular_jacobian",
     "limb_chain",
     "limb_com_in_base",

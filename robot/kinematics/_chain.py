@@ -84,7 +84,9 @@ def point_jacobian(chain: LimbChain, point_in_base: np.ndarray, last_joint: int 
 
     Column j is ``axis_j x (point - origin_j)`` for the joints up to ``last_joint``, zero beyond.
     """
-    jac = np.zeros((3, 4))
-    for j in range(last_joint + 1):
-        jac[:, j] = np.cross(chain.axes_in_base[j], point_in_base - chain.origins_in_base[j])
-    return jac
+    axes = chain.axes_in_base
+    lever = np.asarray(point_in_base, dtype=float) - chain.origins_in_base
+    # the cross products written out: np.cross costs ~10x more on tiny arrays
+    cols = axes[:, [1, 2, 0]] * lever[:, [2, 0, 1]] - axes[:, [2, 0, 1]] * lever[:, [1, 2, 0]]
+    cols[last_joint + 1 :] = 0.0
+    return cols.T.copy()

@@ -22,7 +22,13 @@ def limb_joint_torques(
     Sign convention: torque is what each motor applies to its distal link. The world's reaction
     on the foot is the negative of ``force_in_base``.
     """
-    chain = limb_chain(limb, q)
+    return foot_torques_for_chain(limb_chain(limb, q), force_in_base, moment_in_base)
+
+
+def foot_torques_for_chain(
+    chain: LimbChain, force_in_base: object, moment_in_base: object | None = None
+) -> np.ndarray:
+    """:func:`limb_joint_torques` for an already computed chain (saves the FK in loops)."""
     force = np.asarray(force_in_base, dtype=float).reshape(3)
     tau = point_jacobian(chain, chain.foot_in_base).T @ force
     if moment_in_base is not None:
@@ -64,10 +70,20 @@ def limb_gravity_torques(limb: LimbDescription, q: object, gravity_in_base: obje
 
     ``gravity_in_base`` is the gravity acceleration [m/s^2] expressed in B.
     """
-    chain = limb_chain(limb, q)
+    return gravity_torques_for_chain(limb, limb_chain(limb, q), gravity_in_base)
+
+
+def gravity_torques_for_chain(
+    limb: LimbDescription, chain: LimbChain, gravity_in_base: object
+) -> np.ndarray:
+    """:func:`limb_gravity_torques` for an already computed chain."""
     g = np.asarray(gravity_in_base, dtype=float).reshape(3)
-    tau = np.zeros(4)
-    for mass, pos, last in limb_link_masses(limb, chain):
-        # the motors must cancel gravity's generalised force J^T (m g)
-        tau -= point_jacobian(chain, pos, last).T @ (mass * g)
-    return tau
+    parts = limb_link_masses(limb, chain)
+    masses = np.array([mass for mass, _, _ in parts])
+    weighted = masses[:, None] * np.array([pos for _, pos, _ in parts])
+    last = np.array([k for _, _, k in parts])
+    distal = (last[None, :] >= np.arange(4)[:, None]).astype(float)  # (4 joints, 5 masses)
+    # the motors cancel gravity's moment about axis j of everything distal to joint j
+    lever = distal @ weighted - (distal @ masses)[:, None] * chain.origins_in_base
+    moment = lever[:, [1, 2, 0]] * g[[2, 0, 1]] - lever[:, [2, 0, 1]] * g[[1, 2, 0]]
+    return -np.einsum("ij,ij->i", chain.axes_in_base, moment)

@@ -35,8 +35,9 @@ def test_nominal_stance_palms_face_out_of_the_wall_symmetrically(
     np.testing.assert_allclose(np.abs(feet_arr[:, :2]), np.abs(feet_arr[0, 0]), atol=1e-12)
     signs = np.sign(feet_arr[:, :2])
     np.testing.assert_array_equal(signs, [[1, 1], [-1, 1], [-1, -1], [1, -1]])
-    # the nominal foot is 0.25-0.35 m from the base centre, as the brief asks
-    assert 0.25 <= float(np.linalg.norm(feet_arr[0, :2])) <= 0.35
+    # the nominal foot reaches 0.25-0.35 m out from the shoulder, as the brief asks
+    mount = np.array(description.limb(0).mount_xyz_in_base_m)
+    assert 0.25 <= float(np.linalg.norm(feet_arr[0, :2] - mount[:2])) <= 0.35
 
 
 def test_yaw_turns_the_foot_about_the_mount(description: RobotDescription) -> None:
