@@ -166,6 +166,16 @@ class GripperSettings(_Frozen):
             raise ValueError("gripper.open_horn_rad and closed_horn_rad must differ")
         return self
 
+    @property
+    def open_joint_rad(self) -> float:
+        """Open position as the bus reports it: worm-wheel angle [rad] = horn / reduction."""
+        return self.sign * self.open_horn_rad / self.worm_reduction
+
+    @property
+    def closed_joint_rad(self) -> float:
+        """Closed position as the bus reports it: worm-wheel angle [rad] = horn / reduction."""
+        return self.sign * self.closed_horn_rad / self.worm_reduction
+
     def closure_fraction(self, horn_rad: float) -> float:
         """Closure in [0, 1] (0 open, 1 closed) of a horn angle [rad], clipped to the travel."""
         span = self.closed_horn_rad - self.open_horn_rad

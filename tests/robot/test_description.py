@@ -83,6 +83,10 @@ def test_gripper_closure(description: RobotDescription) -> None:
     assert grip.closure_fraction(grip.open_horn_rad) == 0.0
     assert grip.closure_fraction(grip.horn_for_closure(0.25)) == pytest.approx(0.25)
     assert grip.closure_fraction(grip.open_horn_rad - 5.0) == 0.0  # clipped
+    # the bus reports the gripper through its MotorSpec: worm-wheel angle
+    spec = description.motor_specs()["limb_0_gripper"]
+    assert spec.horn_to_joint(grip.open_horn_rad) == pytest.approx(grip.open_joint_rad)
+    assert spec.horn_to_joint(grip.closed_horn_rad) == pytest.approx(grip.closed_joint_rad)
 
 
 def test_unknown_names_list_the_valid_ones(description: RobotDescription) -> None:
