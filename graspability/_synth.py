@@ -23,8 +23,12 @@ import numpy as np
 
 logger = logging.getLogger(__name__)
 
-# Rocks per square metre of wall, and their in-plane diameters (m) by share of the population.
-_ROCKS_PER_M2 = 32.0
+# Share of the wall's area under rocks (plan view), how close neighbours may sit (fraction of
+# the sum of their mean radii) and their in-plane diameters (m) by share of the population.
+_ROCK_COVER = 0.40
+_TOUCH = 0.85
+_PLACEMENT_ATTEMPTS = 20_000
+_SQUARENESS = (2.0, 3.2)
 _DIAMETER_CLASSES_M: tuple[tuple[float, float, float], ...] = (
     (0.25, 0.030, 0.060),  # pebbles and knobs
     (0.45, 0.060, 0.110),  # hand-sized, the graspable kind for the 62 mm palm
@@ -39,11 +43,16 @@ _SCAN_STEP_RAD = math.radians(0.13)
 
 @dataclass(frozen=True)
 class _Rock:
-    """One rock in the wall frame: centre (m), semi-axes (m), yaw about n (rad), shape seed."""
+    """One rock in the wall frame: centre (m), semi-axes (m), yaw about n (rad), shape seed.
+
+    ``squareness`` is the exponent p of the side profile ``rho^p + |z|^p = 1``: 2 is an
+    ellipsoid, larger values give the steeper flanks and fuller tops of real pumice blocks.
+    """
 
     centre_wall: tuple[float, float, float]
     semi_axes_m: tuple[float, float, float]
     yaw_rad: float
+    squareness: float
     shape_seed: int
 
 
@@ -140,35 +149,41 @@ def _check_arguments(
 
 
 def _scatter_rocks(rng: np.random.Generator, width_m: float, height_m: float) -> list[_Rock]:
-    """Place rocks without heavy overlap (rejection sampling on in-plane discs)."""
-    count = round(_ROCKS_PER_M2 * width_m * height_m)
+    """Place rocks until they cover ``_ROCK_COVER`` of the wall, without heavy overlap.
+
+    Rejection sampling on in-plane discs of the rocks' mean radius: neighbours may touch and
+    nestle a little, never sit inside each other.
+    """
+    target_area = _ROCK_COVER * width_m * height_m
     shares = np.array([c[0] for c in _DIAMETER_CLASSES_M])
     rocks: list[_Rock] = []
-    placed: list[tuple[float, float, float]] = []  # s, t, in-plane radius
-    attempts = 0
-    while len(rocks) < count and attempts < 50 * count:
-        attempts += 1
+    placed = np.empty((0, 3))  # s, t, mean in-plane radius
+    covered = 0.0
+    for _ in range(_PLACEMENT_ATTEMPTS):
+        if covered >= target_area:
+            break
         _, low, high = _DIAMETER_CLASSES_M[int(rng.choice(len(shares), p=shares))]
-        diameter = float(rng.uniform(low, high))
-        a = 0.5 * diameter
+        a = 0.5 * float(rng.uniform(low, high))
         b = a * float(rng.uniform(0.6, 1.0))  # elongated in plan
         s = float(rng.uniform(-0.5 * width_m, 0.5 * width_m))
         t = float(rng.uniform(-0.5 * height_m, 0.5 * height_m))
-        # Rocks may touch and nestle a little, never sit inside each other.
-        if any(math.hypot(s - s2, t - t2) < 0.8 * (a + r2) for s2, t2, r2 in placed):
+        radius = 0.5 * (a + b)
+        gaps = np.hypot(placed[:, 0] - s, placed[:, 1] - t) - _TOUCH * (placed[:, 2] + radius)
+        if np.any(gaps < 0.0):
             continue
         c = a * float(rng.uniform(0.45, 0.85))  # height semi-axis: flat slabs to round knobs
-        burial = float(rng.uniform(0.0, 0.55))  # 0: resting on its belly, 0.5: half-buried
-        centre_h = c * (0.75 - 1.35 * burial)
+        burial = float(rng.uniform(0.0, 0.55))  # 0: resting on its belly, 0.55: half-buried
         rocks.append(
             _Rock(
-                centre_wall=(s, t, centre_h),
+                centre_wall=(s, t, c * (0.75 - 1.35 * burial)),
                 semi_axes_m=(a, b, c),
                 yaw_rad=float(rng.uniform(0.0, math.pi)),
+                squareness=float(rng.uniform(*_SQUARENESS)),
                 shape_seed=int(rng.integers(0, 2**31 - 1)),
             )
         )
-        placed.append((s, t, a))
+        placed = np.vstack([placed, [s, t, radius]])
+        covered += math.pi * a * b
     return rocks
 
 
@@ -212,7 +227,10 @@ def _rock_mesh(rock: _Rock) -> tuple[np.ndarray, np.ndarray]:
     rng = np.random.default_rng(rock.shape_seed)
     a, b, c = rock.semi_axes_m
     radial = _radial_relief(unit, rng, min(a, b))
-    local = unit * radial[:, None] * np.array([a, b, c])
+    p = rock.squareness
+    rho = np.hypot(unit[:, 0], unit[:, 1])
+    profile = (rho**p + np.abs(unit[:, 2]) ** p) ** (-1.0 / p)
+    local = unit * (radial * profile)[:, None] * np.array([a, b, c])
     cos_y, sin_y = math.cos(rock.yaw_rad), math.sin(rock.yaw_rad)
     yaw = np.array([[cos_y, -sin_y, 0.0], [sin_y, cos_y, 0.0], [0.0, 0.0, 1.0]])
     return local @ yaw.T + np.array(rock.centre_wall), triangles
