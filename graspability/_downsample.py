@@ -52,7 +52,7 @@ def voxel_downsample(points: np.ndarray, voxel_size_m: float) -> DownsampledClou
 
     Notes
     -----
-    Leaf of a point: ``floor(p * float32(1 / leaf))`` per axis (float32 product, as PCL).
+    Leaf of a point: ``floor(p * (1f / float32(leaf)))`` per axis, all float32 as PCL.
     Output order: ascending linear leaf index with x fastest. Within a leaf the float32 sum
     runs in input order (PCL's unstable sort leaves that order unspecified; the difference
     is a few float32 rounding steps).
@@ -65,7 +65,8 @@ def voxel_downsample(points: np.ndarray, voxel_size_m: float) -> DownsampledClou
     p = p[np.all(np.isfinite(p), axis=1)]
     if p.shape[0] == 0:
         return DownsampledCloud(np.empty((0, 3), dtype=_F), float(voxel_size_m), 0)
-    inverse_leaf = _F(1.0 / voxel_size_m)
+    # PCL stores the leaf as float and inverts it in float: 1 / 0.002f = 499.99997, not 500.
+    inverse_leaf = _F(1.0) / _F(voxel_size_m)
     cells = np.floor(p * inverse_leaf).astype(np.int64)
     lo = cells.min(axis=0)
     span = cells.max(axis=0) - lo + 1
