@@ -1,0 +1,87 @@
+"""Tumble stability of a robot that grips: the support polygon's edges against the grips' pull.
+
+On a 60° wall the centre of mass, projected along gravity, falls outside the polygon of the
+feet for any stance (the plain tumble margin of :func:`robot.statics.tumble_stability_margin` is
+negative there): a climbing robot stays on because its grippers pull. For each edge of the
+polygon of the gripping feet, tumbling away from the wall about that edge is driven by gravity
+and resisted by the other grips pulling into the wall (up to their holding force) and by every
+grip's holding moment. The margin is the smallest net restoring moment over the edges divided
+by the weight: a length [m], how far the centre of mass could still move before the weakest
+edge lets go. On a level floor with no grip it is the classic tumble margin.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+
+def _hull_order(points_2d: np.ndarray) -> list[int]:
+    """Indices of the convex hull of (n, 2) points, counter-clockwise (monotone chain)."""
+    order = sorted(range(len(points_2d)), key=lambda i: (points_2d[i, 0], points_2d[i, 1]))
+
+    def cross(o: int, a: int, b: int) -> float:
+        oa, ob = points_2d[a] - points_2d[o], points_2d[b] - points_2d[o]
+        return float(oa[0] * ob[1] - oa[1] * ob[0])
+
+    lower: list[int] = []
+    for i in order:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], i) <= 0:
+            lower.pop()
+        lower.append(i)
+    upper: list[int] = []
+    for i in reversed(order):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], i) <= 0:
+            upper.pop()
+        upper.append(i)
+    return lower[:-1] + upper[:-1]
+
+
+def grip_stability_margin(
+    feet_world: ArrayLike,
+    com_world: ArrayLike,
+    mass_kg: float,
+    *,
+    gravity_world: ArrayLike,
+    outward_world: ArrayLike,
+    holding_force_n: float,
+    holding_moment_nm: float,
+) -> float:
+    """Gripping tumble stability margin [m] of the feet (n, 3) [m, W] that hold.
+
+    ``outward_world`` points out of the wall (the base's z); it orients the feet plane.
+    ``holding_force_n`` [N] and ``holding_moment_nm`` [N·m] are what one grip may pull and
+    resist. Positive: every edge holds with that much to spare (as a COM shift); negative: the
+    robot would tumble off about some edge. NaN with fewer than three non-collinear feet.
+    """
+    feet = np.asarray(feet_world, dtype=float).reshape(-1, 3)
+    com = np.asarray(com_world, dtype=float).reshape(3)
+    gravity = np.asarray(gravity_world, dtype=float).reshape(3)
+    weight = mass_kg * float(np.linalg.norm(gravity))
+    if feet.shape[0] < 3 or weight <= 0:
+        return math.nan
+    centroid = feet.mean(axis=0)
+    _, singular, vt = np.linalg.svd(feet - centroid)
+    if singular[1] < 1e-6 * max(singular[0], 1e-12):
+        return math.nan
+    normal = vt[2]
+    if float(normal @ np.asarray(outward_world, dtype=float)) < 0:
+        normal = -normal
+    e1 = vt[0]
+    e2 = np.cross(normal, e1)
+    flat = np.stack([(feet - centroid) @ e1, (feet - centroid) @ e2], axis=1)
+    hull = _hull_order(flat)
+    margins = []
+    for k, i in enumerate(hull):
+        j = hull[(k + 1) % len(hull)]
+        edge = feet[j] - feet[i]
+        edge = edge - (edge @ normal) * normal
+        axis = edge / np.linalg.norm(edge)  # tumbling about +axis lifts the inside off the wall
+        inward = np.cross(normal, axis)
+        tumbling = float(np.cross(com - feet[i], mass_kg * gravity) @ axis)
+        levers = np.clip((feet - feet[i]) @ inward, 0.0, None)
+        restoring = holding_force_n * float(levers.sum()) + holding_moment_nm * feet.shape[0]
+        margins.append((restoring - tumbling) / weight)
+    return float(min(margins))

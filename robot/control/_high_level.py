@@ -1,0 +1,571 @@
+"""The high-level controller: checks each step command and turns it into a motion primitive.
+
+It sees the robot through a :class:`ControlView` (the latest estimate), checks a command with
+the safety rules on it, and if accepted installs a primitive: a swing (lift, transfer, descend,
+align), a jog, a grip, a release or a base move. Every tick :meth:`HighLevelController.step`
+runs the primitives and returns the goal of every servo. Requests that need the bus itself
+(torque, reboot) are queued in :attr:`HighLevelController.bus_requests` for the bus's thread.
+Nothing here waits on hardware, so checks are synchronous and cheap.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from robot._description import RobotDescription
+from robot.control import safety
+from robot.control._estimator import HOLDING_STATES, GripIntent, GripState
+from robot.control._limb_controller import LimbController, joint_velocity_limits
+from robot.control._prediction import StancePredictor
+from robot.control._primitives import (
+    GripperPrimitive,
+    JogPrimitive,
+    JointPathPrimitive,
+    Primitive,
+    ServoReading,
+)
+from robot.control._settings import ControlSettings
+from robot.control._task_space import (
+    point_world_to_base,
+    samples_for,
+    swing_foot_path,
+    translated,
+    unit,
+    vector_world_to_base,
+)
+from robot.control._trajectory import JointPath, plan_joint_path, straight_line
+from robot.control.commands import (
+    LIMB_NAMES,
+    Command,
+    CommandResult,
+    Grip,
+    JogLimb,
+    MoveBase,
+    RebootJoint,
+    Release,
+    SelectSwingLimb,
+    SetFoothold,
+    Stop,
+    TorqueOff,
+    TorqueOn,
+)
+from robot.errors import UnreachableError
+from robot.kinematics import limb_inverse
+
+logger = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+OK = CommandResult.ok()
+
+
+@dataclass(frozen=True)
+class ControlView:
+    """What the checks look at: the latest estimate of the robot.
+
+    ``positions_rad`` holds every servo (joints and grippers) by name; ``grip`` each limb's
+    grip state; ``faults`` the servos with latched hardware errors and their flags.
+    """
+
+    now_s: float
+    positions_rad: Mapping[str, float]
+    T_world_base: FloatArray
+    grip: Mapping[str, GripState]
+    faults: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    torque_enabled: bool = True
+
+    def limb_q(self, description: RobotDescription, limb: str) -> FloatArray:
+        """Joint angles (4,) [rad] of one limb."""
+        return np.array([self.positions_rad[j] for j in description.limb(limb).joint_names])
+
+    def q_by_limb(self, description: RobotDescription) -> dict[str, FloatArray]:
+        """Joint angles (4,) [rad] of every limb."""
+        return {limb: self.limb_q(description, limb) for limb in LIMB_NAMES}
+
+    @property
+    def gripping(self) -> tuple[str, ...]:
+        """Limbs that hold firmly (``gripped``; a slipping grip is not counted on)."""
+        return tuple(limb for limb in LIMB_NAMES if self.grip.get(limb) == "gripped")
+
+
+@dataclass(frozen=True)
+class BusRequest:
+    """Something only the bus's thread may do: ``kind`` on ``servo`` (None = all servos)."""
+
+    kind: Literal["torque_off", "torque_on", "reboot"]
+    servo: str | None = None
+
+
+@dataclass(frozen=True)
+class SwingPlan:
+    """A checked swing: the result, the joint goal, the timed phases and the predictions."""
+
+    result: CommandResult
+    reachable: bool
+    q_goal: FloatArray | None = None
+    segments: tuple[tuple[str, JointPath], ...] = ()
+    torque_margins_nm: dict[str, float] = field(default_factory=dict)
+    stability_margin_m: float | None = None
+
+
+class HighLevelController:
+    """Step commands → checked primitives → servo goals (see the module docstring)."""
+
+    def __init__(
+        self,
+        description: RobotDescription,
+        settings: ControlSettings,
+        predictor: StancePredictor | None = None,
+    ) -> None:
+        self.description = description
+        self.settings = settings
+        self.limits = settings.safety
+        self.predictor = predictor or StancePredictor(description, settings.gravity_world)
+        self.limbs: dict[str, LimbController] = {
+            limb.name: LimbController(
+                limb,
+                joint_velocity_limits(description, limb, settings.joint_speed_fraction),
+                settings.joint_acceleration_rad_s2,
+            )
+            for limb in description.limbs
+        }
+        self.joint_limits = description.joint_limits()
+        self.swing_limb: str | None = None
+        self.intent: dict[str, GripIntent] = dict.fromkeys(LIMB_NAMES)
+        self.motion: Primitive | None = None
+        self.grippers: dict[str, GripperPrimitive] = {}
+        self.goals: dict[str, float] = {}
+        self.bus_requests: list[BusRequest] = []
+        self.last_event = ""
+        gripper = description.gripper
+        self._closed_rad = gripper.closed_horn_rad / gripper.worm_reduction * gripper.sign
+        self._open_rad = (
+            gripper.horn_for_closure(settings.release_closure) / gripper.worm_reduction
+        ) * gripper.sign
+        model = description.servo_model(gripper.model)
+        self.gripper_speed_rad_s = (
+            settings.gripper_speed_fraction
+            * model.no_load_speed_rpm * 2 * math.pi / 60 / gripper.worm_reduction
+        )
+        self.grip_current_a = settings.grip_current_fraction * model.stall_current_a
+
+    # ---- the per-tick loop ---------------------------------------------------------------
+    def step(self, now_s: float, measured: Mapping[str, ServoReading]) -> dict[str, float]:
+        """Run the primitives one tick; the goal [rad] of every servo (held ones unchanged)."""
+        if not self.goals:
+            self.goals = {name: reading.position_rad for name, reading in measured.items()}
+        if self.motion is not None:
+            self.goals.update(self.motion.step(now_s, measured))
+            if self.motion.finished:
+                if self.motion.failure:
+                    self.last_event = f"{self.motion.name} failed: {self.motion.failure}"
+                self.motion = None
+        for limb, primitive in list(self.grippers.items()):
+            self.goals.update(primitive.step(now_s, measured))
+            if primitive.finished:
+                if primitive.failure:
+                    self.last_event = f"{primitive.name} {limb} failed: {primitive.failure}"
+                del self.grippers[limb]
+        return dict(self.goals)
+
+    def hold(self, measured: Mapping[str, ServoReading], servos: list[str] | None = None) -> None:
+        """Make the present positions of ``servos`` (default all) their goals."""
+        for name in servos if servos is not None else list(measured):
+            if name in measured:
+                self.goals[name] = measured[name].position_rad
+
+    def freeze(self, reason: str) -> None:
+        """Stop all motion where it is; closing grippers finish closing, opening ones stop."""
+        if self.motion is not None:
+            logger.info("stopping %s: %s", self.motion.name, reason)
+            self.motion = None
+        for limb, primitive in list(self.grippers.items()):
+            if primitive.name == "release":
+                del self.grippers[limb]
+        self.last_event = reason
+
+    @property
+    def primitive(self) -> Primitive | None:
+        """The primitive to report: the motion, else a gripper operation."""
+        if self.motion is not None:
+            return self.motion
+        return next(iter(self.grippers.values()), None)
+
+    # ---- commands -------------------------------------------------------------------------
+    def submit(self, command: Command, view: ControlView) -> CommandResult:
+        """Check ``command`` against ``view`` and, if accepted, start it."""
+        handlers = {
+            SelectSwingLimb: self._select,
+            SetFoothold: self._set_foothold,
+            JogLimb: self._jog,
+            MoveBase: self._move_base,
+            Grip: self._grip,
+            Release: self._release,
+            Stop: self._stop,
+            TorqueOff: self._torque_off,
+            TorqueOn: self._torque_on,
+            RebootJoint: self._reboot,
+        }
+        handler = handlers.get(type(command))
+        if handler is None:
+            return CommandResult.refuse("bad_command", f"not a robot command: {command!r}")
+        result: CommandResult = handler(command, view)  # type: ignore[operator]
+        if result.accepted:
+            logger.info("accepted %s: %s", command, result.message)
+        else:
+            logger.info("refused %s: %s %s", command, result.code, result.message)
+        return result
+
+    def _can_move(self, view: ControlView) -> CommandResult:
+        if not view.torque_enabled:
+            return CommandResult.refuse("torque_off", "torque is off; turn it on before moving")
+        return safety.check_no_faults(view.faults)
+
+    def _select(self, command: SelectSwingLimb, view: ControlView) -> CommandResult:
+        if self.motion is not None and self.motion.limb not in (None, command.limb):
+            return CommandResult.refuse(
+                "busy", f"{self.motion.name} of {self.motion.limb} is running; stop it first"
+            )
+        self.swing_limb = command.limb
+        return CommandResult.ok(f"{command.limb} is the swing limb")
+
+    def _free_limb(self, limb: str, view: ControlView, action: str) -> CommandResult:
+        """The limb must be the selected one and hold nothing, and nothing else may move."""
+        if self.swing_limb != limb:
+            selected = self.swing_limb or "none"
+            return CommandResult.refuse(
+                "limb_not_selected",
+                f"{limb} is not the swing limb (selected: {selected}); "
+                f"select it before you {action}",
+            )
+        grip = view.grip.get(limb, "open")
+        if grip in HOLDING_STATES or grip == "closing":
+            return CommandResult.refuse(
+                "limb_gripping", f"{limb} is {grip}; release it before you {action}"
+            )
+        if grip == "opening" or limb in self.grippers:
+            return CommandResult.refuse("busy", f"{limb}'s gripper is still moving")
+        return OK
+
+    # ---- swing ------------------------------------------------------------------------------
+    def plan_swing(
+        self, limb: str, point_world: FloatArray, normal_world: FloatArray, view: ControlView
+    ) -> SwingPlan:
+        """Check and time a swing of ``limb`` to a foothold [m, W] with its normal (W).
+
+        Reach and joint limits along the whole path, the torques of the stance that carries
+        the robot meanwhile, and its stability with the limb at the foothold.
+        """
+        controller = self.limbs[limb]
+        T = view.T_world_base
+        q_now = view.limb_q(self.description, limb)
+        fk = controller.forward(q_now)
+        goal_base = point_world_to_base(T, point_world)
+        normal_base = unit(vector_world_to_base(T, normal_world))
+        phases = swing_foot_path(
+            fk.foot_in_base, fk.palm_normal_in_base, goal_base, normal_base,
+            clearance_m=self.settings.swing_clearance_m, spacing_m=self.settings.path_spacing_m,
+        )
+        segments: list[tuple[str, JointPath]] = []
+        q_start = q_now
+        for phase, feet, normals in phases:
+            result, waypoints = self._solve_path(
+                limb, feet, normals, q_start, f"the foothold ({phase})"
+            )
+            if waypoints is None:
+                return SwingPlan(result, reachable=False)
+            segments.append((phase, controller.plan(waypoints)))
+            q_start = waypoints[-1]
+        q_goal = q_start
+        q_by_limb = view.q_by_limb(self.description)
+        stance = [name for name in view.gripping if name != limb]
+        worst_torques: dict[str, float] = {}
+        for _, path in segments:  # the stance carries the swinging limb along its path
+            q_by_limb[limb] = path.goal
+            torques = self.predictor.torques_nm(T, q_by_limb, stance)
+            for name, tau in torques.items():
+                if abs(tau) >= abs(worst_torques.get(name, 0.0)):
+                    worst_torques[name] = tau
+        margins = self.predictor.margins_nm(worst_torques)
+        q_by_limb[limb] = q_goal
+        stability = self.predictor.margin_m(T, q_by_limb, stance)
+        result = safety.first_refusal(
+            safety.check_torques(
+                worst_torques, self.predictor.torque_limits_nm,
+                self.limits.torque_safety_factor, "during the swing",
+            ),
+            safety.check_stability(
+                stability, self.limits.min_stability_margin_m, f"while {limb} swings"
+            )
+            if len(stance) >= 3
+            else CommandResult.refuse(
+                "too_few_grips",
+                f"only {len(stance)} grip(s) ({', '.join(stance) or 'none'}) would hold the "
+                f"robot while {limb} swings; at least 3 are needed",
+            ),
+            CommandResult.ok(
+                f"swing {limb}: {sum(p.duration_s for _, p in segments):.1f} s"
+            ),
+        )
+        return SwingPlan(
+            result, True, q_goal, tuple(segments), margins,
+            None if math.isnan(stability) else stability,
+        )
+
+    def _solve_path(
+        self, limb: str, feet: FloatArray, normals: FloatArray, q_start: FloatArray, what: str
+    ) -> tuple[CommandResult, FloatArray | None]:
+        controller = self.limbs[limb]
+        result, waypoints = safety.check_reach(
+            limb, lambda: controller.solve_path(feet, normals, q_start), UnreachableError, what
+        )
+        if waypoints is None:
+            # reachable with the joints past their limits? then say which joint
+            try:
+                q_free = limb_inverse(controller.limb, feet[-1], normals[-1], check_limits=False)
+            except UnreachableError:
+                return result, None
+            named = dict(zip(controller.joint_names, np.asarray(q_free).tolist(), strict=True))
+            limits = safety.check_joint_limits(named, self.joint_limits)
+            return (limits if not limits.accepted else result), None
+        named_rows = [
+            dict(zip(controller.joint_names, row.tolist(), strict=True)) for row in waypoints
+        ]
+        for row in named_rows:
+            limits = safety.check_joint_limits(row, self.joint_limits)
+            if not limits.accepted:
+                return limits, None
+        return OK, waypoints
+
+    def _set_foothold(self, command: SetFoothold, view: ControlView) -> CommandResult:
+        result = safety.first_refusal(
+            self._can_move(view),
+            self._free_limb(command.limb, view, "swing it"),
+            self._idle(),
+        )
+        if not result.accepted:
+            return result
+        plan = self.plan_swing(
+            command.limb, np.array(command.point_world), np.array(command.normal_world), view
+        )
+        if not plan.result.accepted:
+            return plan.result
+        self.motion = JointPathPrimitive(
+            "swing", command.limb, self.limbs[command.limb].joint_names, plan.segments, view.now_s
+        )
+        return plan.result
+
+    def _idle(self) -> CommandResult:
+        if self.motion is not None:
+            return CommandResult.refuse(
+                "busy", f"{self.motion.name} of {self.motion.limb or 'the base'} is running"
+            )
+        return OK
+
+    # ---- jog --------------------------------------------------------------------------------
+    def _jog(self, command: JogLimb, view: ControlView) -> CommandResult:
+        velocity_world = np.array(command.velocity_world)
+        result = safety.first_refusal(
+            self._can_move(view),
+            self._free_limb(command.limb, view, "jog it"),
+            safety.check_jog_speed(float(np.linalg.norm(velocity_world)), self.limits),
+        )
+        if not result.accepted:
+            return result
+        velocity_base = vector_world_to_base(view.T_world_base, velocity_world)
+        if isinstance(self.motion, JogPrimitive) and self.motion.limb == command.limb:
+            self.motion.renew(velocity_base, view.now_s)
+            return CommandResult.ok(f"jog {command.limb} renewed")
+        busy = self._idle()
+        if not busy.accepted:
+            return busy
+        controller = self.limbs[command.limb]
+        fk = controller.forward(view.limb_q(self.description, command.limb))
+        lookahead = fk.foot_in_base + velocity_base * 0.1
+        reach, _ = safety.check_reach(
+            command.limb,
+            lambda: controller.solve(lookahead, fk.palm_normal_in_base),
+            UnreachableError,
+            "further in that direction",
+        )
+        if not reach.accepted:
+            return reach
+        self.motion = JogPrimitive(
+            command.limb, controller.joint_names, solve=controller.solve,
+            unreachable=UnreachableError, foot_start_base=fk.foot_in_base,
+            normal_base=fk.palm_normal_in_base, velocity_base=velocity_base,
+            start_s=view.now_s, expiry_s=self.settings.jog_expiry_s,
+        )
+        return CommandResult.ok(
+            f"jog {command.limb} at {100 * float(np.linalg.norm(velocity_world)):.1f} cm/s "
+            f"for {self.settings.jog_expiry_s:.1f} s unless renewed"
+        )
+
+    # ---- base motion ------------------------------------------------------------------------
+    def _move_base(self, command: MoveBase, view: ControlView) -> CommandResult:
+        result = safety.first_refusal(self._can_move(view), self._idle())
+        if not result.accepted:
+            return result
+        if self.grippers:
+            return CommandResult.refuse(
+                "busy", f"{', '.join(sorted(self.grippers))} gripper(s) still moving"
+            )
+        loose = [limb for limb in LIMB_NAMES if view.grip.get(limb) != "gripped"]
+        if loose:
+            states = ", ".join(f"{limb} {view.grip.get(limb, 'open')}" for limb in loose)
+            return CommandResult.refuse(
+                "too_few_grips", f"the base moves only with all four grippers engaged ({states})"
+            )
+        displacement_world = np.array(command.displacement_world)
+        distance = float(np.linalg.norm(displacement_world))
+        T = view.T_world_base
+        displacement_base = vector_world_to_base(T, displacement_world)
+        samples = samples_for(distance, self.settings.path_spacing_m)
+        columns: list[FloatArray] = []
+        joints: list[str] = []
+        velocity_limits: list[FloatArray] = []
+        q_final: dict[str, FloatArray] = {}
+        for limb, controller in self.limbs.items():
+            q_now = view.limb_q(self.description, limb)
+            fk = controller.forward(q_now)
+            feet = straight_line(fk.foot_in_base, fk.foot_in_base - displacement_base, samples)
+            normals = np.repeat(fk.palm_normal_in_base[None], samples, 0)
+            reach, waypoints = self._solve_path(limb, feet, normals, q_now, "its foothold")
+            if waypoints is None:
+                return CommandResult.refuse(
+                    reach.code, f"moving the base by {100 * distance:.1f} cm: {reach.message}"
+                )
+            columns.append(waypoints)
+            joints.extend(controller.joint_names)
+            velocity_limits.append(controller.velocity_limit_rad_s)
+            q_final[limb] = waypoints[-1]
+        T_final = translated(T, displacement_world)
+        stance = list(LIMB_NAMES)
+        torques = self.predictor.torques_nm(T_final, q_final, stance)
+        stability = self.predictor.margin_m(T_final, q_final, stance)
+        result = safety.first_refusal(
+            safety.check_torques(
+                torques, self.predictor.torque_limits_nm, self.limits.torque_safety_factor,
+                "at the end of the base move",
+            ),
+            safety.check_stability(
+                stability, self.limits.min_stability_margin_m, "after the base move"
+            ),
+        )
+        if not result.accepted:
+            return result
+        path = plan_joint_path(
+            np.hstack(columns),
+            np.concatenate(velocity_limits),
+            self.settings.joint_acceleration_rad_s2,
+            min_duration_s=command.duration_s or 0.0,
+        )
+        self.motion = JointPathPrimitive("move_base", None, joints, [("move_base", path)],
+                                         view.now_s)
+        return CommandResult.ok(
+            f"moving the base {100 * distance:.1f} cm in {path.duration_s:.1f} s"
+        )
+
+    # ---- grippers ---------------------------------------------------------------------------
+    def _grip(self, command: Grip, view: ControlView) -> CommandResult:
+        limb = command.limb
+        gripper = f"{limb}_gripper"
+        if not view.torque_enabled:
+            return CommandResult.refuse("torque_off", "torque is off; turn it on to grip")
+        if gripper in view.faults:
+            return safety.check_no_faults({gripper: view.faults[gripper]})
+        if view.grip.get(limb) in HOLDING_STATES:
+            return CommandResult.refuse("limb_gripping", f"{limb} is already gripping")
+        if self.motion is not None and self.motion.limb == limb:
+            return CommandResult.refuse("busy", f"{limb} is still moving ({self.motion.name})")
+        self.intent[limb] = "close"
+        self.grippers[limb] = GripperPrimitive(
+            "grip", limb, gripper, target_rad=self._closed_rad,
+            speed_rad_s=self.gripper_speed_rad_s,
+            tolerance_rad=self.settings.gripper_tolerance_rad, start_s=view.now_s,
+            stop_current_a=self.grip_current_a,
+        )
+        return CommandResult.ok(f"closing {limb}'s gripper")
+
+    def margin_without(self, limb: str, view: ControlView) -> float:
+        """Stability margin [m] of the firm grips other than ``limb``'s, at the present pose."""
+        stance = [name for name in view.gripping if name != limb]
+        return self.predictor.margin_m(view.T_world_base, view.q_by_limb(self.description), stance)
+
+    def _release(self, command: Release, view: ControlView) -> CommandResult:
+        limb = command.limb
+        result = safety.first_refusal(self._can_move(view), self._idle())
+        if not result.accepted:
+            return result
+        if self.swing_limb != limb:
+            return CommandResult.refuse(
+                "limb_not_selected",
+                f"{limb} is not the swing limb (selected: {self.swing_limb or 'none'}); "
+                "select it before you release it",
+            )
+        if limb in self.grippers:
+            return CommandResult.refuse("busy", f"{limb}'s gripper is still moving")
+        rule = safety.check_release(
+            limb, view.gripping, self.margin_without(limb, view), self.limits,
+            override=command.override,
+        )
+        if not rule.accepted:
+            return rule
+        remaining = [name for name in view.gripping if name != limb]
+        torques = self.predictor.torques_nm(
+            view.T_world_base, view.q_by_limb(self.description), remaining
+        )
+        loads = safety.check_torques(
+            torques, self.predictor.torque_limits_nm, self.limits.torque_safety_factor,
+            f"once {limb} lets go",
+        )
+        if not loads.accepted:
+            return loads
+        self.intent[limb] = "open"
+        self.grippers[limb] = GripperPrimitive(
+            "release", limb, f"{limb}_gripper", target_rad=self._open_rad,
+            speed_rad_s=self.gripper_speed_rad_s,
+            tolerance_rad=self.settings.gripper_tolerance_rad, start_s=view.now_s,
+        )
+        return rule
+
+    # ---- stop, torque, recovery -------------------------------------------------------------
+    def _stop(self, command: Stop, view: ControlView) -> CommandResult:
+        self.freeze("stopped by the operator")
+        return CommandResult.ok("stopped: holding position, grippers stay closed, torque on")
+
+    def _torque_off(self, command: TorqueOff, view: ControlView) -> CommandResult:
+        if not command.confirm:
+            return CommandResult.refuse(
+                "not_confirmed",
+                "cutting torque lets the joints go limp; send it again with confirm=true",
+            )
+        self.freeze("torque off")
+        self.grippers.clear()
+        self.bus_requests.append(BusRequest("torque_off"))
+        return CommandResult.ok("torque off on every servo (the worm-geared grips keep holding)")
+
+    def _torque_on(self, command: TorqueOn, view: ControlView) -> CommandResult:
+        if view.torque_enabled:
+            return CommandResult.ok("torque is already on")
+        self.bus_requests.append(BusRequest("torque_on"))
+        return CommandResult.ok("torque on, holding the present positions")
+
+    def _reboot(self, command: RebootJoint, view: ControlView) -> CommandResult:
+        joint = command.joint
+        if joint not in view.positions_rad:
+            return CommandResult.refuse("unknown_joint", f"no servo named {joint!r}")
+        limb = safety.limb_of(joint)
+        rule = safety.check_reboot(
+            joint, view.faults, view.gripping, self.margin_without(limb, view), self.limits
+        )
+        if not rule.accepted:
+            return rule
+        self.bus_requests.append(BusRequest("reboot", joint))
+        return rule

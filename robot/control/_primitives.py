@@ -1,0 +1,256 @@
+"""Motion primitives: small state machines the high-level controller runs, one step per tick.
+
+A primitive owns some servos (by name) while it runs. Each ``step(now_s, measured)`` returns
+goal positions [rad, joint side] for those servos; ``progress`` (0..1) and ``phase`` say how far
+it is, ``finished`` that it is over and ``failure`` why, if it ended badly. They are pure code:
+the inputs are the clock and the measured servo positions/currents, so they are unit-tested
+without a bus.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from robot.control._trajectory import JointPath
+
+logger = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ServoReading:
+    """What a primitive may look at: one servo's present position [rad] and current [A]."""
+
+    position_rad: float
+    current_a: float = 0.0
+
+
+class Primitive:
+    """Base of every primitive; subclasses implement :meth:`step` and :meth:`progress`."""
+
+    name: str = "primitive"
+
+    def __init__(self, limb: str | None, servos: Sequence[str], start_s: float) -> None:
+        self.limb = limb
+        self.servos: tuple[str, ...] = tuple(servos)
+        self.start_s = start_s
+        self.finished = False
+        self.failure: str | None = None
+        self.phase = self.name
+
+    def step(self, now_s: float, measured: Mapping[str, ServoReading]) -> dict[str, float]:
+        """Goal positions [rad] for the servos this primitive owns, at ``now_s`` [s]."""
+        raise NotImplementedError
+
+    def progress(self, now_s: float) -> float:
+        """How far along it is, 0..1."""
+        raise NotImplementedError
+
+    def _fail(self, reason: str) -> None:
+        logger.warning("%s %s failed: %s", self.name, self.limb or "", reason)
+        self.failure = reason
+        self.finished = True
+
+
+class JointPathPrimitive(Primitive):
+    """Runs timed joint paths back to back (a swing's lift, transfer and descent; a base move).
+
+    ``segments`` are ``(phase name, path)``; every path has one column per name in ``joints``.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        limb: str | None,
+        joints: Sequence[str],
+        segments: Sequence[tuple[str, JointPath]],
+        start_s: float,
+    ) -> None:
+        if not segments:
+            raise ValueError("a joint-path primitive needs at least one segment")
+        for phase, path in segments:
+            if path.waypoints.shape[1] != len(joints):
+                raise ValueError(f"segment {phase!r} has {path.waypoints.shape[1]} joints, "
+                                 f"expected {len(joints)}")
+        self.name = name
+        super().__init__(limb, joints, start_s)
+        self.segments = list(segments)
+        self.duration_s = sum(path.duration_s for _, path in self.segments)
+        self.phase = self.segments[0][0]
+
+    @property
+    def goal(self) -> dict[str, float]:
+        """Where the last segment ends [rad], by joint."""
+        return dict(zip(self.servos, self.segments[-1][1].goal.tolist(), strict=True))
+
+    def step(self, now_s: float, measured: Mapping[str, ServoReading]) -> dict[str, float]:
+        elapsed = now_s - self.start_s
+        for phase, path in self.segments:
+            if elapsed <= path.duration_s:
+                self.phase = phase
+                q, _ = path.sample(max(elapsed, 0.0))
+                return dict(zip(self.servos, q.tolist(), strict=True))
+            elapsed -= path.duration_s
+        self.phase = self.segments[-1][0]
+        self.finished = True
+        return self.goal
+
+    def progress(self, now_s: float) -> float:
+        if self.finished or self.duration_s <= 0:
+            return 1.0
+        return min(max((now_s - self.start_s) / self.duration_s, 0.0), 1.0)
+
+
+class JogPrimitive(Primitive):
+    """Moves one foot at a reference velocity [m/s, B] until ``expiry_s`` after the last renewal.
+
+    ``solve(foot_in_base, normal_in_base) -> q`` is the limb's IK; a target it cannot reach (it
+    raises one of ``unreachable``) stops the foot at the last reachable point and says so in
+    ``blocked`` while the jog runs on (the operator may steer back).
+    """
+
+    name = "jog"
+
+    def __init__(
+        self,
+        limb: str,
+        joints: Sequence[str],
+        *,
+        solve: Callable[[FloatArray, FloatArray], FloatArray],
+        unreachable: type[Exception] | tuple[type[Exception], ...],
+        foot_start_base: FloatArray,
+        normal_base: FloatArray,
+        velocity_base: FloatArray,
+        start_s: float,
+        expiry_s: float,
+    ) -> None:
+        super().__init__(limb, joints, start_s)
+        self._solve = solve
+        self._unreachable = unreachable
+        self.foot_base = np.asarray(foot_start_base, dtype=float).copy()
+        self.normal_base = np.asarray(normal_base, dtype=float).copy()
+        self.velocity_base = np.asarray(velocity_base, dtype=float).copy()
+        self.expiry_s = expiry_s
+        self.renewed_s = start_s
+        self._last_s = start_s
+        self._q: FloatArray | None = None
+        self.blocked: str | None = None
+
+    def renew(self, velocity_base: FloatArray, now_s: float) -> None:
+        """A new reference velocity [m/s, B]; the jog runs another ``expiry_s`` from ``now_s``."""
+        self.velocity_base = np.asarray(velocity_base, dtype=float).copy()
+        self.renewed_s = now_s
+
+    def step(self, now_s: float, measured: Mapping[str, ServoReading]) -> dict[str, float]:
+        if self._q is None:
+            self._q = np.array([measured[j].position_rad for j in self.servos])
+        deadline = self.renewed_s + self.expiry_s
+        moving_until = min(now_s, deadline)
+        dt = max(moving_until - self._last_s, 0.0)
+        self._last_s = max(self._last_s, moving_until)
+        if dt > 0 and np.any(self.velocity_base):
+            candidate = self.foot_base + self.velocity_base * dt
+            try:
+                self._q = np.asarray(self._solve(candidate, self.normal_base), dtype=float)
+                self.foot_base = candidate
+                self.blocked = None
+            except self._unreachable as exc:
+                self.blocked = str(exc)
+        if now_s >= deadline:
+            self.phase = "expired"
+            self.finished = True
+        return dict(zip(self.servos, self._q.tolist(), strict=True))
+
+    def progress(self, now_s: float) -> float:
+        """Fraction of the expiry window used since the last renewal."""
+        if self.finished:
+            return 1.0
+        return min(max((now_s - self.renewed_s) / self.expiry_s, 0.0), 1.0)
+
+
+class GripperPrimitive(Primitive):
+    """Drives one gripper servo towards ``target_rad`` at ``speed_rad_s`` (joint side).
+
+    Closing (``stop_current_a`` given) ends when the gripper is at the target or its current
+    reaches ``stop_current_a`` (the spines have bitten): the goal is then held where it is, and
+    the self-locking worm keeps the grip. Opening ends at the target. Either fails after
+    ``timeout_s`` without arriving.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        limb: str,
+        gripper: str,
+        *,
+        target_rad: float,
+        speed_rad_s: float,
+        tolerance_rad: float,
+        start_s: float,
+        stop_current_a: float | None = None,
+        timeout_s: float | None = None,
+    ) -> None:
+        if speed_rad_s <= 0 or tolerance_rad <= 0:
+            raise ValueError("gripper speed and tolerance must be > 0")
+        self.name = name
+        super().__init__(limb, (gripper,), start_s)
+        self.gripper = gripper
+        self.target_rad = target_rad
+        self.speed_rad_s = speed_rad_s
+        self.tolerance_rad = tolerance_rad
+        self.stop_current_a = stop_current_a
+        self.timeout_s = timeout_s
+        self._start_rad: float | None = None
+        self._goal_rad: float | None = None
+        self._last_s = start_s
+        self._held_rad: float | None = None
+
+    def step(self, now_s: float, measured: Mapping[str, ServoReading]) -> dict[str, float]:
+        reading = measured[self.gripper]
+        if self._start_rad is None:
+            self._start_rad = reading.position_rad
+            self._goal_rad = reading.position_rad
+            travel = abs(self.target_rad - self._start_rad)
+            if self.timeout_s is None:
+                self.timeout_s = 2.0 * travel / self.speed_rad_s + 2.0
+        assert self._goal_rad is not None
+        if self._held_rad is not None:
+            return {self.gripper: self._held_rad}
+        if self.stop_current_a is not None and abs(reading.current_a) >= self.stop_current_a:
+            self._held_rad = reading.position_rad
+            self.phase = "holding"
+            self.finished = True
+            return {self.gripper: self._held_rad}
+        if abs(reading.position_rad - self.target_rad) <= self.tolerance_rad:
+            self._held_rad = self.target_rad
+            self.finished = True
+            return {self.gripper: self._held_rad}
+        dt = max(now_s - self._last_s, 0.0)
+        self._last_s = now_s
+        step = self.speed_rad_s * dt
+        error = self.target_rad - self._goal_rad
+        self._goal_rad += math.copysign(min(step, abs(error)), error)
+        assert self.timeout_s is not None
+        if now_s - self.start_s > self.timeout_s:
+            self._fail(f"{self.gripper} did not reach {self.target_rad:.3f} rad "
+                       f"(at {reading.position_rad:.3f} rad) within {self.timeout_s:.1f} s")
+            self._held_rad = reading.position_rad
+            return {self.gripper: self._held_rad}
+        return {self.gripper: self._goal_rad}
+
+    def progress(self, now_s: float) -> float:
+        if self.finished:
+            return 1.0
+        if self._start_rad is None or self._goal_rad is None:
+            return 0.0
+        travel = self.target_rad - self._start_rad
+        if abs(travel) < 1e-12:
+            return 1.0
+        return min(max((self._goal_rad - self._start_rad) / travel, 0.0), 1.0)

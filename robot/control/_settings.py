@@ -1,0 +1,69 @@
+"""The controllers' tuning: speeds, clearances, thresholds and the safety margins."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from robot.control.commands import JOG_EXPIRY_S
+from robot.control.safety import SafetyLimits
+
+
+@dataclass(frozen=True)
+class ControlSettings:
+    """How the robot moves and what it watches for.
+
+    Attributes
+    ----------
+    joint_speed_fraction : fraction of each servo's no-load speed (at the joint) a path may use.
+    joint_acceleration_rad_s2 : joint acceleration limit of every path [rad/s²].
+    swing_clearance_m : how far a swinging foot lifts off and approaches along the normals [m].
+    path_spacing_m : spacing of the IK samples along a foot path [m].
+    gripper_speed_fraction : fraction of the gripper servo's no-load speed used to close/open.
+    grip_current_fraction : gripper current, as a fraction of its servo's stall current, at
+        which closing stops (the spines have bitten).
+    gripper_tolerance_rad : how close [rad, worm-wheel side] to its target a gripper counts as
+        there.
+    release_closure : closure (0 open .. 1 closed) a release opens to.
+    slip_threshold_m : drift of a gripped foot's world position that marks it slipping [m].
+    jog_expiry_s : a jog stops this long after its last renewal [s].
+    max_goal_step_rad : the joint controller never moves a goal by more than this per tick
+        [rad] (a last line of defence against jumps).
+    gravity_world : gravity acceleration in W [m/s²] (the model's IMU).
+    safety : the margins the safety rules keep.
+    """
+
+    joint_speed_fraction: float = 0.6
+    joint_acceleration_rad_s2: float = 4.0
+    swing_clearance_m: float = 0.03
+    path_spacing_m: float = 0.005
+    gripper_speed_fraction: float = 0.95
+    grip_current_fraction: float = 0.5
+    gripper_tolerance_rad: float = 0.02
+    release_closure: float = 0.0
+    slip_threshold_m: float = 0.01
+    jog_expiry_s: float = JOG_EXPIRY_S
+    max_goal_step_rad: float = 0.05
+    gravity_world: tuple[float, float, float] = (0.0, 0.0, -9.81)
+    safety: SafetyLimits = field(default_factory=SafetyLimits)
+
+    def __post_init__(self) -> None:
+        positive = {
+            "joint_speed_fraction": self.joint_speed_fraction,
+            "joint_acceleration_rad_s2": self.joint_acceleration_rad_s2,
+            "swing_clearance_m": self.swing_clearance_m,
+            "path_spacing_m": self.path_spacing_m,
+            "gripper_speed_fraction": self.gripper_speed_fraction,
+            "grip_current_fraction": self.grip_current_fraction,
+            "gripper_tolerance_rad": self.gripper_tolerance_rad,
+            "slip_threshold_m": self.slip_threshold_m,
+            "jog_expiry_s": self.jog_expiry_s,
+            "max_goal_step_rad": self.max_goal_step_rad,
+        }
+        for name, value in positive.items():
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive number, got {value!r}")
+        if self.joint_speed_fraction > 1 or self.gripper_speed_fraction > 1:
+            raise ValueError("speed fractions must be at most 1 (the servo's no-load speed)")
+        if not 0.0 <= self.release_closure < 1.0:
+            raise ValueError(f"release_closure must be in [0, 1), got {self.release_closure}")

@@ -1,0 +1,237 @@
+"""The high-level controller without a bus: checks, primitives and perfect servo tracking."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from robot.control import commands as cmd
+from robot.control._high_level import BusRequest, ControlView, HighLevelController
+from robot.control._primitives import ServoReading
+from robot.control._settings import ControlSettings
+from robot.control._task_space import point_base_to_world
+from robot.control.safety import SafetyLimits
+from robot.kinematics import limb_forward
+
+LIMBS = cmd.LIMB_NAMES
+
+
+def wall_pose(incline_deg: float = 60.0, standoff_m: float = 0.1714) -> np.ndarray:
+    """``T_world_base`` of a base on the wall: x up-slope, z out of the wall (architecture.md)."""
+    a = math.radians(incline_deg)
+    x = np.array([0.0, math.cos(a), math.sin(a)])
+    z = np.array([0.0, -math.sin(a), math.cos(a)])
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+    T[:3, 3] = standoff_m * z
+    return T
+
+
+T_WALL = wall_pose()
+
+
+def _positions(description, gripper_rad=0.0):
+    positions = {}
+    for limb in description.limbs:
+        nominal = limb.nominal_stance.as_array().tolist()
+        positions.update(zip(limb.joint_names, nominal, strict=True))
+        positions[limb.gripper_name] = gripper_rad
+    return positions
+
+
+def _view(description, positions, grip=None, now_s=0.0, **kwargs):
+    grip = grip or dict.fromkeys(LIMBS, "gripped")
+    return ControlView(now_s, dict(positions), T_WALL, grip, **kwargs)
+
+
+def _run(controller, positions, t0, t1, dt=0.01):
+    """Perfect servos: every goal is reached at once."""
+    t = t0
+    while t <= t1:
+        measured = {n: ServoReading(q) for n, q in positions.items()}
+        positions.update(controller.step(t, measured))
+        t += dt
+    return t
+
+
+def _foot_world(description, positions, limb, T=T_WALL):
+    spec = description.limb(limb)
+    q = [positions[j] for j in spec.joint_names]
+    return point_base_to_world(T, limb_forward(spec, q).foot_in_base)
+
+
+@pytest.fixture
+def hlc(description):
+    return HighLevelController(description, ControlSettings())
+
+
+def test_release_needs_selection_then_respects_the_grip_rules(description, hlc):
+    positions = _positions(description)
+    view = _view(description, positions)
+    assert hlc.submit(cmd.Release("limb_0"), view).code == "limb_not_selected"
+    assert hlc.submit(cmd.SelectSwingLimb("limb_0"), view).accepted
+    result = hlc.submit(cmd.Release("limb_0"), view)
+    assert result.accepted, result.message
+    assert hlc.intent["limb_0"] == "open" and "limb_0" in hlc.grippers
+
+
+def test_release_refused_with_three_grips_unless_overridden(description, hlc):
+    positions = _positions(description)
+    view = _view(description, positions, grip={**dict.fromkeys(LIMBS, "gripped"), "limb_0": "open"})
+    hlc.submit(cmd.SelectSwingLimb("limb_1"), view)
+    refused = hlc.submit(cmd.Release("limb_1"), view)
+    assert refused.code == "too_few_grips" and "unless you override" in refused.message
+    assert "limb_1" not in hlc.grippers and hlc.intent["limb_1"] is None  # nothing changed
+    # the override lifts the count rule only: two grips would overload a wrist, still refused
+    overridden = hlc.submit(cmd.Release("limb_1", override=True), view)
+    assert overridden.code == "torque_limit" and "once limb_1 lets go" in overridden.message
+
+
+def test_release_refused_when_the_margin_left_is_too_small(description):
+    strict = HighLevelController(
+        description, ControlSettings(safety=SafetyLimits(min_stability_margin_m=0.6))
+    )
+    view = _view(description, _positions(description))
+    strict.submit(cmd.SelectSwingLimb("limb_2"), view)
+    result = strict.submit(cmd.Release("limb_2"), view)
+    assert result.code == "stability" and "without limb_2" in result.message
+
+
+def test_swing_reaches_the_foothold(description, hlc):
+    positions = _positions(description)
+    grip = {**dict.fromkeys(LIMBS, "gripped"), "limb_0": "open"}
+    start = _foot_world(description, positions, "limb_0")
+    up_slope = T_WALL[:3, 0]
+    target = start + 0.04 * up_slope
+    normal = T_WALL[:3, 2]
+    view = _view(description, positions, grip)
+    assert hlc.submit(cmd.SetFoothold("limb_0", target, normal), view).code == "limb_not_selected"
+    hlc.submit(cmd.SelectSwingLimb("limb_0"), view)
+    result = hlc.submit(cmd.SetFoothold("limb_0", target, normal), view)
+    assert result.accepted, result.message
+    assert hlc.submit(cmd.MoveBase((0, 0.01, 0)), view).code == "busy"
+    peak_lift = 0.0
+    t = 0.0
+    while hlc.motion is not None and t < 20:
+        measured = {n: ServoReading(q) for n, q in positions.items()}
+        positions.update(hlc.step(t, measured))
+        foot = _foot_world(description, positions, "limb_0")
+        peak_lift = max(peak_lift, float((foot - start) @ normal))
+        t += 0.01
+    assert hlc.motion is None and t < 20
+    assert np.linalg.norm(_foot_world(description, positions, "limb_0") - target) < 1e-4
+    assert peak_lift == pytest.approx(ControlSettings().swing_clearance_m, abs=2e-3)
+    # the stance limbs did not move
+    for limb in ("limb_1", "limb_2", "limb_3"):
+        q = [positions[j] for j in description.limb(limb).joint_names]
+        assert np.allclose(q, description.limb(limb).nominal_stance.as_array())
+
+
+def test_swing_to_an_unreachable_foothold_is_refused_and_nothing_moves(description, hlc):
+    positions = _positions(description)
+    grip = {**dict.fromkeys(LIMBS, "gripped"), "limb_0": "open"}
+    view = _view(description, positions, grip)
+    hlc.submit(cmd.SelectSwingLimb("limb_0"), view)
+    far = _foot_world(description, positions, "limb_0") + 0.5 * T_WALL[:3, 0]
+    result = hlc.submit(cmd.SetFoothold("limb_0", far, T_WALL[:3, 2]), view)
+    assert result.code in {"unreachable", "joint_limit"} and "limb_0" in result.message
+    assert hlc.motion is None
+
+
+def test_a_gripping_limb_cannot_swing_or_jog(description, hlc):
+    view = _view(description, _positions(description))
+    hlc.submit(cmd.SelectSwingLimb("limb_3"), view)
+    foot = _foot_world(description, _positions(description), "limb_3")
+    assert hlc.submit(cmd.SetFoothold("limb_3", foot, (0, 0, 1)), view).code == "limb_gripping"
+    assert hlc.submit(cmd.JogLimb("limb_3", (0, 0.01, 0)), view).code == "limb_gripping"
+
+
+def test_jog_moves_the_foot_in_world_and_expires(description, hlc):
+    positions = _positions(description)
+    grip = {**dict.fromkeys(LIMBS, "gripped"), "limb_0": "open"}
+    view = _view(description, positions, grip)
+    hlc.submit(cmd.SelectSwingLimb("limb_0"), view)
+    assert hlc.submit(cmd.JogLimb("limb_0", (0.0, 0.0, 0.2)), view).code == "too_fast"
+    start = _foot_world(description, positions, "limb_0")
+    assert hlc.submit(cmd.JogLimb("limb_0", (0.0, 0.0, 0.02)), view).accepted
+    _run(hlc, positions, 0.0, 1.0)
+    moved = _foot_world(description, positions, "limb_0") - start
+    assert hlc.motion is None  # expired
+    assert moved == pytest.approx([0.0, 0.0, 0.02 * 0.5], abs=3e-4)
+
+
+def test_move_base_keeps_the_feet_fixed_in_the_world(description, hlc):
+    positions = _positions(description)
+    before = {limb: _foot_world(description, positions, limb) for limb in LIMBS}
+    view = _view(description, positions)
+    displacement = 0.02 * T_WALL[:3, 0]
+    result = hlc.submit(cmd.MoveBase(displacement), view)
+    assert result.accepted, result.message
+    _run(hlc, positions, 0.0, 30.0, dt=0.05)
+    assert hlc.motion is None
+    T_after = T_WALL.copy()
+    T_after[:3, 3] += displacement
+    for limb in LIMBS:
+        after = _foot_world(description, positions, limb, T_after)
+        assert np.linalg.norm(after - before[limb]) < 1e-6
+
+
+def test_move_base_needs_all_four_grips(description, hlc):
+    grip = {**dict.fromkeys(LIMBS, "gripped"), "limb_2": "slipping"}
+    view = _view(description, _positions(description), grip)
+    result = hlc.submit(cmd.MoveBase((0, 0.01, 0)), view)
+    assert result.code == "too_few_grips" and "limb_2 slipping" in result.message
+
+
+def test_stop_freezes_a_swing_where_it_is(description, hlc):
+    positions = _positions(description)
+    grip = {**dict.fromkeys(LIMBS, "gripped"), "limb_0": "open"}
+    view = _view(description, positions, grip)
+    hlc.submit(cmd.SelectSwingLimb("limb_0"), view)
+    target = _foot_world(description, positions, "limb_0") + 0.04 * T_WALL[:3, 0]
+    assert hlc.submit(cmd.SetFoothold("limb_0", target, T_WALL[:3, 2]), view).accepted
+    _run(hlc, positions, 0.0, 0.5)
+    frozen = dict(positions)
+    assert hlc.submit(cmd.Stop(), view).accepted
+    _run(hlc, positions, 0.5, 2.0)
+    assert positions == pytest.approx(frozen)
+    assert hlc.motion is None
+
+
+def test_torque_off_needs_confirmation(description, hlc):
+    view = _view(description, _positions(description))
+    assert hlc.submit(cmd.TorqueOff(), view).code == "not_confirmed"
+    assert hlc.bus_requests == []
+    assert hlc.submit(cmd.TorqueOff(confirm=True), view).accepted
+    assert hlc.bus_requests == [BusRequest("torque_off")]
+
+
+def test_faults_stop_motion_commands_and_reboot_needs_the_others_gripping(description, hlc):
+    positions = _positions(description)
+    faults = {"limb_1_pitch1": ("overload",)}
+    view = _view(description, positions, faults=faults)
+    assert hlc.submit(cmd.MoveBase((0, 0.01, 0)), view).code == "fault"
+    assert hlc.submit(cmd.RebootJoint("limb_1_pitch1"), view).accepted
+    assert hlc.bus_requests == [BusRequest("reboot", "limb_1_pitch1")]
+    loose = {**dict.fromkeys(LIMBS, "gripped"), "limb_3": "open"}
+    refused = hlc.submit(cmd.RebootJoint("limb_1_pitch1"), _view(description, positions, loose,
+                                                                  faults=faults))
+    assert refused.code == "too_few_grips" and "limb_3" in refused.message
+    assert hlc.submit(cmd.RebootJoint("limb_1_gripper"), view).code == "bad_command"
+
+
+def test_grip_closes_until_the_current_threshold(description, hlc):
+    positions = _positions(description, gripper_rad=-1.2)
+    grip = {**dict.fromkeys(LIMBS, "gripped"), "limb_0": "open"}
+    view = _view(description, positions, grip)
+    assert hlc.submit(cmd.Grip("limb_0"), view).accepted
+    assert hlc.submit(cmd.Grip("limb_0"), view).accepted  # restarting a close is harmless
+    measured = {n: ServoReading(q) for n, q in positions.items()}
+    hlc.step(0.0, measured)
+    goal = hlc.step(1.0, measured)["limb_0_gripper"]
+    assert goal > -1.2  # closing (towards 0)
+    measured["limb_0_gripper"] = ServoReading(-0.9, hlc.grip_current_a + 0.1)
+    held = hlc.step(1.1, measured)["limb_0_gripper"]
+    assert held == pytest.approx(-0.9) and "limb_0" not in hlc.grippers
