@@ -175,7 +175,10 @@ def assess(
     filled = fill_occlusions(transformed, plane)
     clock.end("fill")
     if filled.points.shape[0] == 0:
-        raise TerrainError("the occlusion fill produced no points")
+        raise TerrainError(
+            "the occlusion fill produced no points (every grid node interpolates to exactly "
+            "0, which the reference drops: a perfectly flat scan)"
+        )
 
     clock.begin("voxelize")
     terrain = voxelize(filled.points, voxel, plane)
