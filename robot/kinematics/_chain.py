@@ -57,24 +57,32 @@ def limb_chain(limb: LimbDescription, q: object) -> LimbChain:
     geo = limb.geometry
     phi = limb.mount_yaw_rad + q0
     c, s = math.cos(phi), math.sin(phi)
-    radial = np.array([c, s, 0.0])
-    up = np.array([0.0, 0.0, 1.0])
-    pitch_axis = np.array([s, -c, 0.0])  # r x z
     t1 = q1
     t2 = q1 + q2
     t3 = q1 + q2 + q3
-    mount = np.array(limb.mount_xyz_in_base_m, dtype=float)
-    o_pitch1 = mount + geo.yaw_to_pitch1_m * radial
-    o_pitch2 = o_pitch1 + geo.thigh_m * (math.cos(t1) * radial + math.sin(t1) * up)
-    o_wrist = o_pitch2 + geo.shank_m * (math.cos(t2) * radial + math.sin(t2) * up)
-    gripper_dir = math.cos(t3) * radial + math.sin(t3) * up
-    foot = o_wrist + geo.wrist_to_palm_m * gripper_dir
+    mx, my, mz = limb.mount_xyz_in_base_m
+    # in-plane coordinates (radial r, height z) of each axis, then mapped to B; plain floats
+    # because numpy's per-call overhead dominates on 3-vectors
+    r1 = geo.yaw_to_pitch1_m
+    r2, z2 = r1 + geo.thigh_m * math.cos(t1), geo.thigh_m * math.sin(t1)
+    r3, z3 = r2 + geo.shank_m * math.cos(t2), z2 + geo.shank_m * math.sin(t2)
+    gr, gz = math.cos(t3), math.sin(t3)
+    r4, z4 = r3 + geo.wrist_to_palm_m * gr, z3 + geo.wrist_to_palm_m * gz
+    origins = np.array(
+        [
+            [mx, my, mz],
+            [mx + r1 * c, my + r1 * s, mz],
+            [mx + r2 * c, my + r2 * s, mz + z2],
+            [mx + r3 * c, my + r3 * s, mz + z3],
+        ]
+    )
+    axes = np.array([[0.0, 0.0, 1.0], [s, -c, 0.0], [s, -c, 0.0], [s, -c, 0.0]])  # z, r x z
     return LimbChain(
-        origins_in_base=np.stack([mount, o_pitch1, o_pitch2, o_wrist]),
-        axes_in_base=np.stack([up, pitch_axis, pitch_axis, pitch_axis]),
-        foot_in_base=foot,
-        palm_normal_in_base=-gripper_dir,
-        radial_in_base=radial,
+        origins_in_base=origins,
+        axes_in_base=axes,
+        foot_in_base=np.array([mx + r4 * c, my + r4 * s, mz + z4]),
+        palm_normal_in_base=np.array([-gr * c, -gr * s, -gz]),
+        radial_in_base=np.array([c, s, 0.0]),
         link_angles_rad=np.array([t1, t2, t3]),
     )
 

@@ -1,0 +1,452 @@
+"""The quasi-static climbing world behind the emulated chain: wall, grips, gravity and loads.
+
+Gripping feet are fixed to the terrain (position and palm normal; the passive palm yaw is free).
+The base pose follows from the gripping limbs' kinematics by a rigid fit of their FK feet to the
+anchored ones; swing feet move with the base. Gravity on base and limbs (least-norm statics over
+the gripping feet) plus the squeeze from any misfit of the closed chain (a spring of
+``grip_stiffness_n_m`` per foot) load the joints; the servo horns feel that load through their
+reducers. A gripper that closes (past ``grip_closed_fraction`` of its travel) while its palm
+touches the surface holds only where the terrain is graspable; otherwise it closes on nothing and
+is ``"slipped"``. A held foot whose force or moment exceeds the grip's capacity slips too. With no
+grip left the robot has fallen (it hangs on its safety rope: no more loads).
+
+Frames: the wall and a scored terrain's points are in the world frame W (docs/architecture.md):
+the wall passes through the origin, contains W's x axis, rises at ``incline_deg``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+from collections.abc import Mapping
+from typing import Any, Literal
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from robot._description import RobotDescription
+from robot.errors import ConfigError, StaticsError, UnreachableError
+from robot.kinematics import foot_torques_for_chain, limb_chain, limb_inverse
+from robot.statics import solve_stance
+
+logger = logging.getLogger(__name__)
+
+GripTruth = Literal["gripped", "open", "slipped"]
+"""Truth of one gripper: holding the rock, open, or closed without holding (missed or slipped)."""
+
+_TICKS_PER_RAD = 4096.0 / (2.0 * math.pi)
+_NORMAL_LEVER_M = 0.05  # a gripped palm's normal enters the rigid fit as a point this far out
+
+
+def wall_axes(incline_deg: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """W's x, the up-slope ``u`` and the outward wall normal ``n`` for an incline [deg]."""
+    a = math.radians(incline_deg)
+    return (
+        np.array([1.0, 0.0, 0.0]),
+        np.array([0.0, math.cos(a), math.sin(a)]),
+        np.array([0.0, -math.sin(a), math.cos(a)]),
+    )
+
+
+def _rigid_fit(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rotation R and translation t minimising ``|R src + t - dst|`` (Kabsch), ``(n,3)`` each."""
+    cs, cd = src.mean(axis=0), dst.mean(axis=0)
+    u, _, vt = np.linalg.svd((src - cs).T @ (dst - cd))
+    d = 1.0 if np.linalg.det(vt.T @ u.T) > 0 else -1.0
+    rotation = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+    return rotation, cd - rotation @ cs
+
+
+def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The smallest rotation taking unit vector ``a`` onto unit vector ``b``."""
+    v = np.cross(a, b)
+    c = float(a @ b)
+    if np.linalg.norm(v) < 1e-12:
+        return np.eye(3)  # parallel (antiparallel cannot happen for a held palm)
+    vx = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    return np.eye(3) + vx + vx @ vx / (1.0 + c)
+
+
+class _Surface:
+    """Where the rock is: the flat wall, or a scored terrain's points (W) and their scores."""
+
+    def __init__(self, incline_deg: float, terrain: Any | None, threshold: int) -> None:
+        self.x_axis, self.up_slope, self.normal = wall_axes(incline_deg)
+        self.threshold = threshold
+        self.terrain = terrain
+        if terrain is None:
+            return
+        missing = [name for name in ("points_input", "score") if not hasattr(terrain, name)]
+        if missing:
+            raise ConfigError(
+                f"terrain must be a scored terrain with points_input and score; missing {missing}"
+            )
+        points = np.asarray(terrain.points_input, dtype=float)
+        score = np.asarray(terrain.score)
+        if points.ndim != 2 or points.shape[1] != 3 or len(points) == 0:
+            raise ConfigError(f"terrain.points_input must be (K>0, 3), got {points.shape}")
+        if score.shape != (len(points),):
+            raise ConfigError(f"terrain.score must be ({len(points)},), got {score.shape}")
+        self.points = points
+        self.score = score
+        self.height = points @ self.normal
+        self.tree_3d = cKDTree(points)
+        self.tree_wall = cKDTree(np.stack([points @ self.x_axis, points @ self.up_slope], axis=1))
+
+    def height_under(self, point_w: np.ndarray, radius_m: float) -> float:
+        """Surface height [m, along n] under ``point_w``: the highest rock within ``radius_m``
+        measured in the wall plane; ``-inf`` over a hole in the scan."""
+        if self.terrain is None:
+            return 0.0
+        idx = self.tree_wall.query_ball_point(
+            [float(point_w @ self.x_axis), float(point_w @ self.up_slope)], radius_m
+        )
+        return float(self.height[idx].max()) if idx else -math.inf
+
+    def graspable_at(self, point_w: np.ndarray, radius_m: float) -> bool:
+        """True if a terrain point within ``radius_m`` [m] of ``point_w`` scores >= threshold."""
+        if self.terrain is None:
+            return True
+        idx = self.tree_3d.query_ball_point(point_w, radius_m)
+        return bool(idx) and bool(np.any(self.score[idx] >= self.threshold))
+
+
+class ClimbingModel:
+    """The simulated robot on the wall; implements :class:`robot.sim.LoadModel`.
+
+    Parameters
+    ----------
+    description : the robot.
+    terrain : a scored terrain (``points_input (K,3)`` in W, ``score (K,)``), or None for a flat,
+        everywhere graspable wall.
+    incline_deg : wall incline [deg] in (0, 90].
+    grasp_threshold : score [percent] at or above which a grip holds.
+    start_on_wall_m : where the robot is placed by hand: base centre's (x, up-slope) coordinates
+        on the wall [m]; it starts in the nominal stance, all four feet gripped.
+    grip_stiffness_n_m : spring [N/m] of a held foot against the closed chain's misfit.
+    statics_period_s : the statics are re-solved at most this often [s] while nothing changes
+        but the joint angles (quasi-static; a grip event re-solves at once).
+    bite_torque_nm : horn torque [N·m] the spines resist with when the gripper closes on rock
+        (the current rise that tells the estimator it bit).
+    """
+
+    def __init__(
+        self,
+        description: RobotDescription,
+        terrain: Any | None = None,
+        incline_deg: float = 60.0,
+        grasp_threshold: int = 90,
+        *,
+        start_on_wall_m: tuple[float, float] = (0.0, 0.0),
+        grip_stiffness_n_m: float = 5000.0,
+        statics_period_s: float = 0.005,
+        bite_torque_nm: float = 1.0,
+        gravity_m_s2: float = 9.81,
+    ) -> None:
+        if not 0.0 < incline_deg <= 90.0:
+            raise ConfigError(f"incline_deg must be in (0, 90], got {incline_deg}")
+        if not 0 <= grasp_threshold <= 100:
+            raise ConfigError(f"grasp_threshold must be a percent in 0..100, got {grasp_threshold}")
+        if grip_stiffness_n_m <= 0 or statics_period_s < 0 or bite_torque_nm < 0:
+            raise ConfigError(
+                "grip_stiffness_n_m must be > 0, statics_period_s and bite_torque_nm >= 0"
+            )
+        self.description = description
+        self.incline_deg = float(incline_deg)
+        self.grasp_threshold = int(grasp_threshold)
+        self.grip_stiffness_n_m = float(grip_stiffness_n_m)
+        self.statics_period_s = float(statics_period_s)
+        self.bite_torque_nm = float(bite_torque_nm)
+        self.gravity_world = np.array([0.0, 0.0, -gravity_m_s2])
+        self._surface = _Surface(incline_deg, terrain, self.grasp_threshold)
+        self._specs = description.motor_specs()
+        self._limbs = description.limbs
+        self._limb_by_name = {limb.name: limb for limb in self._limbs}
+        self._lock = threading.Lock()
+        self._place(start_on_wall_m)
+
+    # ---- start state ----------------------------------------------------------------------
+    def _place(self, start_on_wall_m: tuple[float, float]) -> None:
+        surface = self._surface
+        x_axis, up, n = surface.x_axis, surface.up_slope, surface.normal
+        rotation = np.stack([up, np.cross(n, up), n], axis=1)  # base x up-slope, z out of the wall
+        centre = start_on_wall_m[0] * x_axis + start_on_wall_m[1] * up
+        nominal_feet = {
+            limb.name: limb_chain(limb, limb.nominal_stance.as_array()).foot_in_base
+            for limb in self._limbs
+        }
+        heights = {}
+        for limb in self._limbs:
+            foot = nominal_feet[limb.name]
+            planar = centre + rotation @ np.array([foot[0], foot[1], 0.0])
+            h = surface.height_under(planar, limb.gripper.grasp_search_radius_m)
+            if not math.isfinite(h):
+                raise ConfigError(
+                    f"no terrain under {limb.name}'s foot at the start location {start_on_wall_m}"
+                )
+            heights[limb.name] = (planar, h)
+        base_height = -float(np.mean([f[2] for f in nominal_feet.values()]))
+        origin = centre + (float(np.mean([h for _, h in heights.values()])) + base_height) * n
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = rotation, origin
+        self._T = T
+        self._q: dict[str, np.ndarray] = {}
+        self._anchor: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        for limb in self._limbs:
+            planar, h = heights[limb.name]
+            foot_w = planar + h * n
+            try:
+                q = limb_inverse(limb, rotation.T @ (foot_w - origin), np.array([0.0, 0.0, 1.0]))
+            except UnreachableError as exc:
+                raise ConfigError(f"cannot place the robot at {start_on_wall_m}: {exc}") from exc
+            self._q[limb.name] = q
+            self._anchor[limb.name] = (foot_w, n.copy())
+        self._grip: dict[str, GripTruth] = {limb.name: "gripped" for limb in self._limbs}
+        self._closure = {limb.name: 1.0 for limb in self._limbs}
+        self._feet_world = {name: a[0].copy() for name, a in self._anchor.items()}
+        self._forces: dict[str, np.ndarray] = {}
+        self._fallen = False
+        self._loads: dict[int, float] = {}
+        self._last_horns: dict[int, float] | None = None
+        self._since_solve_s = math.inf
+        self._start_q = {name: q.copy() for name, q in self._q.items()}
+        self._chains = {limb.name: limb_chain(limb, self._q[limb.name]) for limb in self._limbs}
+
+    def start_joint_positions(self) -> dict[str, np.ndarray]:
+        """The ``(4,)`` joint angles [rad] per limb of the hand-placed start stance."""
+        return {name: q.copy() for name, q in self._start_q.items()}
+
+    def start_horn_positions_rad(self) -> dict[int, float]:
+        """Horn angle [rad, 0 at tick 2048] of every servo at the start (grippers closed)."""
+        horns: dict[int, float] = {}
+        for limb in self._limbs:
+            for joint, q in zip(limb.joints, self._start_q[limb.name], strict=True):
+                horns[joint.id] = self._specs[joint.name].joint_to_horn(float(q))
+            horns[limb.gripper_id] = limb.gripper.closed_horn_rad
+        return horns
+
+    def start_positions_tick(self) -> dict[int, float]:
+        """:meth:`start_horn_positions_rad` as Present Position ticks, for ``EmulatedChain``."""
+        return {i: 2048.0 + h * _TICKS_PER_RAD for i, h in self.start_horn_positions_rad().items()}
+
+    # ---- truth for tests and the demo (copies, thread-safe) -------------------------------
+    def base_pose_world(self) -> np.ndarray:
+        """4x4 ``T_world_base`` of the simulated robot."""
+        with self._lock:
+            return self._T.copy()
+
+    def foot_positions_world(self) -> dict[str, np.ndarray]:
+        """Each limb's palm centre [m, W]."""
+        with self._lock:
+            return {name: p.copy() for name, p in self._feet_world.items()}
+
+    def grip_states(self) -> dict[str, GripTruth]:
+        """``"gripped"``, ``"open"`` or ``"slipped"`` per limb."""
+        with self._lock:
+            return dict(self._grip)
+
+    def foot_forces_world(self) -> dict[str, np.ndarray]:
+        """Force [N, W] the terrain applies on each gripped foot, as of the last solve."""
+        with self._lock:
+            return {name: f.copy() for name, f in self._forces.items()}
+
+    @property
+    def fallen(self) -> bool:
+        """True once no grip holds the robot."""
+        with self._lock:
+            return self._fallen
+
+    # ---- the LoadModel --------------------------------------------------------------------
+    def horn_torques(
+        self,
+        horn_positions_rad: Mapping[int, float],
+        torque_enabled: Mapping[int, bool],
+        dt_s: float,
+    ) -> dict[int, float]:
+        """External load [N·m] on each horn (the servo must produce the opposite to hold)."""
+        with self._lock:
+            if self._fallen:
+                return {}
+            self._since_solve_s += max(0.0, float(dt_s))
+            horns = dict(horn_positions_rad)
+            moved = horns != self._last_horns
+            self._last_horns = horns
+            if moved:
+                self._read_servos(horns)
+            changed = self._update_grips()
+            if self._fallen:
+                return {}
+            if not changed and (not moved or self._since_solve_s < self.statics_period_s):
+                return dict(self._loads)
+            self._since_solve_s = 0.0
+            self._loads = self._solve(torque_enabled)
+            return dict(self._loads)
+
+    def _read_servos(self, horns: Mapping[int, float]) -> None:
+        for limb in self._limbs:
+            q = self._q[limb.name].copy()
+            for k, joint in enumerate(limb.joints):
+                if joint.id in horns:
+                    q[k] = self._specs[joint.name].horn_to_joint(float(horns[joint.id]))
+            self._q[limb.name] = q
+            self._chains[limb.name] = limb_chain(limb, q)
+            if limb.gripper_id in horns:
+                self._closure[limb.name] = limb.gripper.closure_fraction(
+                    float(horns[limb.gripper_id])
+                )
+
+    def _current_feet(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """FK foot and palm normal of every limb in W at the current base pose."""
+        rotation, origin = self._T[:3, :3], self._T[:3, 3]
+        feet = {}
+        for limb in self._limbs:
+            chain = self._chains[limb.name]
+            feet[limb.name] = (
+                rotation @ chain.foot_in_base + origin,
+                rotation @ chain.palm_normal_in_base,
+            )
+        return feet
+
+    def _update_grips(self) -> bool:
+        """Apply open/close transitions; return True if any grip changed."""
+        changed = False
+        feet: dict[str, tuple[np.ndarray, np.ndarray]] | None = None
+        for limb in self._limbs:
+            grip = limb.gripper
+            name, closed = limb.name, self._closure[limb.name] >= grip.grip_closed_fraction
+            state = self._grip[name]
+            if state != "open" and not closed:
+                logger.info("%s: gripper opened (%s -> open)", name, state)
+                self._grip[name] = "open"
+                self._anchor.pop(name, None)
+                changed = True
+            elif state == "open" and closed:
+                feet = feet or self._current_feet()
+                foot_w, normal_w = feet[name]
+                gap = float(foot_w @ self._surface.normal) - self._surface.height_under(
+                    foot_w, grip.grasp_search_radius_m
+                )
+                if gap > grip.contact_tolerance_m:
+                    logger.info("%s: closed %.4f m off the surface: holds nothing", name, gap)
+                    self._grip[name] = "slipped"
+                elif not self._surface.graspable_at(foot_w, grip.grasp_search_radius_m):
+                    logger.info("%s: closed on ungraspable terrain: slips", name)
+                    self._grip[name] = "slipped"
+                else:
+                    logger.info("%s: gripped at %s", name, foot_w.round(4).tolist())
+                    self._grip[name] = "gripped"
+                    self._anchor[name] = (foot_w.copy(), normal_w.copy())
+                changed = True
+        if not self._anchor and not self._fallen:
+            logger.warning("no grip holds the robot: it has fallen")
+            self._fallen = True
+        return changed
+
+    def _fit_base(self) -> None:
+        """Base pose from the anchored feet (rigid fit of their FK)."""
+        chains = self._chains
+        if len(self._anchor) >= 2:
+            src, dst = [], []
+            for name, (foot_w, normal_w) in self._anchor.items():
+                chain = chains[name]
+                src += [
+                    chain.foot_in_base,
+                    chain.foot_in_base + _NORMAL_LEVER_M * chain.palm_normal_in_base,
+                ]
+                dst += [foot_w, foot_w + _NORMAL_LEVER_M * normal_w]
+            rotation, origin = _rigid_fit(np.array(src), np.array(dst))
+        else:
+            # one foot: its grip fixes position and palm normal; the palm yaw keeps the heading
+            ((name, (foot_w, normal_w)),) = self._anchor.items()
+            chain = chains[name]
+            prior = self._T[:3, :3]
+            rotation = _align(prior @ chain.palm_normal_in_base, normal_w) @ prior
+            origin = foot_w - rotation @ chain.foot_in_base
+        self._T = np.eye(4)
+        self._T[:3, :3], self._T[:3, 3] = rotation, origin
+
+    def _solve(self, torque_enabled: Mapping[int, bool]) -> dict[int, float]:
+        for _ in range(len(self._limbs) + 1):
+            self._fit_base()
+            rotation, origin = self._T[:3, :3], self._T[:3, 3]
+            try:
+                solution = solve_stance(
+                    self.description,
+                    self._T,
+                    {n: a[0] for n, a in self._anchor.items()},
+                    self.gravity_world,
+                    joint_positions=self._q,
+                )
+            except StaticsError as exc:  # pragma: no cover - anchors exist here
+                logger.warning("statics failed: %s", exc)
+                return {}
+            torques = dict(solution.joint_torques)
+            forces: dict[str, np.ndarray] = {}
+            slipped = []
+            for name, (foot_w, _) in self._anchor.items():
+                limb = self._limb_by_name[name]
+                chain = self._chains[name]
+                misfit = rotation @ chain.foot_in_base + origin - foot_w
+                squeeze = -self.grip_stiffness_n_m * misfit  # the rock pushes the foot back
+                force = solution.foot_forces_world[name] + squeeze
+                moment = solution.foot_moments_world[name]
+                tau = foot_torques_for_chain(chain, -(rotation.T @ squeeze))
+                for joint_name, value in zip(limb.joint_names, tau.tolist(), strict=True):
+                    torques[joint_name] += value
+                forces[name] = force
+                grip = limb.gripper
+                if (
+                    float(np.linalg.norm(force)) > grip.holding_force_n
+                    or float(np.linalg.norm(moment)) > grip.holding_moment_nm
+                ):
+                    slipped.append(
+                        (name, float(np.linalg.norm(force)), float(np.linalg.norm(moment)))
+                    )
+            if not slipped:
+                break
+            for name, f, m in slipped:
+                logger.warning("%s slips: %.1f N / %.2f N·m beyond the grip's capacity", name, f, m)
+                self._grip[name] = "slipped"
+                self._anchor.pop(name)
+            if not self._anchor:
+                logger.warning("no grip holds the robot: it has fallen")
+                self._fallen = True
+                self._forces = {}
+                return {}
+        self._forces = forces
+        for name, (foot_w, _) in self._current_feet().items():
+            self._feet_world[name] = (
+                self._anchor[name][0].copy() if name in self._anchor else foot_w
+            )
+        return self._horn_loads(torques, torque_enabled)
+
+    def _horn_loads(
+        self, joint_torques: Mapping[str, float], torque_enabled: Mapping[int, bool]
+    ) -> dict[int, float]:
+        loads: dict[int, float] = {}
+        for name, tau in joint_torques.items():
+            spec = self._specs[name]
+            loads[spec.id] = -spec.joint_torque_to_horn(tau)
+        bite_from = 0.8
+        for limb in self._limbs:
+            grip = limb.gripper
+            closing = 1.0 if grip.closed_horn_rad > grip.open_horn_rad else -1.0
+            closure = self._closure[limb.name]
+            touching = self._grip[limb.name] == "gripped" or self._near_surface(limb.name)
+            if torque_enabled.get(limb.gripper_id, False) and touching and closure > bite_from:
+                # the spines resist closing once they bite (the worm self-locks against the rest)
+                loads[limb.gripper_id] = (
+                    -closing * self.bite_torque_nm * (closure - bite_from) / (1.0 - bite_from)
+                )
+            else:
+                loads[limb.gripper_id] = 0.0
+        return loads
+
+    def _near_surface(self, name: str) -> bool:
+        foot_w = self._feet_world[name]
+        grip = self._limb_by_name[name].gripper
+        tol, radius = grip.contact_tolerance_m, grip.grasp_search_radius_m
+        return (
+            float(foot_w @ self._surface.normal) - self._surface.height_under(foot_w, radius) <= tol
+        )

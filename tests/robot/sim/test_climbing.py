@@ -1,0 +1,328 @@
+"""The climbing world: grips hold only on the rock, gravity loads the joints, feet stay put."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from robot import ConfigError, RobotDescription, load_robot_description
+from robot.kinematics import limb_forward, limb_inverse
+from robot.sim import ClimbingModel
+from robot.sim._climbing import wall_axes
+from robot.statics import solve_stance
+
+_DESCRIPTION = load_robot_description()
+_DT = 0.01  # longer than statics_period_s: every call re-solves
+
+
+@pytest.fixture(scope="module")
+def description() -> RobotDescription:
+    return _DESCRIPTION
+
+
+@dataclass(frozen=True)
+class _ScoredWall:
+    """A scored terrain as graspability.assess returns it (only the fields the model reads)."""
+
+    points_input: np.ndarray
+    score: np.ndarray
+
+
+def _scored_wall(bad_centre_wall: tuple[float, float], bad_radius_m: float) -> _ScoredWall:
+    """Points every 5 mm on the 60 deg wall, score 100 except 0 inside one disc."""
+    x_axis, up, _ = wall_axes(60.0)
+    grid = np.arange(-0.6, 0.6, 0.005)
+    xs, ss = np.meshgrid(grid, grid)
+    pts = xs.reshape(-1, 1) * x_axis + ss.reshape(-1, 1) * up
+    bad = np.hypot(xs.ravel() - bad_centre_wall[0], ss.ravel() - bad_centre_wall[1]) < bad_radius_m
+    return _ScoredWall(pts.astype(np.float32), np.where(bad, 0, 100).astype(np.int32))
+
+
+def _horns(model: ClimbingModel) -> dict[int, float]:
+    return model.start_horn_positions_rad()
+
+
+def _enabled() -> dict[int, bool]:
+    return {spec.id: True for spec in _DESCRIPTION.motor_specs().values()}
+
+
+def _set_joint(horns: dict[int, float], name: str, q_rad: float) -> None:
+    spec = _DESCRIPTION.motor_specs()[name]
+    horns[spec.id] = spec.joint_to_horn(q_rad)
+
+
+def _set_gripper(horns: dict[int, float], limb: str, closure: float) -> None:
+    horns[_DESCRIPTION.limb(limb).gripper_id] = _DESCRIPTION.gripper.horn_for_closure(closure)
+
+
+def _q(model: ClimbingModel, limb: str) -> np.ndarray:
+    return model.start_joint_positions()[limb]
+
+
+def test_starts_placed_on_the_wall_all_gripped(description: RobotDescription) -> None:
+    model = ClimbingModel(description)
+    _, up, n = wall_axes(60.0)
+    T = model.base_pose_world()
+    np.testing.assert_allclose(T[:3, 2], n, atol=1e-12)
+    np.testing.assert_allclose(T[:3, 0], up, atol=1e-12)
+    for foot in model.foot_positions_world().values():
+        assert float(foot @ n) == pytest.approx(0.0, abs=1e-9)
+    assert model.grip_states() == {f"limb_{i}": "gripped" for i in range(4)}
+    assert not model.fallen
+    # the nominal stance is the homing pose: a fresh emulator's centre ticks match it
+    np.testing.assert_allclose(list(model.start_positions_tick().values()), 2048.0, atol=1e-3)
+
+
+def test_loads_are_the_statics_through_the_reducers(description: RobotDescription) -> None:
+    model = ClimbingModel(description)
+    loads = model.horn_torques(_horns(model), _enabled(), _DT)
+    feet = model.foot_positions_world()
+    T = model.base_pose_world()
+    expected = solve_stance(
+        description, T, feet, model.gravity_world, joint_positions=model.start_joint_positions()
+    )
+    specs = description.motor_specs()
+    for name in description.joint_names:
+        # the servo must produce the opposite of the external load to hold the joint
+        held = specs[name].horn_torque_to_joint(-loads[specs[name].id])
+        assert held == pytest.approx(expected.joint_torques[name], abs=1e-6)
+    total = sum(model.foot_forces_world().values())
+    np.testing.assert_allclose(total, -description.total_mass_kg * model.gravity_world, atol=1e-6)
+    assert abs(loads[specs["limb_1_pitch1"].id]) > 0.05  # gravity really loads the pitch joints
+
+
+def test_opening_a_gripper_frees_that_foot_and_the_others_carry_the_weight(
+    description: RobotDescription,
+) -> None:
+    model = ClimbingModel(description)
+    horns = _horns(model)
+    model.horn_torques(horns, _enabled(), _DT)
+    base_before = model.base_pose_world()
+    _set_gripper(horns, "limb_0", 0.0)
+    model.horn_torques(horns, _enabled(), _DT)
+    assert model.grip_states()["limb_0"] == "open"
+    forces = model.foot_forces_world()
+    assert set(forces) == {"limb_1", "limb_2", "limb_3"}
+    np.testing.assert_allclose(
+        sum(forces.values()), -description.total_mass_kg * model.gravity_world, atol=1e-6
+    )
+    # lift the free limb: its foot moves with the base, the base stays where the grips hold it
+    q = _q(model, "limb_0")
+    foot_before = model.foot_positions_world()["limb_0"]
+    _set_joint(horns, "limb_0_pitch1", float(q[1]) + 0.3)
+    model.horn_torques(horns, _enabled(), _DT)
+    np.testing.assert_allclose(model.base_pose_world(), base_before, atol=1e-9)
+    foot_after = model.foot_positions_world()["limb_0"]
+    _, _, n = wall_axes(60.0)
+    assert float((foot_after - foot_before) @ n) > 0.03
+
+
+def test_stance_limbs_move_the_base(description: RobotDescription) -> None:
+    model = ClimbingModel(description)
+    horns = _horns(model)
+    model.horn_torques(horns, _enabled(), _DT)
+    before = model.base_pose_world()
+    # the same small change on all four limbs: a symmetric push straight out of the wall
+    for limb in description.limbs:
+        q = _q(model, limb.name)
+        new_q = q.copy()
+        new_q[1] -= 0.05
+        new_q[3] += 0.05  # keep the palm parallel
+        for joint, value in zip(limb.joints, new_q, strict=True):
+            _set_joint(horns, joint.name, float(value))
+        expected_lift = (
+            limb_forward(limb, q).foot_in_base[2] - limb_forward(limb, new_q).foot_in_base[2]
+        )
+    model.horn_torques(horns, _enabled(), _DT)
+    after = model.base_pose_world()
+    np.testing.assert_allclose(after[:3, :3], before[:3, :3], atol=1e-9)
+    moved = after[:3, 3] - before[:3, 3]
+    np.testing.assert_allclose(moved, expected_lift * before[:3, 2], atol=1e-9)
+    assert expected_lift > 0.005
+    for name, foot in model.foot_positions_world().items():
+        assert model.grip_states()[name] == "gripped"
+        assert float(foot @ before[:3, 2]) == pytest.approx(0.0, abs=1e-9)  # feet did not move
+
+
+def test_one_limb_alone_squeezes_the_closed_chain(description: RobotDescription) -> None:
+    model = ClimbingModel(description)
+    horns = _horns(model)
+    model.horn_torques(horns, _enabled(), _DT)
+    relaxed = np.linalg.norm(model.foot_forces_world()["limb_0"])
+    q = _q(model, "limb_0")
+    _set_joint(horns, "limb_0_pitch1", float(q[1]) - 0.02)
+    model.horn_torques(horns, _enabled(), _DT)
+    squeezed = np.linalg.norm(model.foot_forces_world()["limb_0"])
+    assert squeezed > relaxed + 5.0
+    assert model.grip_states()["limb_0"] == "gripped"
+    # a big misfit pulls the foot out of its grip
+    _set_joint(horns, "limb_0_pitch1", float(q[1]) - 0.3)
+    model.horn_torques(horns, _enabled(), _DT)
+    assert model.grip_states()["limb_0"] == "slipped"
+    assert not model.fallen
+
+
+def test_regrip_needs_contact(description: RobotDescription) -> None:
+    model = ClimbingModel(description)
+    horns = _horns(model)
+    _set_gripper(horns, "limb_3", 0.0)
+    model.horn_torques(horns, _enabled(), _DT)
+    # closing again where the palm still touches the wall grips
+    _set_gripper(horns, "limb_3", 1.0)
+    model.horn_torques(horns, _enabled(), _DT)
+    assert model.grip_states()["limb_3"] == "gripped"
+    # open, lift the foot 3 cm off the wall and close: nothing to hold
+    _set_gripper(horns, "limb_3", 0.0)
+    model.horn_torques(horns, _enabled(), _DT)
+    q = _q(model, "limb_3")
+    _set_joint(horns, "limb_3_pitch1", float(q[1]) + 0.2)
+    model.horn_torques(horns, _enabled(), _DT)
+    _set_gripper(horns, "limb_3", 1.0)
+    model.horn_torques(horns, _enabled(), _DT)
+    assert model.grip_states()["limb_3"] == "slipped"
+    assert "limb_3" not in model.foot_forces_world()
+
+
+def test_half_closed_gripper_does_not_hold(description: RobotDescription) -> None:
+    model = ClimbingModel(description)
+    horns = _horns(model)
+    _set_gripper(horns, "limb_1", 0.0)
+    model.horn_torques(horns, _enabled(), _DT)
+    _set_gripper(horns, "limb_1", description.gripper.grip_closed_fraction - 0.05)
+    model.horn_torques(horns, _enabled(), _DT)
+    assert model.grip_states()["limb_1"] == "open"
+
+
+def test_grips_hold_only_on_graspable_terrain(description: RobotDescription) -> None:
+    # the robot stands on graspable rock; one ungraspable patch lies up-slope of limb_0's foot
+    model = ClimbingModel(description, terrain=_scored_wall((0.0, 0.0), 0.0))
+    foot0 = model.foot_positions_world()["limb_0"]
+    x_axis, up, _ = wall_axes(60.0)
+    bad = (float(foot0 @ x_axis), float(foot0 @ up) + 0.04)
+    model = ClimbingModel(description, terrain=_scored_wall(bad, 0.02))
+    horns = _horns(model)
+    _set_gripper(horns, "limb_0", 0.0)
+    model.horn_torques(horns, _enabled(), _DT)
+    # slide the free foot 4 cm up-slope (base x) on the surface by IK, then close
+    T = model.base_pose_world()
+    target_base = T[:3, :3].T @ (foot0 + 0.04 * up - T[:3, 3])
+    q = limb_inverse(description.limb(0), target_base, [0.0, 0.0, 1.0])
+    for joint, value in zip(description.limb(0).joints, q, strict=True):
+        _set_joint(horns, joint.name, float(value))
+    model.horn_torques(horns, _enabled(), _DT)
+    _set_gripper(horns, "limb_0", 1.0)
+    model.horn_torques(horns, _enabled(), _DT)
+    assert model.grip_states()["limb_0"] == "slipped"
+    # back to the graspable start spot: it holds
+    _set_gripper(horns, "limb_0", 0.0)
+    model.horn_torques(horns, _enabled(), _DT)
+    for joint, value in zip(description.limb(0).joints, _q(model, "limb_0"), strict=True):
+        _set_joint(horns, joint.name, float(value))
+    model.horn_torques(horns, _enabled(), _DT)
+    _set_gripper(horns, "limb_0", 1.0)
+    model.horn_torques(horns, _enabled(), _DT)
+    assert model.grip_states()["limb_0"] == "gripped"
+
+
+def test_overloaded_grips_slip_until_it_falls(description: RobotDescription) -> None:
+    weak_grip = description.gripper.model_copy(update={"holding_force_n": 20.0})
+    weak = description.model_copy(
+        update={
+            "limbs": tuple(
+                limb.model_copy(update={"gripper": weak_grip}) for limb in description.limbs
+            )
+        }
+    )
+    model = ClimbingModel(weak)
+    # the 95 N robot cannot hang on four 20 N grips: they let go one after another
+    assert model.horn_torques(_horns(model), _enabled(), _DT) == {}
+    assert model.fallen
+    assert set(model.grip_states().values()) == {"slipped"}
+
+
+def test_one_grip_cannot_hold_the_moment(description: RobotDescription) -> None:
+    model = ClimbingModel(description)
+    horns = _horns(model)
+    for limb in ("limb_0", "limb_1", "limb_2"):
+        _set_gripper(horns, limb, 0.0)
+    assert model.horn_torques(horns, _enabled(), _DT) == {}
+    assert model.fallen
+
+
+def test_two_diagonal_grips_hold(description: RobotDescription) -> None:
+    model = ClimbingModel(description)
+    horns = _horns(model)
+    for limb in ("limb_1", "limb_3"):
+        _set_gripper(horns, limb, 0.0)
+    loads = model.horn_torques(horns, _enabled(), _DT)
+    assert not model.fallen and loads
+    assert set(model.foot_forces_world()) == {"limb_0", "limb_2"}
+
+
+def test_gripper_feels_the_bite_only_on_rock(description: RobotDescription) -> None:
+    model = ClimbingModel(description)
+    horns = _horns(model)
+    gid = description.limb(2).gripper_id
+    assert model.horn_torques(horns, _enabled(), _DT)[gid] != 0.0
+    # the worm self-locks: with torque off the horn feels nothing
+    off = _enabled()
+    off[gid] = False
+    horns[description.limb(2).joints[0].id] += 1e-6  # move something so it re-solves
+    assert model.horn_torques(horns, off, _DT)[gid] == 0.0
+
+
+def test_thread_safe_under_concurrent_reads(description: RobotDescription) -> None:
+    model = ClimbingModel(description, statics_period_s=0.0)
+    horns = _horns(model)
+    errors: list[BaseException] = []
+    stop = threading.Event()
+
+    def physics() -> None:
+        k = 0
+        try:
+            while not stop.is_set():
+                h = dict(horns)
+                _set_joint(h, "limb_0_yaw", 0.01 * math.sin(k * 0.05))
+                model.horn_torques(h, _enabled(), _DT)
+                k += 1
+        except BaseException as exc:  # noqa: BLE001 - reported below
+            errors.append(exc)
+
+    thread = threading.Thread(target=physics)
+    thread.start()
+    deadline = time.monotonic() + 0.5
+    reads = 0
+    while time.monotonic() < deadline:
+        T = model.base_pose_world()
+        assert T.shape == (4, 4) and np.isfinite(T).all()
+        assert len(model.foot_positions_world()) == 4
+        model.grip_states()
+        reads += 1
+    stop.set()
+    thread.join(timeout=5)
+    assert not errors and reads > 10
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"incline_deg": 0.0}, "incline_deg"),
+        ({"incline_deg": 120.0}, "incline_deg"),
+        ({"grasp_threshold": 150}, "grasp_threshold"),
+        ({"terrain": object()}, r"missing \['points_input', 'score'\]"),
+        (
+            {"start_on_wall_m": (5.0, 5.0), "terrain": _scored_wall((0.0, 0.0), 0.0)},
+            "no terrain under",
+        ),
+    ],
+)
+def test_bad_arguments_are_refused(
+    description: RobotDescription, kwargs: dict[str, object], message: str
+) -> None:
+    with pytest.raises(ConfigError, match=message):
+        ClimbingModel(description, **kwargs)  # type: ignore[arg-type]
