@@ -20,29 +20,43 @@ function wsUrl() {
   return `${scheme}://${window.location.host}/ws`;
 }
 
-function connect() {
+let refusal = null;
+
+function connect(onWelcome) {
   socket = new WebSocket(wsUrl());
   socket.onopen = () => {
     const hello = { type: "hello", version: PROTOCOL_VERSION, observe: true, client: "status-page" };
     if (token) hello.token = token;
     socket.send(JSON.stringify(hello));
   };
-  socket.onmessage = (event) => handle(JSON.parse(event.data));
+  socket.onmessage = (event) => {
+    const message = JSON.parse(event.data);
+    handle(message);
+    if (message.type === "welcome" && onWelcome) {
+      const then = onWelcome;
+      onWelcome = null;
+      then();
+    }
+  };
   socket.onclose = () => {
-    $("link").textContent = "disconnected, retrying…";
-    $("link").className = "bad";
-    setTimeout(connect, 1000);
+    if (!refusal) {
+      $("link").textContent = "disconnected, retrying…";
+      $("link").className = "bad";
+    }
+    setTimeout(() => connect(), 1000);
   };
 }
 
 function handle(message) {
   switch (message.type) {
     case "welcome":
+      refusal = null;
       $("link").textContent = `connected (${message.role})`;
       $("link").className = "ok";
       $("session").textContent = message.session_id;
       break;
     case "hello_refused":
+      refusal = message;
       $("link").textContent = `refused: ${message.message}`;
       $("link").className = "bad";
       if (message.code === "bad_token") token = null;
@@ -115,17 +129,11 @@ function sendStop() {
     const entered = window.prompt("Control token (printed when the server started):");
     if (!entered) return;
     token = entered.trim();
-    // reconnect so the hello carries the token; the stop goes out once welcomed
-    socket.onclose = null;
-    socket.close();
-    connect();
-    socket.addEventListener("message", function once(event) {
-      if (JSON.parse(event.data).type === "welcome") {
-        socket.removeEventListener("message", once);
-        sendStop();
-      }
-    });
-    socket.onclose = () => setTimeout(connect, 1000);
+    // reconnect so that the hello carries the token; the stop goes out once welcomed
+    const old = socket;
+    old.onclose = null;
+    old.close();
+    connect(sendStop);
     return;
   }
   if (!socket || socket.readyState !== WebSocket.OPEN) {

@@ -24,6 +24,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="bus baud rate (default 4000000)")
     parser.add_argument("--terrain", dest="terrain_path", type=Path,
                         help="scan the simulated wall is made of (default: synthetic test field)")
+    parser.add_argument("--flat-wall", action="store_true",
+                        help="simulate a flat wall where every grip holds (no terrain)")
     parser.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     parser.add_argument("--http-port", type=int, default=8000, help="HTTP port (default 8000)")
     parser.add_argument("--token", help="control token (default: a new random one, printed)")
@@ -43,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     values = {key: getattr(args, key) for key in (
-        "sim", "serial_port", "baudrate", "terrain_path", "host", "http_port", "token",
+        "sim", "serial_port", "baudrate", "terrain_path", "flat_wall", "host", "http_port", "token",
         "recordings_dir", "telemetry_rate_hz") if getattr(args, key) not in (None, False)}
     if args.no_record:
         values["record"] = False

@@ -1,7 +1,9 @@
 """The server's hold on the robot: starts and stops the ``RobotSystem`` the settings ask for.
 
-With ``sim`` it starts the emulated servo chain on a pty with the climbing model behind it and
-drives it through the real bus, exactly as it would drive the real chain on ``serial_port``.
+With ``sim`` it starts ``robot.control.simulated_system``: the emulated servo chain on a pty
+with the climbing model behind it, driven through the real bus exactly as the real chain on
+``serial_port`` would be. The simulated wall is the scored synthetic test field, a scan
+(``terrain_path``), or with ``flat_wall`` a flat wall that holds everywhere (no terrain).
 Everything the server asks of the robot goes through here, so the hub never touches the bus.
 """
 
@@ -19,9 +21,15 @@ from app import protocol
 from app.server._settings import ServerSettings
 from app.server._telemetry import preview_message
 from robot import RobotDescription, load_robot_description
-from robot.control import CommandResult, RobotState, RobotSystem
+from robot.control import (
+    CommandResult,
+    RobotState,
+    RobotSystem,
+    SimulatedRobotSystem,
+    simulated_system,
+)
 from robot.control import commands as robot_commands
-from robot.sim import ClimbingModel, EmulatedChain
+from robot.sim import EmulatedChain
 
 __all__ = ["RobotLink"]
 
@@ -57,35 +65,29 @@ class RobotLink:
             if self._system is not None:
                 return
             if self.settings.sim:
-                port = self._start_simulation()
+                self._system = self._start_simulation()
+                self.chain = self._system.chain
             else:
                 assert self.settings.serial_port is not None  # settings guarantee it
-                port = self.settings.serial_port
-            system = RobotSystem(self.description, port, self.settings.baudrate,
-                                 terrain=self.terrain)
-            try:
+                system = RobotSystem(self.description, self.settings.serial_port,
+                                     self.settings.baudrate)
                 system.start()
-            except Exception:
-                if self.chain is not None:
-                    self.chain.stop()
-                raise
-            self._system = system
-            logger.info("robot system running on %s", port)
+                self._system = system
+            logger.info("robot system running on %s", self._system.port)
 
-    def _start_simulation(self) -> str:
-        if self.settings.terrain_path is not None:
-            points = graspability.load_point_cloud(self.settings.terrain_path)
-        else:
-            points = graspability.synthetic_test_field(incline_deg=self.settings.incline_deg)
-        gripper = graspability.load_gripper(self.settings.gripper)
-        matching = graspability.load_matching_settings(self.settings.gripper)
-        self.terrain_points_m = points
-        self.terrain = graspability.assess(points, gripper, matching)
-        world = ClimbingModel(self.description, terrain=self.terrain,
-                              incline_deg=self.settings.incline_deg)
-        self.chain = EmulatedChain(self.description.motor_specs(), world,
-                                   baudrate=self.settings.baudrate)
-        return self.chain.start()
+    def _start_simulation(self) -> SimulatedRobotSystem:
+        if not self.settings.flat_wall:
+            if self.settings.terrain_path is not None:
+                points = graspability.load_point_cloud(self.settings.terrain_path)
+            else:
+                points = graspability.synthetic_test_field(incline_deg=self.settings.incline_deg)
+            gripper = graspability.load_gripper(self.settings.gripper)
+            matching = graspability.load_matching_settings(self.settings.gripper)
+            self.terrain_points_m = points
+            self.terrain = graspability.assess(points, gripper, matching)
+        return simulated_system(self.description, self.terrain,
+                                incline_deg=self.settings.incline_deg,
+                                baudrate=self.settings.baudrate)
 
     def stop(self) -> None:
         """Stop the control loop, the bus and (in simulation) the chain."""
@@ -95,9 +97,7 @@ class RobotLink:
                     self._system.stop()
                 finally:
                     self._system = None
-            if self.chain is not None:
-                self.chain.stop()
-                self.chain = None
+                    self.chain = None
 
     def _require(self) -> RobotSystem:
         if self._system is None:

@@ -40,7 +40,9 @@ class ServerSettings(BaseSettings):
     baudrate: int = 4_000_000
     terrain_path: Path | None = None
     """Scan (.pcd/.ply/...) the simulated wall is made of; ``None``: the synthetic test field."""
-    incline_deg: Annotated[float, Field(ge=0.0, le=90.0)] = 60.0
+    flat_wall: bool = False
+    """Simulate a flat wall where every grip holds (no terrain, no scoring at start)."""
+    incline_deg: Annotated[float, Field(gt=0.0, le=90.0)] = 60.0
     gripper: str = "limbero"
     telemetry_rate_hz: Annotated[float, Field(ge=1.0, le=200.0)] = 50.0
     heartbeat_timeout_s: Annotated[float, Field(gt=0.05, le=5.0)] = 0.5
@@ -81,6 +83,8 @@ class ServerSettings(BaseSettings):
     def _one_robot(self) -> Self:
         if self.sim == (self.serial_port is not None):
             raise ValueError("choose exactly one robot: sim=True or serial_port='/dev/ttyUSB0'")
-        if self.terrain_path is not None and not self.sim:
-            raise ValueError("terrain_path is for the simulated robot only (sim=True)")
+        if (self.terrain_path is not None or self.flat_wall) and not self.sim:
+            raise ValueError("terrain_path and flat_wall are for the simulated robot (sim=True)")
+        if self.terrain_path is not None and self.flat_wall:
+            raise ValueError("choose terrain_path or flat_wall, not both")
         return self

@@ -81,10 +81,8 @@ def _score_in_worker(path: str, gripper_name: str, out: Any) -> None:
         gripper = graspability.load_gripper(gripper_name)
         settings = graspability.load_matching_settings(gripper_name)
 
-        def progress(*args: Any) -> None:
-            numbers = [a for a in args if isinstance(a, (int, float))]
-            if numbers:
-                out.put(("progress", 0.05 + 0.9 * float(numbers[-1]), str(args[0])))
+        def progress(stage: str, index: int, total: int) -> None:
+            out.put(("progress", 0.05 + 0.9 * index / max(1, total), stage))
 
         scored = graspability.assess(points, gripper, settings, progress=progress)
         out.put(("done", np.asarray(scored.points_input, dtype=np.float32),

@@ -1,0 +1,152 @@
+"""Fixtures: a real uvicorn on 127.0.0.1 (free port, own thread) serving a --sim robot server.
+
+The robot behind it is the real ``RobotSystem`` on the real bus, talking to the emulated servo
+chain on a pty with the climbing model; nothing here is mocked.
+"""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pytest
+import uvicorn
+from fastapi import FastAPI
+
+from app.server import ScriptClient, ServerSettings, create_app
+from app.server._hub import ServerHub
+from app.server._robot_link import RobotLink
+
+TOKEN = "test-control-token"
+SIM_WALL: dict[str, Any] = {"flat_wall": True}
+"""The simulated wall the fixtures use. Flat (every grip holds) because the climbing model
+cannot yet place the robot on the scored synthetic field (see the report); the terrain tests
+start their own server on the synthetic field."""
+
+
+@dataclass
+class RunningServer:
+    """A started server: its URLs, token, app (for white-box checks) and recordings folder."""
+
+    app: FastAPI
+    settings: ServerSettings
+    http_url: str
+    ws_url: str
+    token: str
+    recordings_dir: Path
+    uvicorn_server: uvicorn.Server
+    thread: threading.Thread
+
+    @property
+    def hub(self) -> ServerHub:
+        hub: ServerHub = self.app.state.hub
+        return hub
+
+    @property
+    def robot(self) -> RobotLink:
+        robot: RobotLink = self.app.state.robot
+        return robot
+
+    def stop(self) -> None:
+        """Shut uvicorn down (runs the lifespan's shutdown: robot, chain, recorder)."""
+        self.uvicorn_server.should_exit = True
+        self.thread.join(timeout=60.0)
+        assert not self.thread.is_alive(), "uvicorn did not shut down"
+
+    def session_file(self) -> Path:
+        files = sorted(self.recordings_dir.glob("*.mcap"))
+        assert len(files) == 1, files
+        return files[0]
+
+
+def start_server(tmp_path: Path, **overrides: Any) -> RunningServer:
+    """Start a simulated robot server on a free loopback port; wait until it serves."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    sock.bind(("127.0.0.1", 0))
+    port = sock.getsockname()[1]
+    values: dict[str, Any] = {"sim": True, "http_port": port, "token": TOKEN,
+                              "recordings_dir": tmp_path / "recordings", **SIM_WALL}
+    values.update(overrides)
+    settings = ServerSettings(**values)
+    app = create_app(settings)
+    config = uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning",
+                            lifespan="on", ws_ping_interval=None)
+    server = uvicorn.Server(config)
+    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]},
+                              name="uvicorn", daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 120.0
+    while not server.started:
+        if not thread.is_alive():
+            raise RuntimeError("the server failed to start (see the log)")
+        if time.monotonic() > deadline:
+            server.should_exit = True
+            raise TimeoutError("the server did not start in 120 s")
+        time.sleep(0.05)
+    return RunningServer(app, settings, f"http://127.0.0.1:{port}", f"ws://127.0.0.1:{port}/ws",
+                         TOKEN, settings.recordings_dir, server, thread)
+
+
+@pytest.fixture
+def server(tmp_path: Path) -> Iterator[RunningServer]:
+    """A fresh simulated server for one test."""
+    running = start_server(tmp_path)
+    try:
+        yield running
+    finally:
+        running.stop()
+
+
+@pytest.fixture
+def server_factory(tmp_path: Path) -> Iterator[Callable[..., RunningServer]]:
+    """Start servers with overridden settings (``server_factory(telemetry_rate_hz=20)``); a test
+    may stop one itself (to read its session file), the rest stop at the end."""
+    started: list[RunningServer] = []
+
+    def make(**overrides: Any) -> RunningServer:
+        running = start_server(tmp_path / f"server{len(started)}", **overrides)
+        started.append(running)
+        return running
+
+    yield make
+    for running in started:
+        if running.thread.is_alive():
+            running.stop()
+
+
+@pytest.fixture(scope="module")
+def shared_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RunningServer]:
+    """One simulated server for a module whose tests do not move the robot."""
+    running = start_server(tmp_path_factory.mktemp("shared"))
+    try:
+        yield running
+    finally:
+        running.stop()
+
+
+@pytest.fixture
+def client_factory() -> Iterator[Callable[..., ScriptClient]]:
+    """Connect clients (closed at the end of the test): ``client_factory(server, token=...)``."""
+    clients: list[ScriptClient] = []
+    servers: list[RunningServer] = []
+
+    def make(running: RunningServer, *, connect: bool = True, **kwargs: Any) -> ScriptClient:
+        client = ScriptClient(running.ws_url, **kwargs)
+        clients.append(client)
+        servers.append(running)
+        if connect:
+            client.connect()
+        return client
+
+    yield make
+    for client in clients:
+        client.close()
+    deadline = time.monotonic() + 5.0  # the next test must find the lease free
+    while any(s.hub.clients for s in servers) and time.monotonic() < deadline:
+        time.sleep(0.01)

@@ -1,0 +1,91 @@
+"""A scripted client climbs one full step through /ws: swing a limb, grip, push the base up."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import httpx
+import numpy as np
+import pytest
+
+from app import protocol as p
+from app.server import ScriptClient
+
+RunningServer = Any  # conftest.RunningServer
+Factory = Callable[..., ScriptClient]
+
+INCLINE = math.radians(60.0)
+UP_SLOPE = np.array([0.0, math.cos(INCLINE), math.sin(INCLINE)])
+WALL_NORMAL = (0.0, -math.sin(INCLINE), math.cos(INCLINE))
+
+
+def _limb(t: p.Telemetry, limb: str) -> p.LimbTelemetry:
+    return next(x for x in t.limbs if x.limb == limb)
+
+
+def _idle(t: p.Telemetry) -> bool:
+    return t.primitive is None or t.primitive.progress >= 1.0
+
+
+def _foothold_candidates(server: RunningServer, foot: np.ndarray) -> list[np.ndarray]:
+    """Graspable map points 2-6 cm up-slope of the foot, nearest to 4 cm first."""
+    document = httpx.get(f"{server.http_url}/api/terrain/map", timeout=10).json()
+    points = np.asarray(document["points_m"], dtype=float)
+    graspable = points[np.asarray(document["graspable"], dtype=bool)]
+    offset = graspable - foot
+    along = offset @ UP_SLOPE
+    lateral = np.linalg.norm(offset - np.outer(along, UP_SLOPE), axis=1)
+    keep = (along > 0.02) & (along < 0.06) & (lateral < 0.03)
+    order = np.argsort(np.abs(along[keep] - 0.04) + lateral[keep])
+    return list(graspable[keep][order])
+
+
+@pytest.mark.slow
+def test_scripted_client_climbs_one_step(server: RunningServer, client_factory: Factory) -> None:
+    client = client_factory(server, token=server.token, name="climber")
+    assert client.role == "controller"
+    start = client.wait_for(lambda t: all(x.grip == "gripped" for x in t.limbs), timeout_s=20)
+    base_start = np.asarray(start.T_world_base)[:3, 3]
+
+    assert client.send(p.SelectSwingLimb(id=client.next_id(), limb="limb_0")).accepted
+    ack = client.send(p.Release(id=client.next_id(), limb="limb_0"))
+    assert ack.accepted, ack
+    released = client.wait_for(lambda t: _limb(t, "limb_0").grip == "open" and _idle(t),
+                               timeout_s=30)
+    foot = np.asarray(_limb(released, "limb_0").foot_world_m)
+
+    chosen = None
+    for point in _foothold_candidates(server, foot)[:40]:
+        preview = client.preview(p.PreviewFoothold(
+            id=client.next_id(), limb="limb_0", point_world_m=tuple(point),
+            normal_world=WALL_NORMAL))
+        if preview.feasible:
+            chosen = point
+            assert preview.graspable is True
+            assert preview.stability_margin_m is not None and preview.stability_margin_m > 0
+            assert preview.min_torque_margin_nm is not None and preview.min_torque_margin_nm > 0
+            break
+    assert chosen is not None, "no feasible graspable foothold 2-6 cm up-slope"
+
+    ack = client.send(p.SetFoothold(id=client.next_id(), limb="limb_0",
+                                    point_world_m=tuple(chosen), normal_world=WALL_NORMAL))
+    assert ack.accepted, ack
+    client.wait_for(lambda t: t.primitive is not None, timeout_s=5)
+    placed = client.wait_for(_idle, timeout_s=60)
+    foot_now = np.asarray(_limb(placed, "limb_0").foot_world_m)
+    assert np.linalg.norm(foot_now - chosen) < 0.01, (foot_now, chosen)
+
+    assert client.send(p.Grip(id=client.next_id(), limb="limb_0")).accepted
+    client.wait_for(lambda t: _limb(t, "limb_0").grip == "gripped" and _idle(t), timeout_s=30)
+
+    ack = client.send(p.MoveBase(id=client.next_id(),
+                                 displacement_world_m=tuple(0.02 * UP_SLOPE)))
+    assert ack.accepted, ack
+    client.wait_for(lambda t: t.primitive is not None, timeout_s=5)
+    done = client.wait_for(_idle, timeout_s=60)
+    climbed = (np.asarray(done.T_world_base)[:3, 3] - base_start) @ UP_SLOPE
+    assert climbed == pytest.approx(0.02, abs=0.005)
+    assert all(x.grip == "gripped" for x in done.limbs)
+    assert done.stability_margin_m is not None and done.stability_margin_m > 0

@@ -1,0 +1,54 @@
+"""A dropped heartbeat stops the robot within 0.6 s, grippers closed, and frees the lease."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from app import protocol as p
+from app.server import ScriptClient
+
+RunningServer = Any  # conftest.RunningServer
+Factory = Callable[..., ScriptClient]
+
+UP_SLOPE = (0.0, math.cos(math.radians(60.0)), math.sin(math.radians(60.0)))
+
+
+def _moving(t: p.Telemetry) -> bool:
+    return t.primitive is not None and t.primitive.progress < 1.0
+
+
+def test_lost_heartbeat_stops_motion_and_keeps_grips(server: RunningServer,
+                                                     client_factory: Factory) -> None:
+    operator = client_factory(server, token=server.token, name="operator", heartbeat_s=0.1)
+    watcher = client_factory(server, name="watcher")
+    operator.wait_for(lambda t: all(x.grip == "gripped" for x in t.limbs), timeout_s=20)
+    ack = operator.send(p.MoveBase(id=operator.next_id(),
+                                   displacement_world_m=tuple(0.03 * np.asarray(UP_SLOPE)),
+                                   duration_s=20.0))
+    assert ack.accepted, ack
+    watcher.wait_for(_moving, timeout_s=5)
+    time.sleep(0.5)
+    moving = watcher.wait_for(_moving, timeout_s=2)
+    assert max(abs(j.velocity_rad_s) for j in moving.joints) > 0.0
+
+    last_sent = operator.stop_heartbeat()
+    stopped_at = None
+    while time.monotonic() - last_sent < 2.0:
+        frame = watcher.latest()
+        if not _moving(frame) and max(abs(j.velocity_rad_s) for j in frame.joints) < 0.02:
+            stopped_at = time.monotonic()
+            break
+    assert stopped_at is not None, "the robot kept moving after the heartbeat stopped"
+    assert stopped_at - last_sent < 0.6 + 0.05  # 0.05 s: one telemetry period + loopback
+    after = watcher.latest()
+    assert all(x.grip == "gripped" for x in after.limbs), after.limbs
+    assert all(j.torque_enabled for j in after.joints)
+    assert after.controlled is False
+    assert server.hub.lease.holder is None
+    ack = operator.send(p.Grip(id=operator.next_id(), limb="limb_0"))
+    assert not ack.accepted and ack.code == "no_lease"

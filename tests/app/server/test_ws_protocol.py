@@ -1,0 +1,162 @@
+"""/ws: hello and version, typed refusals that change nothing, the control lease, no replays."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from typing import Any
+
+import pytest
+from websockets.sync.client import connect
+
+from app import protocol as p
+from app.server import HelloRefusedError, ScriptClient
+
+RunningServer = Any  # conftest.RunningServer (conftest modules cannot be imported)
+Factory = Callable[..., ScriptClient]
+
+
+def _goals(server: RunningServer) -> dict[str, float]:
+    return {name: j.goal_rad for name, j in server.robot.state().joints.items()}
+
+
+def test_welcome_then_telemetry_at_the_configured_rate(shared_server: RunningServer,
+                                                       client_factory: Factory) -> None:
+    client = client_factory(shared_server)
+    assert client.welcome is not None
+    assert client.welcome.version == p.PROTOCOL_VERSION
+    assert client.welcome.role == "observer"
+    first = client.latest()
+    frames = [client.latest() for _ in range(25)]
+    span = frames[-1].time_s - first.time_s
+    assert 25 / span == pytest.approx(shared_server.settings.telemetry_rate_hz, rel=0.25)
+    assert [f.seq for f in frames] == sorted(f.seq for f in frames)
+    last = frames[-1]
+    assert {j.name for j in last.joints} == set(p.JOINT_NAMES)
+    assert {limb.limb for limb in last.limbs} == set(p.LIMB_NAMES)
+    assert last.T_world_base is not None and len(last.T_world_base) == 4
+
+
+@pytest.mark.parametrize(
+    ("hello", "code"),
+    [
+        ({"type": "hello", "version": p.PROTOCOL_VERSION + 1}, "wrong_version"),
+        ({"type": "hello", "version": p.PROTOCOL_VERSION, "token": "not-the-token"}, "bad_token"),
+        ({"type": "stop", "id": "s1"}, "hello_required"),
+        ({"type": "hello"}, "invalid_value"),
+        ("definitely not json", "malformed"),
+    ],
+)
+def test_bad_hello_gets_a_typed_refusal_and_close(shared_server: RunningServer,
+                                                  hello: object, code: str) -> None:
+    before = sum(shared_server.hub.submitted.values())
+    with connect(shared_server.ws_url) as ws:
+        ws.send(hello if isinstance(hello, str) else json.dumps(hello))
+        refusal = p.parse_server_message(ws.recv(timeout=5))
+        assert isinstance(refusal, p.HelloRefused)
+        assert refusal.code == code
+        assert refusal.server_version == p.PROTOCOL_VERSION
+        with pytest.raises(Exception):  # the server closes right after
+            ws.recv(timeout=5)
+        assert ws.close_code == p.CLOSE_REFUSED
+    assert sum(shared_server.hub.submitted.values()) == before
+
+
+def test_script_client_raises_on_wrong_version(shared_server: RunningServer,
+                                               client_factory: Factory) -> None:
+    client = client_factory(shared_server, connect=False)
+    with pytest.raises(HelloRefusedError) as caught:
+        client.connect(version=99)
+    assert caught.value.refusal.code == "wrong_version"
+
+
+@pytest.mark.parametrize(
+    ("frame", "message_id", "code"),
+    [
+        ("{not json", None, "malformed"),
+        ('["a", "list"]', None, "malformed"),
+        ('{"type": "teleport", "id": "u1"}', "u1", "unknown_type"),
+        ('{"type": "grip", "id": "g1", "limb": "limb_7"}', "g1", "invalid_value"),
+        ('{"type": "jog_limb", "id": "j1", "limb": "limb_0", "velocity_world_m_s": [5, 0, 0]}',
+         "j1", "invalid_value"),
+        ('{"type": "set_foothold", "id": "f1", "limb": "limb_0", "point_world_m": [0, 0, 0],'
+         ' "normal_world": [0, 0, 2]}', "f1", "invalid_value"),
+        ('{"type": "move_base", "id": "m1", "displacement_world_m": [0, 1e309, 0]}', "m1",
+         "invalid_value"),
+        ('{"type": "torque_off", "id": "t1", "confirm": false}', "t1", "invalid_value"),
+        ('{"type": "reboot_joint", "id": "r1", "joint": "limb_0_knee"}', "r1", "invalid_value"),
+        ('{"type": "hello", "version": 1}', None, "hello_required"),
+    ],
+)
+def test_bad_commands_are_refused_and_change_nothing(shared_server: RunningServer,
+                                                     client_factory: Factory, frame: str,
+                                                     message_id: str | None, code: str) -> None:
+    client = client_factory(shared_server, token=shared_server.token)
+    assert client.role == "controller"
+    goals, submitted = _goals(shared_server), dict(shared_server.hub.submitted)
+    ack = client.send_raw(frame, message_id=message_id)
+    assert not ack.accepted
+    assert ack.code == code
+    assert ack.message
+    assert dict(shared_server.hub.submitted) == submitted
+    assert _goals(shared_server) == goals
+    # still connected and still in control
+    assert client.send(p.Heartbeat(id=client.next_id())).accepted
+
+
+def test_second_client_cannot_command_without_the_lease(shared_server: RunningServer,
+                                                        client_factory: Factory) -> None:
+    controller = client_factory(shared_server, token=shared_server.token, name="first")
+    assert controller.role == "controller"
+    other = client_factory(shared_server, token=shared_server.token, name="second")
+    other.latest()  # the lease state is sent before any telemetry
+    assert other.role == "observer"
+    assert "another client" in other.leases[-1].reason
+    submitted = dict(shared_server.hub.submitted)
+    for command in (p.Grip(id="o1", limb="limb_0"), p.MoveBase(id="o2", displacement_world_m=(
+            0, 0.01, 0)), p.Heartbeat(id="o3"), p.SelectSwingLimb(id="o4", limb="limb_1")):
+        ack = other.send(command)
+        assert not ack.accepted and ack.code == "no_lease", ack
+    ack = other.send(p.TakeControl(id="o5", token=shared_server.token))
+    assert not ack.accepted and ack.code == "lease_taken"
+    anonymous = client_factory(shared_server, name="anonymous")
+    ack = anonymous.send(p.Stop(id="a1"))
+    assert not ack.accepted and ack.code == "no_lease"
+    assert dict(shared_server.hub.submitted) == submitted
+    # a token holder that only watches may still stop the robot
+    ack = other.send(p.Stop(id="o6"))
+    assert ack.accepted, ack
+    assert shared_server.hub.submitted["stop"] == submitted.get("stop", 0) + 1
+    assert controller.send(p.Heartbeat(id=controller.next_id())).accepted
+
+
+def test_lease_passes_on_when_the_controller_leaves(shared_server: RunningServer,
+                                                    client_factory: Factory) -> None:
+    first = client_factory(shared_server, token=shared_server.token, name="leaver")
+    watcher = client_factory(shared_server, token=shared_server.token, observe=True,
+                             name="watcher")
+    assert first.role == "controller" and watcher.role == "observer"
+    first.close()
+    watcher.wait_for(lambda t: not t.controlled, timeout_s=2.0)
+    assert watcher.leases[-1].controlled is False
+    ack = watcher.send(p.TakeControl(id="w1", token=shared_server.token))
+    assert ack.accepted, ack
+    watcher.latest()
+    assert watcher.role == "controller"
+    assert watcher.send(p.Heartbeat(id="w2")).accepted
+
+
+def test_reconnect_never_replays_old_commands(shared_server: RunningServer,
+                                              client_factory: Factory) -> None:
+    first = client_factory(shared_server, token=shared_server.token, heartbeat_s=None)
+    first.send(p.Heartbeat(id="r0"))
+    submitted = dict(shared_server.hub.submitted)
+    first.close()  # the server stops the robot when its controller leaves (one stop)
+    second = client_factory(shared_server, token=shared_server.token, name="again")
+    assert second.role == "controller"
+    second.latest()
+    second.latest()
+    assert second.acks == {}, "the new connection received acknowledgements it never asked for"
+    expected = dict(submitted)
+    expected["stop"] = expected.get("stop", 0) + 1
+    assert dict(shared_server.hub.submitted) == expected
