@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 
 from robot import ConfigError, RobotDescription, load_robot_description
+from robot.bus import DynamixelBus
 from robot.kinematics import limb_forward, limb_inverse
-from robot.sim import ClimbingModel
+from robot.sim import ClimbingModel, EmulatedChain
 from robot.sim._climbing import wall_axes
 from robot.statics import solve_stance
 
@@ -326,3 +327,47 @@ def test_bad_arguments_are_refused(
 ) -> None:
     with pytest.raises(ConfigError, match=message):
         ClimbingModel(description, **kwargs)  # type: ignore[arg-type]
+
+
+def test_gravity_currents_reach_the_bus_through_the_real_sdk(
+    description: RobotDescription,
+) -> None:
+    """ClimbingModel behind the emulated chain on a pty, read by DynamixelBus (dynamixel-sdk)."""
+    model = ClimbingModel(description)
+    specs = description.motor_specs()
+    chain = EmulatedChain(
+        specs, load_model=model, initial_positions_tick=model.start_positions_tick()
+    )
+    chain.start()
+    try:
+        # the SDK's 16 ms latency budget: the machine is shared, see tests/robot/bus/conftest.py
+        bus = DynamixelBus(chain.device_path, 4_000_000, specs, latency_timer_ms=16.0)
+        bus.connect()
+        try:
+            bus.torque_enable()
+            time.sleep(0.3)
+            currents = bus.sync_read("Present_Current")
+            positions = bus.sync_read("Present_Position")
+        finally:
+            bus.disconnect()
+    finally:
+        chain.stop()
+    assert model.grip_states() == {f"limb_{i}": "gripped" for i in range(4)}
+    expected = solve_stance(
+        description,
+        model.base_pose_world(),
+        model.foot_positions_world(),
+        model.gravity_world,
+        joint_positions=model.start_joint_positions(),
+    )
+    for limb in description.limbs:
+        start_q = model.start_joint_positions()[limb.name]
+        for joint, q in zip(limb.joints, start_q, strict=True):
+            assert positions[joint.name] == pytest.approx(float(q), abs=0.01)
+    for name in ("limb_0_yaw", "limb_1_pitch1", "limb_2_pitch2", "limb_3_wrist"):
+        joint = description.joint(name)
+        kt = description.servo_model(joint.model).torque_per_amp_nm
+        want_a = expected.joint_torques[name] / (joint.reduction * joint.efficiency * kt)
+        assert abs(want_a) > 0.02
+        # 2.69 mA per count; positive current pushes the joint positive
+        assert currents[name] == pytest.approx(want_a, abs=0.01 + 0.05 * abs(want_a))
