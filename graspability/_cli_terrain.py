@@ -2,7 +2,8 @@
 
 ``limbero terrain synth [--seed N] [--incline 60] --out F.pcd`` writes the field that the demo
 and ``limbero score`` use by default as a binary PCD (x y z float32, world frame W), so other
-tools (open3d, CloudCompare, PCL) can open it. Bad arguments get one line on stderr and exit 2.
+tools (open3d, CloudCompare, PCL) can open it; its VIEWPOINT is the virtual scanner's position
+in W (see ``synthetic_scan_origin``). Bad arguments get one line on stderr and exit 2.
 """
 
 from __future__ import annotations
@@ -41,15 +42,19 @@ def run(args: argparse.Namespace) -> int:
     if not out.parent.is_dir():
         return _fail(f"{out}: folder '{out.parent}' does not exist")
     from graspability._io import write_pcd  # noqa: PLC0415 (keep `limbero --help` fast)
-    from graspability._synth import synthetic_test_field  # noqa: PLC0415
+    from graspability._synth import (  # noqa: PLC0415
+        synthetic_scan_origin,
+        synthetic_test_field,
+    )
 
     started = time.perf_counter()
     try:
         points = synthetic_test_field(seed=args.seed, incline_deg=args.incline)
     except ValueError as exc:
         return _fail(str(exc).replace("incline_deg", "--incline"))
+    viewpoint = synthetic_scan_origin(args.incline)
     try:
-        write_pcd(points, out)
+        write_pcd(points, out, viewpoint_m=viewpoint)
     except OSError as exc:
         return _fail(f"{out}: cannot write: {exc.strerror or exc}")
     seconds = time.perf_counter() - started

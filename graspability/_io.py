@@ -17,10 +17,14 @@ from pathlib import Path
 
 import lzf  # python-neo-lzf: liblzf's C decoder for binary_compressed PCD
 import numpy as np
+from numpy.typing import ArrayLike
 
 logger = logging.getLogger(__name__)
 
 SUPPORTED_EXTENSIONS: tuple[str, ...] = (".pcd", ".ply", ".xyz", ".csv")
+
+# A PCD header is a dozen short lines; this is far more than any real one needs.
+_HEADER_BYTES = 64 * 1024
 
 # Relative size of the second principal spread below which a cloud counts as a line.
 _COLLINEAR_RATIO = 1e-6
@@ -167,6 +171,8 @@ class _PcdHeader:
     points: int
     data: str
     data_offset: int
+    viewpoint: tuple[str, ...] = ()
+    """The VIEWPOINT values as written (tx ty tz qw qx qy qz); parsed only when asked for."""
 
     @property
     def point_step(self) -> int:
@@ -265,7 +271,10 @@ def _parse_pcd_header(file: Path, raw: bytes) -> _PcdHeader:
         )
     if points < 0:
         raise PointCloudError(file, f"PCD header says POINTS {points}")
-    return _PcdHeader(names, sizes, types, counts, points, data_kind, min(offset, len(raw)))
+    viewpoint = tuple(fields.get("VIEWPOINT", ["0", "0", "0", "1", "0", "0", "0"]))
+    return _PcdHeader(
+        names, sizes, types, counts, points, data_kind, min(offset, len(raw)), viewpoint
+    )
 
 
 def _pcd_ascii(file: Path, header: _PcdHeader, body: bytes) -> np.ndarray:
@@ -355,6 +364,35 @@ def _pcd_binary_compressed(file: Path, header: _PcdHeader, body: memoryview) -> 
             unpacked, dtype=header.numpy_type(axis), count=header.points, offset=start
         )
     return out
+
+
+def read_pcd_viewpoint(path: str | os.PathLike[str]) -> np.ndarray:
+    """(3,) float64 sensor position from a PCD's ``VIEWPOINT`` line, file frame, metres.
+
+    PCL's default (no line) is the origin. Scans in a sensor frame have the sensor there; our
+    synthetic field is in W and names its virtual scanner here, so a plane fit can orient its
+    normal toward the sensor as the reference does. Reads only the header.
+
+    Raises
+    ------
+    PointCloudError
+        Missing file, not a ``.pcd``, or a malformed header.
+    """
+    file = Path(path)
+    if not file.is_file():
+        raise PointCloudError(file, "no such file")
+    if file.suffix.lower() != ".pcd":
+        raise PointCloudError(file, "only PCD files carry a VIEWPOINT")
+    with file.open("rb") as stream:
+        head = stream.read(_HEADER_BYTES)
+    values = _parse_pcd_header(file, head).viewpoint
+    try:
+        pose = np.array([float(v) for v in values], dtype=np.float64)
+    except ValueError as exc:
+        raise PointCloudError(file, f"PCD VIEWPOINT is not numeric: {exc}") from exc
+    if pose.shape != (7,) or not np.isfinite(pose).all():
+        raise PointCloudError(file, f"PCD VIEWPOINT needs 7 finite numbers, got {len(values)}")
+    return pose[:3]
 
 
 # --------------------------------------------------------------------------------------- PLY
@@ -493,8 +531,16 @@ def _is_name(token: str) -> bool:
 # ------------------------------------------------------------------------------------ writing
 
 
-def write_pcd(points: np.ndarray, path: str | os.PathLike[str]) -> Path:
+def write_pcd(
+    points: np.ndarray,
+    path: str | os.PathLike[str],
+    *,
+    viewpoint_m: ArrayLike | None = None,
+) -> Path:
     """Write (N, 3) points as a ``DATA binary`` PCD with fields ``x y z`` (float32).
+
+    ``viewpoint_m`` (3,), the sensor position in the points' frame, goes into the
+    ``VIEWPOINT`` line (identity orientation); by default the origin, as PCL writes it.
 
     The file appears whole or not at all: it is written next to ``path`` and renamed into
     place, so a failed write never leaves a half file that a later load would call truncated.
@@ -512,9 +558,13 @@ def write_pcd(points: np.ndarray, path: str | os.PathLike[str]) -> Path:
     if not np.isfinite(array).all():
         raise ValueError("points must be finite (no NaN or inf)")
     xyz = np.ascontiguousarray(array, dtype="<f4")
+    origin = np.zeros(3) if viewpoint_m is None else np.asarray(viewpoint_m, dtype=np.float64)
+    if origin.shape != (3,) or not np.isfinite(origin).all():
+        raise ValueError(f"viewpoint_m must be 3 finite numbers, got {viewpoint_m!r}")
+    viewpoint = " ".join(repr(float(v)) for v in origin)
     header = (
         "# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\n"
-        f"TYPE F F F\nCOUNT 1 1 1\nWIDTH {len(xyz)}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\n"
+        f"TYPE F F F\nCOUNT 1 1 1\nWIDTH {len(xyz)}\nHEIGHT 1\nVIEWPOINT {viewpoint} 1 0 0 0\n"
         f"POINTS {len(xyz)}\nDATA binary\n"
     ).encode("ascii")
     target = Path(path)

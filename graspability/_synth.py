@@ -73,6 +73,24 @@ def scan_origin_wall(width_m: float, height_m: float, sensor_distance_m: float) 
     return np.array([-0.07 * width_m, -0.25 * height_m, sensor_distance_m])
 
 
+def synthetic_scan_origin(
+    incline_deg: float = 60.0,
+    *,
+    width_m: float = 1.5,
+    height_m: float = 1.0,
+    sensor_distance_m: float = 1.35,
+) -> np.ndarray:
+    """(3,) float64 position of the field's virtual scanner in the world frame W, metres.
+
+    The field's points are in W, where the reference's rule "the plane normal points back to
+    the origin (the sensor)" does not hold: the wall passes through W's origin. Scoring the
+    cloud relative to this point (``points - origin``, a sensor-frame scan) restores it;
+    ``limbero terrain synth`` also writes it as the PCD ``VIEWPOINT``.
+    """
+    _check_arguments(incline_deg, width_m, height_m, sensor_distance_m, 0.0)
+    return wall_rotation(incline_deg) @ scan_origin_wall(width_m, height_m, sensor_distance_m)
+
+
 def synthetic_test_field(
     seed: int = 0,
     incline_deg: float = 60.0,

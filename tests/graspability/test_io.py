@@ -10,7 +10,7 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from graspability._io import PointCloudError, load_point_cloud
+from graspability._io import PointCloudError, load_point_cloud, read_pcd_viewpoint, write_pcd
 
 RNG = np.random.default_rng(7)
 
@@ -331,3 +331,58 @@ def test_truncated_binary_ply(tmp_path: Path) -> None:
     assert o3d.io.write_point_cloud(path, cloud)
     path.write_bytes(path.read_bytes()[:-7])
     assert "truncated" in _error(path)
+
+
+# ----------------------------------------------------------------------------- writing
+
+
+def test_write_pcd_round_trips_through_us_and_open3d(tmp_path: Path) -> None:
+    xyz = _terrain_like(1000)
+    path = write_pcd(xyz.astype(np.float64), tmp_path / "out.pcd", viewpoint_m=[0.1, -1.2, 0.7])
+    assert path == tmp_path / "out.pcd"
+    assert b"DATA binary\n" in path.read_bytes()[:400]
+    assert np.array_equal(load_point_cloud(path), xyz)
+    assert np.array_equal(_open3d_xyz(path), xyz)
+    np.testing.assert_array_equal(read_pcd_viewpoint(path), [0.1, -1.2, 0.7])
+    assert not list(tmp_path.glob(".*partial"))
+
+
+def test_shared_scans_have_their_viewpoint_at_the_origin(shared_data: Path) -> None:
+    scan = shared_data / "terrain" / "limbero_testfield.pcd"
+    np.testing.assert_array_equal(read_pcd_viewpoint(scan), np.zeros(3))
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [np.zeros((0, 3)), np.zeros((5, 2)), np.array([[0.0, 0.0, np.nan]])],
+    ids=["empty", "two-columns", "nan"],
+)
+def test_write_pcd_refuses_bad_points_and_writes_nothing(tmp_path: Path, bad: np.ndarray) -> None:
+    with pytest.raises(ValueError, match="points"):
+        write_pcd(bad, tmp_path / "bad.pcd")
+    assert not list(tmp_path.iterdir())
+
+
+def test_write_pcd_failure_keeps_the_old_file(tmp_path: Path) -> None:
+    target = tmp_path / "keep.pcd"
+    write_pcd(_terrain_like(10), target)
+    before = target.read_bytes()
+    with pytest.raises(ValueError, match="viewpoint"):
+        write_pcd(_terrain_like(20), target, viewpoint_m=[1.0, 2.0])
+    assert target.read_bytes() == before
+
+
+def test_read_pcd_viewpoint_errors(tmp_path: Path) -> None:
+    ply = tmp_path / "cloud.ply"
+    ply.write_bytes(b"ply\nformat ascii 1.0\nend_header\n")
+    with pytest.raises(PointCloudError, match="only PCD"):
+        read_pcd_viewpoint(ply)
+    bad = tmp_path / "bad_view.pcd"
+    header = _pcd_header(MIXED_FIELDS, 1, "ascii").replace(
+        b"VIEWPOINT 0 0 0 1 0 0 0", b"VIEWPOINT 0 0"
+    )
+    bad.write_bytes(header + b"1 2 3 4 0 0 0 0 0\n")
+    with pytest.raises(PointCloudError, match="VIEWPOINT needs 7"):
+        read_pcd_viewpoint(bad)
+    with pytest.raises(PointCloudError, match="no such file"):
+        read_pcd_viewpoint(tmp_path / "absent.pcd")

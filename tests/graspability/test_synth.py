@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
+from graspability import MatchingSettings, assess, load_gripper
 from graspability._synth import (
     _scatter_rocks,
     scan_origin_wall,
+    synthetic_scan_origin,
     synthetic_test_field,
     wall_rotation,
 )
@@ -193,3 +195,34 @@ def test_noise_free_scan_lies_on_the_mesh(field_wall: np.ndarray) -> None:
     assert np.std(clean[np.abs(clean[:, 2]) < 0.005, 2]) < 0.5 * np.std(
         field_wall[np.abs(field_wall[:, 2]) < 0.005, 2]
     )
+
+
+def test_scan_origin_in_world_is_the_wall_frame_origin_rotated() -> None:
+    origin = synthetic_scan_origin(75.0)
+    np.testing.assert_allclose(
+        origin, wall_rotation(75.0) @ scan_origin_wall(WIDTH_M, HEIGHT_M, SENSOR_M)
+    )
+    # In front of the wall: SENSOR_M out along the outward normal.
+    assert np.isclose(origin @ wall_rotation(75.0)[:, 2], SENSOR_M)
+
+
+def test_field_scores_sensibly_for_the_limbero_gripper(field: np.ndarray) -> None:
+    """Some, not most, candidates graspable; a few dozen clusters, on the rocks' tops.
+
+    Scored as the scanner saw it (relative to its origin), where the reference's rule for the
+    plane normal (point back to the sensor) holds; in W the wall passes through the origin.
+    """
+    origin = synthetic_scan_origin()
+    scored = assess(
+        (field - origin).astype(np.float32), load_gripper("limbero"), MatchingSettings()
+    )
+    candidates, graspable = len(scored.score), int(scored.graspable.sum())
+    assert candidates > 10_000
+    assert 0.01 * candidates < graspable < 0.25 * candidates
+    assert 5 <= len(scored.clusters_input) <= 80
+    # The regression plane faces the scanner, i.e. out of the wall.
+    normal_wall = wall_rotation(60.0)[:, 2]
+    assert scored.rotation[:, 2] @ normal_wall > 0.99
+    # Graspable points sit on rocks, well above the bare wall.
+    heights = (scored.points_input[scored.graspable] + origin) @ normal_wall
+    assert np.mean(heights > 0.01) > 0.95
