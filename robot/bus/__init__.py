@@ -21,6 +21,7 @@ from robot.bus._tables import (
     RegisterBlock,
     model_table,
 )
+from robot.bus._thread import BusThread, CycleStats, JointStates
 
 __all__ = [
     "GOAL_MOTION",
@@ -30,9 +31,12 @@ __all__ = [
     "PRESENT_STATE",
     "SUPPORTED_BAUDRATES",
     "BusError",
+    "BusThread",
     "CommunicationError",
+    "CycleStats",
     "DynamixelBus",
     "InstructionError",
+    "JointStates",
     "ModelMismatchError",
     "ModelTable",
     "MotorSpec",

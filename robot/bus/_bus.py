@@ -190,6 +190,15 @@ class DynamixelBus:
         if not self._connected:
             raise BusError(f"bus on {self.port_name} is not connected; call connect() first")
 
+    def motor(self, name: str) -> MotorSpec:
+        """The ``MotorSpec`` of ``name``; a KeyError listing the motors otherwise."""
+        return self._motor(name)
+
+    def model(self, name: str) -> ModelTable:
+        """The control table / motor figures of ``name``'s servo model."""
+        self._motor(name)
+        return self._tables[name]
+
     def _motor(self, name: str) -> MotorSpec:
         try:
             return self.motors[name]

@@ -3,8 +3,8 @@
 ``dynamixel_sdk.PortHandler`` computes its packet timeout from a module-wide ``LATENCY_TIMER``
 (16 ms, the FTDI default) and polls the port in a busy loop. We set the U2D2's latency timer to
 1 ms, so the timeout can shrink to match; and when no byte is waiting, ``readPort`` blocks in
-``select`` for up to ``poll_s`` so the CPU (and, with an in-process emulator, the GIL) is free.
-The packet logic stays the SDK's own.
+``select`` until a byte comes or the packet times out, so the CPU (and, with an in-process
+emulator, the GIL) is free meanwhile. The packet logic stays the SDK's own.
 """
 
 from __future__ import annotations
@@ -17,12 +17,11 @@ from dynamixel_sdk import PortHandler
 class LowLatencyPortHandler(PortHandler):  # type: ignore[misc]
     """A ``PortHandler`` whose packet timeout uses ``latency_timer_ms`` instead of 16 ms."""
 
-    def __init__(self, port_name: str, latency_timer_ms: float = 1.0, poll_s: float = 0.0005):
+    def __init__(self, port_name: str, latency_timer_ms: float = 1.0):
         if latency_timer_ms < 0:
             raise ValueError(f"latency_timer_ms must be >= 0, got {latency_timer_ms}")
         super().__init__(port_name)
         self.latency_timer_ms = float(latency_timer_ms)
-        self.poll_s = float(poll_s)
 
     def setPacketTimeout(self, packet_length: int) -> None:  # noqa: N802 (SDK name)
         """Timeout [ms] = bytes on the wire + twice the latency timer + 2 ms, as the SDK does."""
@@ -32,11 +31,14 @@ class LowLatencyPortHandler(PortHandler):  # type: ignore[misc]
         )
 
     def readPort(self, length: int) -> bytes:  # noqa: N802 (SDK name)
-        """Up to ``length`` bytes; if none are waiting, wait up to ``poll_s`` for some."""
+        """Up to ``length`` bytes; if none are waiting, block until some come or the packet
+        timeout [ms] runs out (the SDK then sees the timeout on its next check)."""
         data: bytes = self.ser.read(length)
-        if data or self.poll_s <= 0:
+        if data:
             return data
-        ready, _, _ = select.select([self.ser.fileno()], [], [], self.poll_s)
-        if ready:
-            data = self.ser.read(length)
+        left_ms = self.packet_timeout - self.getTimeSinceStart()
+        if left_ms > 0:
+            ready, _, _ = select.select([self.ser.fileno()], [], [], left_ms / 1000.0)
+            if ready:
+                data = self.ser.read(length)
         return data

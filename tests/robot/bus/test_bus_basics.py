@@ -33,7 +33,7 @@ def test_unplugged_id_is_named_at_connect(
     chain.unplug(23)
     bus = DynamixelBus(port, 4_000_000, motors)
     with pytest.raises(ModelMismatchError, match=r"limb_1_pitch2 \(ID 23\)") as info:
-        bus.connect(retries=0)
+        bus.connect()
     assert info.value.missing == {"limb_1_pitch2": 23}
     assert not bus.is_connected
     chain.replug(23)

@@ -1,0 +1,145 @@
+"""BusThread over the real SDK and the emulated chain: goals in, snapshots out, faults reported."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections.abc import Iterator
+
+import pytest
+
+from robot.bus import BusError, BusThread, DynamixelBus, JointStates
+from robot.sim import EmulatedChain
+
+
+@pytest.fixture
+def thread(bus: DynamixelBus) -> Iterator[BusThread]:
+    # 1 s watchdog: the shared test machine stalls threads for 100+ ms at times.
+    t = BusThread(bus, rate_hz=200.0, watchdog_s=1.0)
+    t.start()
+    yield t
+    t.stop()
+
+
+def wait_for(thread: BusThread, pred: object, timeout_s: float = 3.0) -> JointStates:
+    deadline = time.monotonic() + timeout_s
+    while True:
+        s = thread.state()
+        if pred(s):  # type: ignore[operator]
+            return s
+        assert time.monotonic() < deadline, f"condition not met; last state {s}"
+        time.sleep(0.01)
+
+
+def test_snapshots_keep_coming_and_are_immutable(thread: BusThread) -> None:
+    first = thread.state()
+    assert len(first.positions_rad) == 20
+    assert first.voltage_v == pytest.approx(12.0)
+    later = wait_for(thread, lambda s: s.stats.cycles >= first.stats.cycles + 20)
+    assert later.timestamp_s > first.timestamp_s
+    assert later.stats.rate_hz > 0
+    with pytest.raises(TypeError):
+        later.positions_rad["limb_0_yaw"] = 1.0  # type: ignore[index]
+
+
+def test_goals_move_the_joints_and_watchdog_does_not_trip_while_running(
+    thread: BusThread, chain: EmulatedChain
+) -> None:
+    thread.torque_enable().result(timeout=2)
+    goals = {"limb_0_pitch1": 0.2, "limb_3_wrist": -0.15}
+    thread.set_goals(goals, {"limb_0_pitch1": 0.5})
+    s = wait_for(
+        thread, lambda s: all(abs(s.positions_rad[n] - q) < 2e-3 for n, q in goals.items())
+    )
+    assert s.stale is False
+    assert chain.register(12, "Bus_Watchdog") == 50  # armed, not tripped (-1)
+    assert chain.register(12, "Profile_Velocity") == round(0.5 * 3.5 / (0.229 * 0.10472))
+
+
+def test_bad_goals_are_refused_in_the_callers_thread(thread: BusThread, bus: DynamixelBus) -> None:
+    before = thread.goals()
+    with pytest.raises(KeyError, match="limb_9_yaw"):
+        thread.set_goals({"limb_0_yaw": 0.2, "limb_9_yaw": 0.0})
+    with pytest.raises(ValueError, match="NaN"):
+        thread.set_goals({"limb_0_yaw": float("nan")})
+    assert thread.goals() == before
+
+
+def test_goal_beyond_the_servo_limits_is_refused(bus: DynamixelBus) -> None:
+    bus.set_joint_limits("limb_1_yaw", -0.5, 0.5)
+    t = BusThread(bus, watchdog_s=0.0)
+    t.start()
+    try:
+        with pytest.raises(ValueError, match=r"limb_1_yaw: goal 0.7000 rad outside"):
+            t.set_goals({"limb_1_yaw": 0.7})
+    finally:
+        t.stop()
+
+
+def test_fault_is_reported_and_reboot_through_a_future(
+    thread: BusThread, chain: EmulatedChain
+) -> None:
+    chain.inject_overload(33)
+    s = wait_for(thread, lambda s: s.faults["limb_2_pitch2"] != 0)
+    assert s.faults["limb_2_pitch2"] == 0x20
+    assert s.faulted == ["limb_2_pitch2"]
+    assert thread.running
+
+    async def recover() -> None:
+        await asyncio.wrap_future(thread.reboot("limb_2_pitch2"))
+
+    asyncio.run(recover())
+    wait_for(thread, lambda s: not s.faulted)
+    assert chain.register(33, "Torque_Enable") == 1
+
+
+def test_lost_replies_give_stale_snapshots_not_a_dead_thread(
+    thread: BusThread, chain: EmulatedChain
+) -> None:
+    errors_before = thread.state().stats.comm_errors
+    chain.unplug(44)
+    s = wait_for(thread, lambda s: s.stale)
+    assert s.stats.comm_errors > errors_before
+    chain.replug(44)
+    wait_for(thread, lambda s: not s.stale)
+    assert thread.running
+
+
+def test_request_errors_reach_the_caller(thread: BusThread) -> None:
+    future = thread.write("Operating_Mode", "limb_0_yaw", 4)
+    future.result(timeout=2)  # torque is off: EEPROM write allowed
+    thread.torque_enable(["limb_0_yaw"]).result(timeout=2)
+    with pytest.raises(BusError, match="access error"):
+        thread.write("Operating_Mode", "limb_0_yaw", 3).result(timeout=2)
+    with pytest.raises(ValueError):
+        thread.write("Profile_Velocity", "limb_0_yaw", -1.0)
+    assert thread.running
+
+
+def test_stop_switches_the_watchdog_off(bus: DynamixelBus, chain: EmulatedChain) -> None:
+    t = BusThread(bus, watchdog_s=0.1)
+    t.start()
+    assert chain.register(11, "Bus_Watchdog") == 5
+    t.stop()
+    assert not t.running
+    assert chain.register(11, "Bus_Watchdog") == 0
+    with pytest.raises(BusError, match="not running"):
+        t.reboot("limb_0_yaw").result(timeout=1)
+
+
+def test_a_stalled_thread_trips_the_watchdog_then_rearms_it(
+    bus: DynamixelBus, chain: EmulatedChain
+) -> None:
+    t = BusThread(bus, watchdog_s=0.1)
+    t.start()
+    try:
+        t.torque_enable(["limb_1_wrist"]).result(timeout=2)
+        # A request that blocks the loop for 3 watchdog periods: the servos stop and hold.
+        t.request(lambda _bus: time.sleep(0.3)).result(timeout=2)
+        s = wait_for(t, lambda s: s.stats.watchdog_rearms >= 1)
+        assert chain.register(24, "Torque_Enable") == 1
+        t.set_goals({"limb_1_wrist": 0.1})
+        wait_for(t, lambda s: abs(s.positions_rad["limb_1_wrist"] - 0.1) < 2e-3)
+        assert s.stats.watchdog_rearms >= 1
+    finally:
+        t.stop()
