@@ -53,7 +53,7 @@ class FaultsPanel:
             self.listing.content = "no faults"
         else:
             self.listing.content = "\n".join(
-                f"- 🔴 **{f.source}** ({f.code}): {f.message}" for f in faults
+                f"- **{f.source}** ({f.code}): {f.message}" for f in faults
             )
         joints = tuple(dict.fromkeys(j for f in faults if (j := joint_of(f)) is not None))
         can_reboot = bool(joints) and self._on_reboot is not None

@@ -11,8 +11,8 @@ LIMB_LABELS: dict[str, str] = {
     "limb_2": "2 rear-right", "limb_3": "3 front-right",
 }
 GRIP_WORDS: dict[str, str] = {
-    "gripped": "🟢 gripping", "closing": "🟡 closing", "opening": "🟡 opening",
-    "open": "⚪ open", "slipping": "🔴 SLIPPING", "unknown": "🟣 unknown",
+    "gripped": "**gripping**", "closing": "closing…", "opening": "opening…",
+    "open": "open", "slipping": "**SLIPPING**", "unknown": "unknown",
 }
 
 
@@ -32,7 +32,7 @@ def limbs_markdown(telemetry: protocol.Telemetry) -> str:
     rows.append(
         "stability margin: **n/a**" if margin is None
         else f"stability margin: **{margin * 1000:.0f} mm**"
-        + (" ⚠ unstable" if margin <= 0 else "")
+        + (" (UNSTABLE)" if margin <= 0 else "")
     )
     if telemetry.primitive is not None:
         p = telemetry.primitive

@@ -21,7 +21,8 @@ logger = logging.getLogger(__name__)
 
 SPEEDS: tuple[str, ...] = ("0.25x", "0.5x", "1x", "2x", "4x", "8x")
 TICK_S = 0.05
-EVENT_ICONS = {"command": "➡", "ack": "✔", "refusal": "✖", "fault": "🔴", "lease": "🔑"}
+EVENT_ICONS = {"command": "→", "ack": "ok", "refusal": "REFUSED", "fault": "FAULT",
+               "lease": "lease"}
 
 
 class PlaybackPanel:

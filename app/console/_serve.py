@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import signal
 import threading
 import time
 
@@ -24,8 +25,11 @@ def url_of(server: viser.ViserServer) -> str:
 
 
 def wait_until_interrupted(stop: threading.Event | None = None) -> None:
-    """Block the CLI's main thread until Ctrl+C (or ``stop`` is set)."""
+    """Block the CLI's main thread until Ctrl+C, SIGTERM (or ``stop`` is set), so the
+    caller's cleanup runs either way (the demo must stop its server child)."""
     stop = stop or threading.Event()
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, lambda _sig, _frame: stop.set())
     try:
         while not stop.is_set():
             time.sleep(0.2)

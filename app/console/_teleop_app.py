@@ -54,9 +54,9 @@ def preview_markdown(preview: protocol.FootholdPreview, local_score: float | Non
         )
     lines.append("")
     if preview.feasible:
-        lines.append("✅ **feasible**: press *Confirm step* to move")
+        lines.append("**FEASIBLE**: press *Confirm step* to move")
     else:
-        lines.append(f"❌ **not feasible**: {preview.message or preview.code or 'refused'}")
+        lines.append(f"**NOT FEASIBLE**: {preview.message or preview.code or 'refused'}")
     return "\n".join(lines)
 
 
@@ -69,7 +69,7 @@ class TeleopApp:
         self.link = link
         server.gui.configure_theme(control_width="large", dark_mode=False)
         server.scene.set_up_direction("+z")
-        self.status = server.gui.add_markdown("🔌 connecting to the robot…", order=-99)
+        self.status = server.gui.add_markdown("connecting to the robot…", order=-99)
         self.take_control = server.gui.add_button("Take control", visible=False, order=-98)
         self.take_control.on_click(self._on_take_control)
         self.teleop = TeleopPanel(
@@ -213,11 +213,11 @@ class TeleopApp:
                                     auto_close_seconds=8.0)
 
     def _on_status(self, text: str) -> None:
-        self.status.content = f"🔌 {text}"
+        self.status.content = f"robot link: {text}"
 
     def _on_lease(self, lease: protocol.LeaseState) -> None:
-        role = "🎮 **you control the robot**" if lease.role == "controller" else (
-            "👀 observing" + (" (someone else controls)" if lease.controlled else ""))
+        role = "**You control the robot.**" if lease.role == "controller" else (
+            "Observing" + (" (someone else controls)" if lease.controlled else ""))
         self.status.content = role + (f"  \n{lease.reason}" if lease.reason else "")
         self.take_control.visible = lease.role != "controller"
 
@@ -235,7 +235,7 @@ class TeleopApp:
         what = COMMAND_WORDS.get(kind or "", kind or "command")
         self._notify(f"Refused: {what}", ack.message or f"the server said {ack.code}")
         if is_preview:
-            self.teleop.preview.content = f"❌ **preview refused**: {ack.message}"
+            self.teleop.preview.content = f"**PREVIEW REFUSED**: {ack.message}"
             self.preview_shown.set()
 
     def _on_preview(self, preview: protocol.FootholdPreview) -> None:

@@ -111,7 +111,7 @@ class TeleopPanel:
             self.jog_buttons: dict[str, viser.GuiButtonHandle] = {}
             for label, key in (("▲ up-slope", "up-slope"), ("▼ down-slope", "down-slope"),
                                ("◀ left", "left"), ("▶ right", "right"),
-                               ("⤒ away from wall", "away"), ("⤓ toward wall", "toward")):
+                               ("away from the wall", "away"), ("toward the wall", "toward")):
                 button = gui.add_button(f"Jog {label}")
                 button.on_hold(self._jog_callback(key), callback_hz=JOG_RENEW_HZ)
                 self.jog_buttons[key] = button

@@ -44,7 +44,7 @@ class TerrainPanel:
         self,
         server: viser.ViserServer,
         *,
-        max_display_points: int = 200_000,
+        max_display_points: int = 150_000,
         graspable_threshold: float | None = None,
         order: float = 10.0,
     ) -> None:
@@ -69,8 +69,10 @@ class TerrainPanel:
 
     def show(self, terrain: TerrainMap, *, graspable_threshold: float | None = None) -> None:
         """Replace what is drawn by ``terrain`` (one atomic scene update)."""
-        scan_idx = display_indices(terrain.scan_points, self._max_display_points)
-        scan = terrain.scan_points[scan_idx]
+        # A map whose scan is its candidates (the server's map) is drawn once, not twice.
+        has_scan = terrain.scan_points is not terrain.points
+        scan_idx = display_indices(terrain.scan_points, self._max_display_points // 2)
+        scan = terrain.scan_points[scan_idx] if has_scan else np.zeros((0, 3), np.float32)
         cand_idx = display_indices(
             terrain.points, self._max_display_points, keep=terrain.graspable
         )
@@ -79,11 +81,15 @@ class TerrainPanel:
         size_m = float(max(terrain.voxel_size_m, 0.001))
         pick = np.concatenate([scan, cand]).astype(np.float32)
         with self._server.atomic():
-            self._scan_handle = self._server.scene.add_point_cloud(
-                "/terrain/scan", scan, SCAN_RGB, point_size=size_m * 0.8,
-                precision="float32", point_shape="circle", point_shading="flat",
-                visible=self.show_scan.value,
-            )
+            if has_scan:
+                self._scan_handle = self._server.scene.add_point_cloud(
+                    "/terrain/scan", scan, SCAN_RGB, point_size=size_m * 0.8,
+                    precision="float32", point_shape="circle", point_shading="flat",
+                    visible=self.show_scan.value,
+                )
+            else:
+                self._server.scene.remove_by_name("/terrain/scan")
+                self._scan_handle = None
             self._server.scene.add_point_cloud(
                 "/terrain/score", cand, colors, point_size=size_m * 1.4,
                 precision="float32", point_shape="circle", point_shading="flat",
