@@ -80,6 +80,8 @@ class RobotSystem:
     settings : controller tuning and safety margins.
     initial_T_world_base : where the robot is when it starts (4, 4); default
         :func:`wall_base_pose` for ``incline_deg``.
+    watchdog_s : the servos' Bus Watchdog [s]: they stop if the bus thread goes silent this
+        long. Default the description's ``bus.watchdog_ms``.
     """
 
     def __init__(
@@ -93,6 +95,7 @@ class RobotSystem:
         settings: ControlSettings | None = None,
         initial_T_world_base: ArrayLike | None = None,
         incline_deg: float = 60.0,
+        watchdog_s: float | None = None,
     ) -> None:
         if not 0 < rate_hz <= 1000:
             raise ValueError(f"rate_hz must be in (0, 1000], got {rate_hz}")
@@ -115,6 +118,9 @@ class RobotSystem:
         if initial.shape != (4, 4):
             raise ValueError(f"initial_T_world_base must be (4, 4), got {initial.shape}")
         self._initial_T = initial
+        self.watchdog_s = (
+            description.bus.watchdog_ms / 1000.0 if watchdog_s is None else float(watchdog_s)
+        )
         self.predictor = StancePredictor(description, self.settings.gravity_world)
         self.controller = HighLevelController(description, self.settings, self.predictor)
         self.estimator = BasePoseEstimator(initial, self.settings.slip_threshold_m)
@@ -149,7 +155,7 @@ class RobotSystem:
         bus.connect()
         try:
             configure_servos(bus, self.description)
-            bus_thread = BusThread(bus, self.rate_hz, watchdog_s=self._watchdog_s())
+            bus_thread = BusThread(bus, self.rate_hz, watchdog_s=self.watchdog_s)
             bus_thread.start()
         except BaseException:
             bus.disconnect()
@@ -432,9 +438,6 @@ class RobotSystem:
         for limb in self.description.limbs:
             limits[limb.gripper_name] = stall * gripper.worm_reduction * gripper.worm_efficiency
         return limits
-
-    def _watchdog_s(self) -> float:
-        return self.description.bus.watchdog_ms / 1000.0
 
     def _state_to_publish(
         self, *, states: JointStates | None = None, now: float | None = None, running: bool
