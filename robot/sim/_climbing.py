@@ -8,7 +8,9 @@ the gripping feet) plus the squeeze from any misfit of the closed chain (a sprin
 reducers. A gripper that closes (past ``grip_closed_fraction`` of its travel) while its palm
 touches the surface holds only where the terrain is graspable; otherwise it closes on nothing and
 is ``"slipped"``. A held foot whose force or moment exceeds the grip's capacity slips too. With no
-grip left the robot has fallen (it hangs on its safety rope: no more loads).
+grip left the robot has fallen (it hangs on its safety rope: no more loads). A limb with any joint
+whose torque is off (cut, or an overloaded servo) is limp: its grip still anchors the foot but it
+carries no load, so the other stance limbs take its share (the paper's cascading overloads).
 
 Frames: the wall and a scored terrain's points are in the world frame W (docs/architecture.md):
 the wall passes through the origin, contains W's x axis, rises at ``incline_deg``.
@@ -27,7 +29,12 @@ from scipy.spatial import cKDTree
 
 from robot._description import RobotDescription
 from robot.errors import ConfigError, StaticsError, UnreachableError
-from robot.kinematics import foot_torques_for_chain, limb_chain, limb_inverse
+from robot.kinematics import (
+    foot_torques_for_chain,
+    gravity_torques_for_chain,
+    limb_chain,
+    limb_inverse,
+)
 from robot.statics import solve_stance
 
 logger = logging.getLogger(__name__)
@@ -209,6 +216,7 @@ class ClimbingModel:
         self._fallen = False
         self._loads: dict[int, float] = {}
         self._last_horns: dict[int, float] | None = None
+        self._last_enabled: dict[int, bool] | None = None
         self._since_solve_s = math.inf
         self._start_q = {name: q.copy() for name, q in self._q.items()}
         self._chains = {limb.name: limb_chain(limb, self._q[limb.name]) for limb in self._limbs}
@@ -270,8 +278,9 @@ class ClimbingModel:
                 return {}
             self._since_solve_s += max(0.0, float(dt_s))
             horns = dict(horn_positions_rad)
-            moved = horns != self._last_horns
-            self._last_horns = horns
+            enabled = dict(torque_enabled)
+            moved = horns != self._last_horns or enabled != self._last_enabled
+            self._last_horns, self._last_enabled = horns, enabled
             if moved:
                 self._read_servos(horns)
             changed = self._update_grips()
@@ -280,7 +289,7 @@ class ClimbingModel:
             if not changed and (not moved or self._since_solve_s < self.statics_period_s):
                 return dict(self._loads)
             self._since_solve_s = 0.0
-            self._loads = self._solve(torque_enabled)
+            self._loads = self._solve(enabled)
             return dict(self._loads)
 
     def _read_servos(self, horns: Mapping[int, float]) -> None:
@@ -366,31 +375,57 @@ class ClimbingModel:
         self._T = np.eye(4)
         self._T[:3, :3], self._T[:3, 3] = rotation, origin
 
+    def _limp_limbs(self, torque_enabled: Mapping[int, bool]) -> set[str]:
+        """Limbs with a joint whose torque is off: they cannot push, their grip only anchors."""
+        return {
+            limb.name
+            for limb in self._limbs
+            if any(not torque_enabled.get(joint.id, True) for joint in limb.joints)
+        }
+
+    def _gravity_only(
+        self,
+    ) -> tuple[dict[str, float], dict[str, np.ndarray], dict[str, np.ndarray]]:
+        """Each limb's own weight, nothing pushing: the base rests on its limp limbs' grips."""
+        g_base = self._T[:3, :3].T @ self.gravity_world
+        torques: dict[str, float] = {}
+        for limb in self._limbs:
+            tau = gravity_torques_for_chain(limb, self._chains[limb.name], g_base)
+            torques.update(zip(limb.joint_names, tau.tolist(), strict=True))
+        return torques, {}, {}
+
     def _solve(self, torque_enabled: Mapping[int, bool]) -> dict[int, float]:
+        limp = self._limp_limbs(torque_enabled)
         for _ in range(len(self._limbs) + 1):
             self._fit_base()
             rotation, origin = self._T[:3, :3], self._T[:3, 3]
-            try:
-                solution = solve_stance(
-                    self.description,
-                    self._T,
-                    {n: a[0] for n, a in self._anchor.items()},
-                    self.gravity_world,
-                    joint_positions=self._q,
-                )
-            except StaticsError as exc:  # pragma: no cover - anchors exist here
-                logger.warning("statics failed: %s", exc)
-                return {}
-            torques = dict(solution.joint_torques)
-            forces: dict[str, np.ndarray] = {}
+            support = {n: a[0] for n, a in self._anchor.items() if n not in limp}
+            if not support:
+                torques, stance_forces, stance_moments = self._gravity_only()
+            else:
+                try:
+                    solution = solve_stance(
+                        self.description,
+                        self._T,
+                        support,
+                        self.gravity_world,
+                        joint_positions=self._q,
+                    )
+                except StaticsError as exc:  # pragma: no cover - support is not empty here
+                    logger.warning("statics failed: %s", exc)
+                    return {}
+                torques = dict(solution.joint_torques)
+                stance_forces = solution.foot_forces_world
+                stance_moments = solution.foot_moments_world
+            forces: dict[str, np.ndarray] = {n: np.zeros(3) for n in self._anchor if n in limp}
             slipped = []
-            for name, (foot_w, _) in self._anchor.items():
+            for name, foot_w in support.items():
                 limb = self._limb_by_name[name]
                 chain = self._chains[name]
                 misfit = rotation @ chain.foot_in_base + origin - foot_w
                 squeeze = -self.grip_stiffness_n_m * misfit  # the rock pushes the foot back
-                force = solution.foot_forces_world[name] + squeeze
-                moment = solution.foot_moments_world[name]
+                force = stance_forces[name] + squeeze
+                moment = stance_moments[name]
                 tau = foot_torques_for_chain(chain, -(rotation.T @ squeeze))
                 for joint_name, value in zip(limb.joint_names, tau.tolist(), strict=True):
                     torques[joint_name] += value

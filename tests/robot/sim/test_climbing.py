@@ -371,3 +371,32 @@ def test_gravity_currents_reach_the_bus_through_the_real_sdk(
         assert abs(want_a) > 0.02
         # 2.69 mA per count; positive current pushes the joint positive
         assert currents[name] == pytest.approx(want_a, abs=0.01 + 0.05 * abs(want_a))
+
+
+def test_a_limp_limb_hands_its_load_to_the_others(description: RobotDescription) -> None:
+    model = ClimbingModel(description)
+    horns = _horns(model)
+    enabled = _enabled()
+    enabled[description.joint("limb_1_pitch1").id] = False  # e.g. an overloaded servo cut torque
+    loads = model.horn_torques(horns, enabled, _DT)
+    assert model.grip_states()["limb_1"] == "gripped"  # the worm-geared grip still holds
+    forces = model.foot_forces_world()
+    np.testing.assert_allclose(forces["limb_1"], 0.0)
+    np.testing.assert_allclose(
+        sum(forces.values()), -description.total_mass_kg * model.gravity_world, atol=1e-6
+    )
+    feet = model.foot_positions_world()
+    three = solve_stance(
+        description,
+        model.base_pose_world(),
+        {n: feet[n] for n in ("limb_0", "limb_2", "limb_3")},
+        model.gravity_world,
+        joint_positions=model.start_joint_positions(),
+    )
+    specs = description.motor_specs()
+    for name in ("limb_1_pitch2", "limb_2_pitch1", "limb_3_yaw"):
+        held = specs[name].horn_torque_to_joint(-loads[specs[name].id])
+        assert held == pytest.approx(three.joint_torques[name], abs=1e-6)
+    # torque back on: limb_1 carries its share again
+    model.horn_torques(horns, _enabled(), _DT)
+    assert np.linalg.norm(model.foot_forces_world()["limb_1"]) > 10.0
