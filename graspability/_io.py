@@ -70,6 +70,10 @@ class PointCloudError(ValueError):
         self.reason = " ".join(reason.split())  # one line, whatever the cause said
         super().__init__(f"{self.path}: {self.reason}")
 
+    def __reduce__(self) -> tuple[type[PointCloudError], tuple[str, str]]:
+        # Rebuild from (path, reason) so the error survives a worker process (pickle).
+        return (type(self), (self.path, self.reason))
+
 
 def load_point_cloud(path: str | os.PathLike[str]) -> np.ndarray:
     """Read a terrain scan and return its finite points.

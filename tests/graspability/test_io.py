@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import pickle
 from pathlib import Path
 
 import lzf
@@ -191,6 +192,18 @@ def _error(path: Path) -> str:
 
 def test_missing_file(tmp_path: Path) -> None:
     assert "no such file" in _error(tmp_path / "absent.pcd")
+
+
+def test_error_survives_pickling_to_and_from_a_worker_process(tmp_path: Path) -> None:
+    with pytest.raises(PointCloudError) as info:
+        load_point_cloud(tmp_path / "absent.pcd")
+    copy = pickle.loads(pickle.dumps(info.value))
+    assert type(copy) is PointCloudError
+    assert (copy.path, copy.reason, str(copy)) == (
+        info.value.path,
+        info.value.reason,
+        str(info.value),
+    )
 
 
 def test_unknown_extension(tmp_path: Path) -> None:
