@@ -8,10 +8,11 @@ packet with a result code (access, limit, range...) is an ``InstructionError``.
 from __future__ import annotations
 
 from robot.bus._tables import HARDWARE_ERROR_BITS, STATUS_ERRORS
+from robot.errors import RobotError
 
 
-class BusError(RuntimeError):
-    """Root of every bus error. (Moves under ``robot.errors.RobotError`` once that exists.)"""
+class BusError(RobotError, RuntimeError):
+    """Root of every bus error (a ``RobotError``; still a RuntimeError for older callers)."""
 
 
 class CommunicationError(BusError):
