@@ -30,8 +30,13 @@ def _idle(t: p.Telemetry) -> bool:
 
 
 def _foothold_candidates(server: RunningServer, foot: np.ndarray) -> list[np.ndarray]:
-    """Graspable map points 2-6 cm up-slope of the foot, nearest to 4 cm first."""
-    document = httpx.get(f"{server.http_url}/api/terrain/map", timeout=10).json()
+    """Graspable map points 2-6 cm up-slope of the foot, nearest to 4 cm first; on a flat
+    wall (no map), points of the wall plane up-slope of the foot."""
+    response = httpx.get(f"{server.http_url}/api/terrain/map", timeout=10)
+    if response.status_code == 404:
+        on_wall = foot - (foot @ np.asarray(WALL_NORMAL)) * np.asarray(WALL_NORMAL)
+        return [on_wall + d * UP_SLOPE for d in (0.04, 0.03, 0.05, 0.02)]
+    document = response.json()
     points = np.asarray(document["points_m"], dtype=float)
     graspable = points[np.asarray(document["graspable"], dtype=bool)]
     offset = graspable - foot
@@ -63,7 +68,8 @@ def test_scripted_client_climbs_one_step(server: RunningServer, client_factory: 
             normal_world=WALL_NORMAL))
         if preview.feasible:
             chosen = point
-            assert preview.graspable is True
+            # no terrain on a flat wall: the preview says "unknown", not "graspable"
+            assert preview.graspable is (None if server.settings.flat_wall else True)
             assert preview.stability_margin_m is not None and preview.stability_margin_m > 0
             assert preview.min_torque_margin_nm is not None and preview.min_torque_margin_nm > 0
             break

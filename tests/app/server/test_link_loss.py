@@ -29,26 +29,36 @@ def test_lost_heartbeat_stops_motion_and_keeps_grips(server: RunningServer,
     operator.wait_for(lambda t: all(x.grip == "gripped" for x in t.limbs), timeout_s=20)
     ack = operator.send(p.MoveBase(id=operator.next_id(),
                                    displacement_world_m=tuple(0.03 * np.asarray(UP_SLOPE)),
-                                   duration_s=20.0))
+                                   duration_s=4.0))
     assert ack.accepted, ack
-    watcher.wait_for(_moving, timeout_s=5)
-    time.sleep(0.5)
-    moving = watcher.wait_for(_moving, timeout_s=2)
-    assert max(abs(j.velocity_rad_s) for j in moving.joints) > 0.0
+    before = watcher.wait_for(lambda t: _moving(t) and t.primitive.progress > 0.3,  # type: ignore[union-attr]
+                              timeout_s=5)
+    time.sleep(0.1)
+    during = watcher.wait_for(_moving, timeout_s=2)
+    assert _largest_step(before, during) > 1e-3, "the base move does not move the joints"
 
     last_sent = operator.stop_heartbeat()
     stopped_at = None
+    previous = watcher.latest()
     while time.monotonic() - last_sent < 2.0:
         frame = watcher.latest()
-        if not _moving(frame) and max(abs(j.velocity_rad_s) for j in frame.joints) < 0.02:
+        if not _moving(frame) and _largest_step(previous, frame) < 1e-5:
             stopped_at = time.monotonic()
             break
+        previous = frame
     assert stopped_at is not None, "the robot kept moving after the heartbeat stopped"
-    assert stopped_at - last_sent < 0.6 + 0.05  # 0.05 s: one telemetry period + loopback
+    assert stopped_at - last_sent < 0.6 + 0.05  # 0.05 s: two telemetry periods + loopback
     after = watcher.latest()
+    assert _largest_step(frame, after) < 1e-5
     assert all(x.grip == "gripped" for x in after.limbs), after.limbs
     assert all(j.torque_enabled for j in after.joints)
     assert after.controlled is False
     assert server.hub.lease.holder is None
     ack = operator.send(p.Grip(id=operator.next_id(), limb="limb_0"))
     assert not ack.accepted and ack.code == "no_lease"
+
+
+def _largest_step(earlier: p.Telemetry, later: p.Telemetry) -> float:
+    """Largest joint position change between two frames [rad]."""
+    old = {j.name: j.position_rad for j in earlier.joints}
+    return max(abs(j.position_rad - old[j.name]) for j in later.joints)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -55,8 +56,17 @@ def test_status_page_is_served(shared_server: RunningServer) -> None:
     assert _get(shared_server, "/status.js").status_code == 200
 
 
-def test_simulated_wall_map_is_there_at_start(shared_server: RunningServer) -> None:
-    document = _get(shared_server, "/api/terrain/map", params={"max_points": 1000}).json()
+def test_flat_wall_has_no_map_until_a_scan_is_scored(shared_server: RunningServer) -> None:
+    response = _get(shared_server, "/api/terrain/map")
+    assert response.status_code == 404
+    assert "no terrain" in response.json()["detail"]
+
+
+@pytest.mark.slow
+def test_simulated_wall_map_is_there_at_start(
+        server_factory: Callable[..., RunningServer]) -> None:
+    server = server_factory(flat_wall=False)  # the scored synthetic test field
+    document = _get(server, "/api/terrain/map", params={"max_points": 1000}).json()
     assert document["name"] == "simulated wall"
     assert 0 < len(document["points_m"]) <= 1000
     assert len(document["score"]) == len(document["graspable"]) == len(document["points_m"])

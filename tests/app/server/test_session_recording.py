@@ -36,9 +36,11 @@ def test_session_file_has_every_command_and_ack_in_order(
 
     messages = list(read_session(server.session_file()))
     topics = [m[0] for m in messages]
-    for topic in ("/session", "/robot/description", "/telemetry", "/terrain/points",
-                  "/terrain/scores", "/client/command", "/server/ack", "/server/preview"):
+    for topic in ("/session", "/robot/description", "/telemetry", "/client/command",
+                  "/server/ack", "/server/preview"):
         assert topic in topics, topic
+    if not server.settings.flat_wall:  # a flat simulated wall has no terrain to record
+        assert "/terrain/points" in topics and "/terrain/scores" in topics
     from_client = [m[2] for m in messages if m[0] in {"/client/command", "/client/invalid"}
                    and m[2]["client"] == _client_id(messages)]
     acks = [m[2]["message"] for m in messages if m[0] == "/server/ack"
@@ -59,8 +61,8 @@ def test_session_file_has_every_command_and_ack_in_order(
                if m[0] == "/client/command")
     description = next(m[2] for m in messages if m[0] == "/robot/description")
     assert "<robot" in description["urdf"]
-    scores = next(m[2] for m in messages if m[0] == "/terrain/scores")
-    assert len(point_cloud_arrays(scores)["score"]) > 0
+    for scores in (m[2] for m in messages if m[0] == "/terrain/scores"):
+        assert len(point_cloud_arrays(scores)["score"]) > 0
     telemetry = [m[2] for m in messages if m[0] == "/telemetry"]
     assert len(telemetry) > 5
     assert [t["seq"] for t in telemetry] == sorted(t["seq"] for t in telemetry)
