@@ -14,7 +14,7 @@ from collections.abc import Mapping
 from concurrent.futures import Future
 
 from robot._description import RobotDescription
-from robot.bus import BusThread, DynamixelBus, JointStates, decode_hardware_error
+from robot.bus import BusError, BusThread, DynamixelBus, JointStates, decode_hardware_error
 
 logger = logging.getLogger(__name__)
 
@@ -119,9 +119,31 @@ class JointController:
         return self.thread.reboot(name)
 
     def torque_on(self) -> Future[None]:
-        """Torque on everywhere, holding the present positions."""
-        return self.thread.torque_enable()
+        """Torque on everywhere at once, holding the present positions.
+
+        One sync write turns every servo on in the same instant: enabled one by one, the
+        first limb to hold would carry the whole robot for a moment (and its grip may slip).
+        A servo that stays off (faulted) makes the future fail, naming it.
+        """
+        names = list(self.thread.names)
+        thread = self.thread
+
+        def enable(bus: DynamixelBus) -> None:
+            present = bus.sync_read_with_alerts("Present_Position", names).values
+            goals = {n: present[n]["Present_Position"] for n in names}
+            bus.sync_write("Goal_Position", goals)
+            thread.set_goals(goals)
+            bus.sync_write("Torque_Enable", dict.fromkeys(names, 1.0))
+            enabled = bus.sync_read_with_alerts("Torque_Enable", names).values
+            off = [n for n in names if not enabled[n]["Torque_Enable"]]
+            if off:
+                raise BusError(f"torque stayed off on {', '.join(off)} (faulted?)")
+
+        return self.thread.request(enable)
 
     def torque_off(self) -> Future[None]:
-        """Torque off everywhere."""
-        return self.thread.torque_disable()
+        """Torque off everywhere at once (one sync write)."""
+        names = list(self.thread.names)
+        return self.thread.request(
+            lambda bus: bus.sync_write("Torque_Enable", dict.fromkeys(names, 0.0))
+        )

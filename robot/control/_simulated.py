@@ -19,7 +19,9 @@ class SimulatedRobotSystem(RobotSystem):
     ``chain`` is the :class:`~robot.sim.EmulatedChain` (fault injection) and ``world`` the
     :class:`~robot.sim.ClimbingModel` (the simulated truth). ``stop()`` stops the chain too.
     The Bus Watchdog defaults to 1 s: the emulator integrates a stall of its thread (up to
-    0.5 s on a loaded machine) at once, which would trip a 100 ms watchdog on every servo.
+    0.5 s on a loaded machine) at once, which would trip a 100 ms watchdog on every servo. The
+    latency timer defaults to 4 ms (reply timeout ~10 ms): the emulator shares the process (and
+    its GIL, switched every 5 ms) with the control loop, so it answers later than a real chain.
     """
 
     def __init__(
@@ -32,6 +34,7 @@ class SimulatedRobotSystem(RobotSystem):
         rate_hz: float = 200.0,
         settings: ControlSettings | None = None,
         watchdog_s: float = 1.0,
+        latency_timer_ms: float = 4.0,
     ) -> None:
         self.chain = chain
         self.world = world
@@ -45,6 +48,7 @@ class SimulatedRobotSystem(RobotSystem):
             initial_T_world_base=world.base_pose_world(),
             incline_deg=world.incline_deg,
             watchdog_s=watchdog_s,
+            latency_timer_ms=latency_timer_ms,
         )
 
     def stop(self) -> None:

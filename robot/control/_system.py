@@ -82,6 +82,8 @@ class RobotSystem:
         :func:`wall_base_pose` for ``incline_deg``.
     watchdog_s : the servos' Bus Watchdog [s]: they stop if the bus thread goes silent this
         long. Default the description's ``bus.watchdog_ms``.
+    latency_timer_ms : the port's latency timer [ms], which sets the reply timeout. Default
+        the description's ``bus.latency_timer_ms``.
     """
 
     def __init__(
@@ -96,6 +98,7 @@ class RobotSystem:
         initial_T_world_base: ArrayLike | None = None,
         incline_deg: float = 60.0,
         watchdog_s: float | None = None,
+        latency_timer_ms: float | None = None,
     ) -> None:
         if not 0 < rate_hz <= 1000:
             raise ValueError(f"rate_hz must be in (0, 1000], got {rate_hz}")
@@ -118,6 +121,10 @@ class RobotSystem:
         if initial.shape != (4, 4):
             raise ValueError(f"initial_T_world_base must be (4, 4), got {initial.shape}")
         self._initial_T = initial
+        self.latency_timer_ms = (
+            float(description.bus.latency_timer_ms) if latency_timer_ms is None
+            else float(latency_timer_ms)
+        )
         self.watchdog_s = (
             description.bus.watchdog_ms / 1000.0 if watchdog_s is None else float(watchdog_s)
         )
@@ -150,9 +157,9 @@ class RobotSystem:
             return
         bus = DynamixelBus(
             self.port, self.baudrate, self.description.motor_specs(),
-            latency_timer_ms=self.description.bus.latency_timer_ms,
+            latency_timer_ms=self.latency_timer_ms,
         )
-        bus.connect()
+        self._connect(bus)
         try:
             configure_servos(bus, self.description)
             bus_thread = BusThread(bus, self.rate_hz, watchdog_s=self.watchdog_s)
@@ -174,6 +181,21 @@ class RobotSystem:
         self._thread = threading.Thread(target=self._run, name="control-loop", daemon=True)
         self._thread.start()
         logger.info("robot system running at %.0f Hz on %s", self.rate_hz, self.port)
+
+    @staticmethod
+    def _connect(bus: DynamixelBus, attempts: int = 3) -> None:
+        """Connect, trying again after a pause: a chain just powered (or an emulator just
+        started on a loaded host) may miss the first pings; a servo that is really missing
+        still fails, naming itself."""
+        for attempt in range(attempts):
+            try:
+                bus.connect(retries=3)
+                return
+            except BusError as exc:
+                if attempt == attempts - 1:
+                    raise
+                logger.warning("connect attempt %d failed (%s); trying again", attempt + 1, exc)
+                time.sleep(0.2)
 
     def stop(self) -> None:
         """Stop the control loop and the bus thread; torque stays as it is (the robot holds)."""

@@ -1,12 +1,80 @@
-"""Fixtures for the controller tests."""
+"""Fixtures for the controller tests: the description and robots on the simulated wall.
+
+The simulation runs in real time, so the system tests keep motions short: a release opens the
+gripper to 80 % closure (below the 90 % at which the spines hold) rather than all the way.
+"""
 
 from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
 
 import pytest
 
 import robot
+from robot.control import ControlSettings, RobotState, SimulatedRobotSystem, simulated_system
+from robot.control import commands as cmd
+
+FAST = ControlSettings(release_closure=0.8)
 
 
 @pytest.fixture(scope="session")
 def description() -> robot.RobotDescription:
     return robot.load_robot_description()
+
+
+@pytest.fixture
+def sim(description: robot.RobotDescription) -> Iterator[SimulatedRobotSystem]:
+    """A started robot on the flat 60° wall, all four feet gripped; stopped afterwards."""
+    system = simulated_system(description, settings=FAST)
+    try:
+        yield system
+    finally:
+        system.stop()
+
+
+WaitUntil = Callable[..., RobotState]
+
+
+@pytest.fixture
+def wait_until() -> WaitUntil:
+    """``wait_until(system, predicate, timeout_s)``: poll snapshots until one satisfies it."""
+
+    def wait(system: SimulatedRobotSystem, predicate: Callable[[RobotState], bool],
+             timeout_s: float = 10.0, what: str = "condition") -> RobotState:
+        deadline = time.monotonic() + timeout_s
+        state = system.state()
+        while time.monotonic() < deadline:
+            state = system.state()
+            if predicate(state):
+                return state
+            time.sleep(0.02)
+        raise AssertionError(f"timed out after {timeout_s} s waiting for {what}; "
+                             f"last event {state.last_event!r}, primitive {state.primitive}")
+
+    return wait
+
+
+@pytest.fixture
+def release(wait_until: WaitUntil) -> Callable[[SimulatedRobotSystem, str], RobotState]:
+    """Select and release a limb, and wait until its gripper is open."""
+
+    def run(system: SimulatedRobotSystem, limb: str) -> RobotState:
+        assert system.submit(cmd.SelectSwingLimb(limb)).accepted
+        result = system.submit(cmd.Release(limb))
+        assert result.accepted, result.message
+        return wait_until(system, lambda s: s.limbs[limb].grip == "open", 10.0, f"{limb} open")
+
+    return run
+
+
+@pytest.fixture
+def settle(wait_until: WaitUntil) -> Callable[..., RobotState]:
+    """``settle(system, timeout_s)``: wait for a newer snapshot, then for no primitive running."""
+
+    def run(system: SimulatedRobotSystem, timeout_s: float = 15.0) -> RobotState:
+        start = system.state().sequence
+        wait_until(system, lambda s: s.sequence > start + 1, 2.0, "a new snapshot")
+        return wait_until(system, lambda s: s.primitive is None, timeout_s, "the primitive to end")
+
+    return run

@@ -1,0 +1,124 @@
+"""RobotSystem on the emulated chain through the real dynamixel-sdk: swing, grip, base motion."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from robot.control import commands as cmd
+
+pytestmark = pytest.mark.slow
+
+
+def test_start_state_matches_the_simulated_world(sim):
+    state = sim.state()
+    assert state.running and state.torque_enabled and not state.faults
+    assert state.gripping == ("limb_0", "limb_1", "limb_2", "limb_3")
+    assert np.allclose(state.T_world_base, sim.world.base_pose_world(), atol=1e-6)
+    truth = sim.world.foot_positions_world()
+    for limb, telemetry in state.limbs.items():
+        assert telemetry.contact and np.allclose(telemetry.foot_world, truth[limb], atol=1e-4)
+    assert state.stability_margin_m > 0.1
+    assert set(state.joints) == set(sim.description.motor_specs())
+    later = sim.wait_for(state.sequence)
+    assert later.sequence > state.sequence and later.timestamp_s >= state.timestamp_s
+    with pytest.raises(ValueError):  # snapshots are read-only
+        state.T_world_base[0, 0] = 2.0
+
+
+def test_swing_reaches_the_foothold_and_grips_there(sim, release, settle, wait_until):
+    release(sim, "limb_0")
+    assert sim.world.grip_states()["limb_0"] == "open"
+    T = sim.state().T_world_base
+    start = sim.world.foot_positions_world()["limb_0"]
+    target = start + 0.03 * T[:3, 0] - 0.01 * T[:3, 1]  # 3 cm up-slope, 1 cm inwards
+    preview = sim.preview_foothold("limb_0", target, T[:3, 2])
+    assert preview.feasible and preview.reachable and preview.code == "ok"
+    assert preview.stability_margin_m is not None and preview.stability_margin_m > 0
+    result = sim.submit(cmd.SetFoothold("limb_0", target, T[:3, 2]))
+    assert result.accepted, result.message
+    during = wait_until(sim, lambda s: s.primitive is not None, 2.0, "the swing to start")
+    assert during.primitive.name == "swing" and during.primitive.limb == "limb_0"
+    assert sim.submit(cmd.Grip("limb_0")).code == "busy"
+    state = settle(sim, 15.0)
+    assert state.last_event == "", state.last_event
+    truth = sim.world.foot_positions_world()["limb_0"]
+    assert np.linalg.norm(truth - target) < 0.004  # the simulated world's truth
+    assert np.linalg.norm(np.array(state.limbs["limb_0"].foot_world) - target) < 0.004
+    assert sim.submit(cmd.Grip("limb_0")).accepted
+    state = wait_until(sim, lambda s: s.limbs["limb_0"].grip == "gripped", 10.0, "the grip")
+    assert sim.world.grip_states()["limb_0"] == "gripped"
+    assert state.gripping == ("limb_0", "limb_1", "limb_2", "limb_3")
+    assert np.allclose(state.T_world_base, sim.world.base_pose_world(), atol=2e-3)
+
+
+def test_move_base_keeps_the_stance_feet_on_the_rock(sim, settle):
+    feet_before = sim.world.foot_positions_world()
+    base_before = sim.world.base_pose_world()
+    up_slope = base_before[:3, 0]
+    result = sim.submit(cmd.MoveBase(0.015 * up_slope))
+    assert result.accepted, result.message
+    state = settle(sim, 15.0)
+    assert state.last_event == "", state.last_event
+    moved = sim.world.base_pose_world()[:3, 3] - base_before[:3, 3]
+    assert np.linalg.norm(moved - 0.015 * up_slope) < 0.002
+    feet_after = sim.world.foot_positions_world()
+    for limb in feet_before:
+        assert np.linalg.norm(feet_after[limb] - feet_before[limb]) < 1e-6
+    assert sim.world.grip_states() == dict.fromkeys(feet_before, "gripped")
+    assert np.allclose(state.T_world_base, sim.world.base_pose_world(), atol=2e-3)
+
+
+def test_jog_stops_by_itself_half_a_second_after_the_last_renewal(sim, release, wait_until):
+    release(sim, "limb_3")
+    T = sim.state().T_world_base
+    start = sim.world.foot_positions_world()["limb_3"]
+    velocity = 0.02 * T[:3, 2]  # 2 cm/s straight off the wall
+    assert sim.submit(cmd.JogLimb("limb_3", velocity)).accepted
+    begun = time.monotonic()
+    wait_until(sim, lambda s: s.primitive is not None and s.primitive.name == "jog", 1.0, "jog")
+    ended = wait_until(sim, lambda s: s.primitive is None, 2.0, "the jog to expire")
+    elapsed = time.monotonic() - begun
+    assert 0.45 < elapsed < 0.9
+    time.sleep(0.3)  # the servos catch up with the last goal
+    moved = sim.world.foot_positions_world()["limb_3"] - start
+    assert np.linalg.norm(moved - velocity * 0.5) < 0.003
+    time.sleep(0.3)
+    assert np.linalg.norm(sim.world.foot_positions_world()["limb_3"] - start - moved) < 5e-4
+    assert ended.limbs["limb_3"].grip == "open"
+
+
+def test_renewed_jogs_keep_the_foot_moving(sim, release, wait_until):
+    release(sim, "limb_3")
+    T = sim.state().T_world_base
+    start = sim.world.foot_positions_world()["limb_3"]
+    velocity = 0.02 * T[:3, 2]
+    for _ in range(5):  # renewed every 0.2 s for 1 s
+        assert sim.submit(cmd.JogLimb("limb_3", velocity)).accepted
+        time.sleep(0.2)
+    wait_until(sim, lambda s: s.primitive is None, 2.0, "the jog to expire")
+    time.sleep(0.3)
+    travelled = float((sim.world.foot_positions_world()["limb_3"] - start) @ T[:3, 2])
+    assert 0.02 * 1.2 < travelled < 0.02 * 1.8  # ~1.5 s of motion: 1 s renewed + 0.5 s expiry
+
+
+def test_stop_freezes_motion_and_keeps_every_grip_closed(sim, wait_until):
+    up_slope = sim.world.base_pose_world()[:3, 0]
+    assert sim.submit(cmd.MoveBase(0.02 * up_slope, duration_s=4.0)).accepted
+    wait_until(sim, lambda s: s.primitive is not None, 2.0, "the base move")
+    time.sleep(1.0)
+    assert sim.submit(cmd.Stop()).accepted
+    time.sleep(0.3)
+    frozen = sim.state()
+    assert frozen.primitive is None and frozen.torque_enabled
+    time.sleep(0.5)
+    later = sim.state()
+    for name, joint in later.joints.items():
+        assert abs(joint.position_rad - frozen.joints[name].position_rad) < 2e-3, name
+        assert joint.torque_enabled
+    assert later.gripping == ("limb_0", "limb_1", "limb_2", "limb_3")
+    assert sim.world.grip_states() == dict.fromkeys(later.limbs, "gripped")
+    moved = float((sim.world.base_pose_world()[:3, 3] - frozen.T_world_base[:3, 3]) @ up_slope)
+    assert abs(moved) < 1e-3
