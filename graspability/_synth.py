@@ -37,7 +37,7 @@ _DIAMETER_CLASSES_M: tuple[tuple[float, float, float], ...] = (
 _GROUND_SPACING_M = 0.01
 _GROUND_ROUGHNESS_M = 0.0008
 _ICOSPHERE_SUBDIVISIONS = 4
-# Angular step of the scan grid (rad); ~0.13° gives ~100 k points over the default field.
+# Angular step of the scan grid (rad); 0.13° gives ~130 k points over the default field.
 _SCAN_STEP_RAD = math.radians(0.13)
 
 
@@ -121,6 +121,8 @@ def synthetic_test_field(
         (N, 3) float32 points in the world frame W, in scan order; N is about 80-150 k for
         the defaults.
     """
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     _check_arguments(incline_deg, width_m, height_m, sensor_distance_m, range_noise_m)
     rng = np.random.default_rng(seed)
     rocks = _scatter_rocks(rng, width_m, height_m)
@@ -214,7 +216,10 @@ def _unit_icosphere() -> tuple[np.ndarray, np.ndarray]:
     mesh = mesh.subdivide_midpoint(number_of_iterations=_ICOSPHERE_SUBDIVISIONS)
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     vertices /= np.linalg.norm(vertices, axis=1, keepdims=True)
-    return vertices, np.asarray(mesh.triangles, dtype=np.int64)
+    triangles = np.asarray(mesh.triangles, dtype=np.int64)
+    vertices.setflags(write=False)  # cached and shared by every rock
+    triangles.setflags(write=False)
+    return vertices, triangles
 
 
 def _radial_relief(directions: np.ndarray, rng: np.random.Generator, radius_m: float) -> np.ndarray:

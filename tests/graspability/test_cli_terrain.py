@@ -48,6 +48,7 @@ def test_defaults_are_seed_0_at_60_degrees(tmp_path: Path) -> None:
     [
         (["--incline", "120"], "--incline must be within 0..90"),
         (["--incline", "nan"], "--incline must be within 0..90"),
+        (["--seed", "-4"], "seed must be a non-negative integer"),
         (["--out-name"], None),  # an argparse usage error also exits 2
     ],
 )

@@ -180,6 +180,8 @@ def test_incline_is_respected(incline_deg: float) -> None:
         ("height_m", -1.0),
         ("sensor_distance_m", 0.0),
         ("range_noise_m", -0.001),
+        ("seed", -1),
+        ("seed", 1.5),
     ],
 )
 def test_bad_arguments_are_refused_by_name(keyword: str, value: float) -> None:
