@@ -31,8 +31,12 @@ def score_colors(score_percent: npt.ArrayLike) -> npt.NDArray[np.uint8]:
 def legend_html(*, graspable_threshold: float | None = None) -> str:
     """An HTML colour bar with tick labels for the GUI panel (viser ``add_html``)."""
     stops = ", ".join(f"rgb{c} {s:.0f}%" for s, c in SCORE_STOPS)
+    def shift(s: float) -> str:
+        return "0" if s <= 0 else ("-100%" if s >= 100 else "-50%")
+
     ticks = "".join(
-        f'<span style="position:absolute;left:{s:.0f}%;transform:translateX(-50%)">{s:.0f}</span>'
+        f'<span style="position:absolute;left:{s:.0f}%;transform:translateX({shift(s)})">'
+        f"{s:.0f}</span>"
         for s, _ in SCORE_STOPS
     )
     note = ""

@@ -108,7 +108,8 @@ class ExportPanel:
     def _export(self, event: viser.GuiEvent, suffix: str) -> None:
         try:
             path = self._app.export(Path(self.path.value).with_suffix(suffix))
-        except (OSError, ValueError) as exc:
+        except (OSError, ValueError, AttributeError) as exc:
+            logger.warning("export failed: %s", exc)
             self.status.content = f"**Export failed:** {exc}"
             return
         self.status.content = f"wrote `{path}`"

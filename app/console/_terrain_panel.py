@@ -16,7 +16,7 @@ from ._terrain_map import TerrainMap
 
 logger = logging.getLogger(__name__)
 
-SCAN_RGB: tuple[int, int, int] = (150, 150, 150)
+SCAN_RGB: tuple[int, int, int] = (125, 125, 125)
 
 
 def view_direction(points: npt.NDArray[np.floating]) -> npt.NDArray[np.float64]:
@@ -46,7 +46,7 @@ class TerrainPanel:
         *,
         max_display_points: int = 150_000,
         graspable_threshold: float | None = None,
-        order: float = 10.0,
+        order: float = 0.5,
     ) -> None:
         self._server = server
         self._max_display_points = max_display_points
@@ -141,7 +141,11 @@ class TerrainPanel:
             return
         center = 0.5 * (pts.min(axis=0) + pts.max(axis=0)).astype(np.float64)
         extent = float(np.max(pts.max(axis=0) - pts.min(axis=0)))
-        position = center + view_direction(pts) * max(extent * 1.3, 0.3)
+        # From outside the wall and a little below, so rocks show their relief.
+        normal = view_direction(pts)
+        down = np.array([0.0, 0.0, -1.0]) - normal * (-normal[2])
+        down = down / np.linalg.norm(down) if np.linalg.norm(down) > 1e-6 else np.zeros(3)
+        position = center + (normal * 0.9 + down * 0.45) * max(extent * 0.85, 0.3)
         if client is None:
             self._server.initial_camera.position = tuple(position)
             self._server.initial_camera.look_at = tuple(center)

@@ -12,6 +12,7 @@ import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -108,3 +109,75 @@ def artifacts() -> Path:
     """Where screenshots go (gitignored)."""
     ARTIFACTS.mkdir(exist_ok=True)
     return ARTIFACTS
+
+
+class ConsolePage:
+    """One browser tab on a console, with the few gestures the tests need."""
+
+    def __init__(self, browser: Any, url: str, *, width: int = 1400, height: int = 900):
+        self.width, self.height = width, height
+        self.page = browser.new_page(viewport={"width": width, "height": height})
+        self.page.goto(url)
+        self.page.wait_for_selector("canvas", timeout=30_000)
+
+    def text(self) -> str:
+        """Everything rendered as text (hidden tabs excluded)."""
+        return str(self.page.inner_text("body"))
+
+    def wait_text(self, text: str, timeout_s: float) -> float:
+        """Wait until ``text`` is on screen; returns the seconds it took."""
+        t0 = time.monotonic()
+        try:
+            self.page.wait_for_function("t => document.body.innerText.includes(t)", arg=text,
+                                        timeout=timeout_s * 1000, polling=50)
+        except Exception:
+            pytest.fail(f"{text!r} not on screen after {timeout_s} s; screen:\n{self.text()}")
+        return time.monotonic() - t0
+
+    def click_canvas(self, fx: float, fy: float) -> None:
+        """Click the 3D view at a fraction of the window (viser turns it into a ray)."""
+        self.page.mouse.click(fx * self.width, fy * self.height)
+
+    def click_button(self, name: str) -> None:
+        """Click the first visible button whose label contains ``name``."""
+        self.page.get_by_role("button", name=name).locator("visible=true").first.click()
+
+    def tab(self, name: str) -> None:
+        """Open a tab of the control panel."""
+        self.page.get_by_role("tab", name=name).first.click()
+
+    def fill_number(self, label: str, value: str) -> None:
+        """Type into the number box of the row labelled ``label`` and press Enter."""
+        label_el = self.page.locator(f"label:has-text('{label}')").first
+        box = label_el.locator("xpath=ancestor::*[.//input][1]").locator("input").last
+        box.fill(value)
+        box.press("Enter")
+
+    def settle(self, seconds: float = 2.0) -> None:
+        """Let software WebGL draw before a screenshot."""
+        time.sleep(seconds)
+
+    def screenshot(self, path: Path) -> None:
+        """Save a PNG artefact."""
+        self.page.screenshot(path=str(path))
+
+
+@pytest.fixture
+def open_page(chromium: Any) -> Iterator[Any]:
+    """``open_page(url) -> ConsolePage``; the tabs are closed at teardown."""
+    pages: list[ConsolePage] = []
+
+    def _open(url: str) -> ConsolePage:
+        page = ConsolePage(chromium, url)
+        pages.append(page)
+        return page
+
+    yield _open
+    for page in pages:
+        page.page.close()
+
+
+@pytest.fixture
+def port() -> int:
+    """A free port for a console."""
+    return free_port()
