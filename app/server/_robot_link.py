@@ -20,6 +20,7 @@ import graspability
 from app import protocol
 from app.server._settings import ServerSettings
 from app.server._telemetry import preview_message
+from app.server._terrain import assess_from_viewpoint
 from robot import RobotDescription, load_robot_description
 from robot.control import (
     CommandResult,
@@ -77,14 +78,16 @@ class RobotLink:
 
     def _start_simulation(self) -> SimulatedRobotSystem:
         if not self.settings.flat_wall:
-            if self.settings.terrain_path is not None:
-                points = graspability.load_point_cloud(self.settings.terrain_path)
+            path = self.settings.terrain_path
+            if path is not None:
+                points = graspability.load_point_cloud(path)
+                viewpoint = graspability.read_pcd_viewpoint(path) \
+                    if path.suffix.lower() == ".pcd" else None
             else:
                 points = graspability.synthetic_test_field(incline_deg=self.settings.incline_deg)
-            gripper = graspability.load_gripper(self.settings.gripper)
-            matching = graspability.load_matching_settings(self.settings.gripper)
+                viewpoint = graspability.synthetic_scan_origin(self.settings.incline_deg)
             self.terrain_points_m = points
-            self.terrain = graspability.assess(points, gripper, matching)
+            self.terrain = assess_from_viewpoint(points, self.settings.gripper, viewpoint)
         return simulated_system(self.description, self.terrain,
                                 incline_deg=self.settings.incline_deg,
                                 baudrate=self.settings.baudrate)
@@ -98,6 +101,11 @@ class RobotLink:
                 finally:
                     self._system = None
                     self.chain = None
+
+    @property
+    def control_rate_hz(self) -> float:
+        """The control loop's nominal rate [Hz]."""
+        return self._require().rate_hz
 
     def _require(self) -> RobotSystem:
         if self._system is None:

@@ -125,6 +125,10 @@ class ScriptClient:
         self._send_text(protocol.encode(command))
         return self.wait_ack(command.id, timeout_s=timeout_s)
 
+    def send_nowait(self, command: protocol.Command) -> None:
+        """Send a command without waiting (collect its ack later with :meth:`wait_ack`)."""
+        self._send_text(protocol.encode(command))
+
     def send_raw(self, text: str | bytes, *, message_id: str | None = None,
                  timeout_s: float = 5.0) -> protocol.Ack:
         """Send any frame; wait for the ack with ``message_id`` (or the next one without id)."""

@@ -7,6 +7,7 @@ over a queue. The result is kept as arrays in memory (the map the console shows)
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import multiprocessing as mp
 import queue
@@ -24,7 +25,7 @@ from numpy.typing import NDArray
 import graspability
 from app.server._recorder import SessionRecorder, point_cloud_message
 
-__all__ = ["ScoredMap", "TerrainJob", "TerrainService"]
+__all__ = ["ScoredMap", "TerrainJob", "TerrainService", "assess_from_viewpoint"]
 
 logger = logging.getLogger(__name__)
 
@@ -69,22 +70,46 @@ class TerrainJob:
         return out
 
 
+def assess_from_viewpoint(points_m: NDArray[np.floating[Any]], gripper_name: str,
+                          viewpoint_m: NDArray[np.floating[Any]] | None,
+                          progress: graspability.ProgressCallback | None = None) -> Any:
+    """``graspability.assess`` of a scan taken from ``viewpoint_m`` [m, scan frame].
+
+    The scorer orients the plane normal toward the frame's origin, so a scan stored in the world
+    frame (the synthetic field, a PCD with a VIEWPOINT) is scored relative to its scanner and the
+    result moved back: every ``*_input`` point and the centroid are in the scan's own frame.
+    """
+    gripper = graspability.load_gripper(gripper_name)
+    settings = graspability.load_matching_settings(gripper_name)
+    origin = np.zeros(3, dtype=np.float32) if viewpoint_m is None \
+        else np.asarray(viewpoint_m, dtype=np.float32).reshape(3)
+    points = (np.asarray(points_m, dtype=np.float32) - origin).astype(np.float32)
+    scored = graspability.assess(points, gripper, settings, progress=progress)
+    if not origin.any():
+        return scored
+    return dataclasses.replace(
+        scored, points_input=(scored.points_input + origin).astype(np.float32),
+        clusters_input=(scored.clusters_input + origin).astype(np.float32),
+        centroid=(scored.centroid + origin).astype(np.float32))
+
+
 def _score_in_worker(path: str, gripper_name: str, out: Any) -> None:
     """Worker-process entry: load, assess, send progress and the arrays back over ``out``."""
     try:
+        viewpoint = None
         if path.endswith(".npy"):
             points = np.load(path).astype(np.float32)
         else:
             points = graspability.load_point_cloud(path)
+            if path.lower().endswith(".pcd"):
+                viewpoint = graspability.read_pcd_viewpoint(path)
         out.put(("points", points))
         out.put(("progress", 0.05, f"{points.shape[0]} points loaded"))
-        gripper = graspability.load_gripper(gripper_name)
-        settings = graspability.load_matching_settings(gripper_name)
 
         def progress(stage: str, index: int, total: int) -> None:
             out.put(("progress", 0.05 + 0.9 * index / max(1, total), stage))
 
-        scored = graspability.assess(points, gripper, settings, progress=progress)
+        scored = assess_from_viewpoint(points, gripper_name, viewpoint, progress)
         out.put(("done", np.asarray(scored.points_input, dtype=np.float32),
                  np.asarray(scored.score_float, dtype=np.float32),
                  np.asarray(scored.graspable, dtype=bool), dict(scored.seconds),
