@@ -504,7 +504,7 @@ def _parse_text(file: Path, raw: bytes, delimiter: str | None) -> np.ndarray:
     if not rows:
         raise PointCloudError(file, "contains no points (no data rows)")
     columns = [0, 1, 2]
-    first = [t.strip().lower() for t in (rows[0].split(delimiter))]
+    first = [t.strip().strip("\"'").lower() for t in rows[0].split(delimiter)]
     if any(_is_name(token) for token in first):
         missing = [axis for axis in ("x", "y", "z") if axis not in first]
         if missing:

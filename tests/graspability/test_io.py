@@ -157,6 +157,52 @@ def test_csv_with_header_picks_named_columns(tmp_path: Path) -> None:
     assert np.array_equal(load_point_cloud(path), xyz)
 
 
+def test_csv_header_may_quote_and_capitalise_names(tmp_path: Path) -> None:
+    xyz = _terrain_like(20)
+    lines = ['"X","Y","Z","label"'] + [f"{x!r},{y!r},{z!r},1" for x, y, z in xyz.tolist()]
+    path = tmp_path / "quoted.csv"
+    path.write_text("\n".join(lines))
+    assert np.array_equal(load_point_cloud(path), xyz)
+
+
+def test_mesh_ply_reads_its_vertices_like_open3d(tmp_path: Path) -> None:
+    mesh = o3d.geometry.TriangleMesh.create_sphere(radius=0.2, resolution=12)
+    path = tmp_path / "mesh.ply"
+    assert o3d.io.write_triangle_mesh(path, mesh)
+    assert b"element face" in path.read_bytes()[:600]
+    ours = load_point_cloud(path)
+    assert np.array_equal(ours, _open3d_xyz(path))
+    assert len(ours) == len(mesh.vertices)
+
+
+def test_big_endian_ply_with_extra_properties(tmp_path: Path) -> None:
+    xyz = _terrain_like(64)
+    record = np.zeros(len(xyz), dtype=[("i", ">f4"), ("x", ">f4"), ("y", ">f4"), ("z", ">f4"),
+                                       ("red", "u1")])  # fmt: skip
+    record["x"], record["y"], record["z"] = xyz.T
+    header = (
+        "ply\nformat binary_big_endian 1.0\ncomment made by a test\n"
+        f"element vertex {len(xyz)}\nproperty float intensity\nproperty float x\n"
+        "property float y\nproperty float z\nproperty uchar red\nend_header\n"
+    )
+    path = tmp_path / "big.ply"
+    path.write_bytes(header.encode() + record.tobytes())
+    assert np.array_equal(load_point_cloud(path), xyz)
+
+
+def test_ply_with_vertices_after_another_element_falls_back_to_open3d(tmp_path: Path) -> None:
+    xyz = _terrain_like(30)
+    header = (
+        "ply\nformat ascii 1.0\nelement camera 1\nproperty float fov\n"
+        f"element vertex {len(xyz)}\nproperty float x\nproperty float y\nproperty float z\n"
+        "end_header\n"
+    )
+    rows = "\n".join(f"{x!r} {y!r} {z!r}" for x, y, z in xyz.tolist())
+    path = tmp_path / "camera_first.ply"
+    path.write_text(header + "60.0\n" + rows + "\n")
+    assert np.array_equal(load_point_cloud(path), _open3d_xyz(path))
+
+
 def test_csv_without_header_uses_first_three_columns(tmp_path: Path) -> None:
     xyz = _terrain_like(50)
     path = tmp_path / "cloud.csv"
