@@ -150,12 +150,10 @@ class EmulatedServo:
         a = address
         while a < end:
             reg = self._by_address[a]
-            if reg is None:
+            if reg is None or not reg.writable:
                 return self.error_byte(ERR_ACCESS)
             if reg.address != a or reg.end > end:
                 return self.error_byte(ERR_DATA_LENGTH)
-            if not reg.writable:
-                return self.error_byte(ERR_ACCESS)
             if reg.area == "EEPROM" and self.torque_enabled:
                 return self.error_byte(ERR_ACCESS)
             raw = int.from_bytes(data[a - address : reg.end - address], "little", signed=reg.signed)

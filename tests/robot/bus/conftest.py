@@ -49,10 +49,10 @@ def port(chain: EmulatedChain) -> str:
 @pytest.fixture
 def bus(port: str, motors: dict[str, MotorSpec]) -> Iterator[DynamixelBus]:
     """A DynamixelBus connected through the real dynamixel-sdk to the emulated chain."""
-    # The SDK's own 16 ms latency budget (34 ms packet timeout), not the 1 ms the robot uses:
-    # the emulator shares two loaded cores with other test runs, and one scheduling stall of a
-    # few tens of ms must not eat all three tries. bench/bus.py measures with 1 ms.
-    b = DynamixelBus(port, 4_000_000, motors, latency_timer_ms=16.0)
+    # A 40 ms latency budget (82 ms packet timeout), not the 1 ms the robot uses: the emulator
+    # shares two cores with other engineers' test runs (load 6-8 measured), and one scheduling
+    # stall of ~100 ms must not eat all three tries. bench/bus.py measures with 1 ms.
+    b = DynamixelBus(port, 4_000_000, motors, latency_timer_ms=40.0)
     b.connect()
     yield b
     b.disconnect()
