@@ -11,6 +11,8 @@ is ``"slipped"``. A held foot whose force or moment exceeds the grip's capacity 
 grip left the robot has fallen (it hangs on its safety rope: no more loads). A limb with any joint
 whose torque is off (cut, or an overloaded servo) is limp: its grip still anchors the foot but it
 carries no load, so the other stance limbs take its share (the paper's cascading overloads).
+The robot starts placed by hand: until every joint servo has had torque on, the hand holds it
+(no limb is limp, no grip slips), so switching the servos on one by one cannot drop it.
 
 Frames: the wall and a scored terrain's points are in the world frame W (docs/architecture.md):
 the wall passes through the origin, contains W's x axis, rises at ``incline_deg``.
@@ -102,14 +104,18 @@ class _Surface:
         self.tree_wall = cKDTree(np.stack([points @ self.x_axis, points @ self.up_slope], axis=1))
 
     def height_under(self, point_w: np.ndarray, radius_m: float) -> float:
-        """Surface height [m, along n] under ``point_w``: the highest rock within ``radius_m``
-        measured in the wall plane; ``-inf`` over a hole in the scan."""
+        """Surface height [m, along n] under ``point_w``: the highest rock within ``radius_m`` in
+        the wall plane. A scored terrain keeps only candidate points (above its regression
+        plane), so over a hollow the lowest candidate within ``4 * radius_m`` bounds the floor
+        from above; ``-inf`` where the scan has nothing that close."""
         if self.terrain is None:
             return 0.0
-        idx = self.tree_wall.query_ball_point(
-            [float(point_w @ self.x_axis), float(point_w @ self.up_slope)], radius_m
-        )
-        return float(self.height[idx].max()) if idx else -math.inf
+        where = [float(point_w @ self.x_axis), float(point_w @ self.up_slope)]
+        idx = self.tree_wall.query_ball_point(where, radius_m)
+        if idx:
+            return float(self.height[idx].max())
+        idx = self.tree_wall.query_ball_point(where, 4.0 * radius_m)
+        return float(self.height[idx].min()) if idx else -math.inf
 
     def graspable_at(self, point_w: np.ndarray, radius_m: float) -> bool:
         """True if a terrain point within ``radius_m`` [m] of ``point_w`` scores >= threshold."""
@@ -214,6 +220,7 @@ class ClimbingModel:
         self._feet_world = {name: a[0].copy() for name, a in self._anchor.items()}
         self._forces: dict[str, np.ndarray] = {}
         self._fallen = False
+        self._hand_held = True  # placed by hand: held until every joint servo has torque on
         self._loads: dict[int, float] = {}
         self._last_horns: dict[int, float] | None = None
         self._last_enabled: dict[int, bool] | None = None
@@ -396,6 +403,12 @@ class ClimbingModel:
 
     def _solve(self, torque_enabled: Mapping[int, bool]) -> dict[int, float]:
         limp = self._limp_limbs(torque_enabled)
+        if self._hand_held:
+            if limp:
+                limp = set()  # the hand still holds it: no limb is asked to carry alone
+            else:
+                logger.info("every joint has torque on: the hand lets go of the robot")
+                self._hand_held = False
         for _ in range(len(self._limbs) + 1):
             self._fit_base()
             rotation, origin = self._T[:3, :3], self._T[:3, 3]
@@ -438,7 +451,7 @@ class ClimbingModel:
                     slipped.append(
                         (name, float(np.linalg.norm(force)), float(np.linalg.norm(moment)))
                     )
-            if not slipped:
+            if not slipped or self._hand_held:
                 break
             for name, f, m in slipped:
                 logger.warning("%s slips: %.1f N / %.2f N·m beyond the grip's capacity", name, f, m)

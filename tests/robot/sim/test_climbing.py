@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
+from graspability import MatchingSettings, assess, load_gripper, synthetic_test_field
 from robot import ConfigError, RobotDescription, load_robot_description
 from robot.bus import DynamixelBus
 from robot.kinematics import limb_forward, limb_inverse
@@ -277,6 +278,25 @@ def test_gripper_feels_the_bite_only_on_rock(description: RobotDescription) -> N
     assert model.horn_torques(horns, off, _DT)[gid] == 0.0
 
 
+def test_switching_torque_on_servo_by_servo_does_not_drop_it(
+    description: RobotDescription,
+) -> None:
+    model = ClimbingModel(description)
+    horns = _horns(model)
+    enabled = {i: False for i in _enabled()}
+    model.horn_torques(horns, enabled, _DT)
+    for limb in description.limbs:  # the bus enables one servo after another
+        for joint in limb.joints:
+            enabled[joint.id] = True
+            model.horn_torques(horns, enabled, _DT)
+            assert set(model.grip_states().values()) == {"gripped"}
+    # now held by the grips alone: a limp limb hands its load on, one grip cannot hold it all
+    for limb in ("limb_1", "limb_2", "limb_3"):
+        enabled[description.limb(limb).joints[1].id] = False
+    model.horn_torques(horns, enabled, _DT)
+    assert model.grip_states()["limb_0"] == "slipped"
+
+
 def test_thread_safe_under_concurrent_reads(description: RobotDescription) -> None:
     model = ClimbingModel(description, statics_period_s=0.0)
     horns = _horns(model)
@@ -376,6 +396,7 @@ def test_gravity_currents_reach_the_bus_through_the_real_sdk(
 def test_a_limp_limb_hands_its_load_to_the_others(description: RobotDescription) -> None:
     model = ClimbingModel(description)
     horns = _horns(model)
+    model.horn_torques(horns, _enabled(), _DT)  # all torque on: the hand has let go
     enabled = _enabled()
     enabled[description.joint("limb_1_pitch1").id] = False  # e.g. an overloaded servo cut torque
     loads = model.horn_torques(horns, enabled, _DT)
@@ -400,3 +421,37 @@ def test_a_limp_limb_hands_its_load_to_the_others(description: RobotDescription)
     # torque back on: limb_1 carries its share again
     model.horn_torques(horns, _enabled(), _DT)
     assert np.linalg.norm(model.foot_forces_world()["limb_1"]) > 10.0
+
+
+@pytest.fixture(scope="module")
+def scored_field() -> object:
+    """The built-in synthetic test field scored by the real graspability engine."""
+    return assess(synthetic_test_field(seed=0), load_gripper("limbero"), MatchingSettings())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("start", [(0.0, 0.0), (0.2, 0.1), (-0.3, -0.1)])
+def test_regrip_on_the_scored_synthetic_field_follows_the_scores(
+    description: RobotDescription, scored_field: object, start: tuple[float, float]
+) -> None:
+    threshold = 70
+    model = ClimbingModel(
+        description, terrain=scored_field, grasp_threshold=threshold, start_on_wall_m=start
+    )
+    points = np.asarray(scored_field.points_input, dtype=float)  # type: ignore[attr-defined]
+    score = np.asarray(scored_field.score)  # type: ignore[attr-defined]
+    horns = _horns(model)
+    model.horn_torques(horns, _enabled(), _DT)
+    assert set(model.grip_states().values()) == {"gripped"}  # placed by hand
+    radius = description.gripper.grasp_search_radius_m
+    for limb in description.limbs:
+        foot = model.foot_positions_world()[limb.name]
+        near = np.linalg.norm(points - foot, axis=1) <= radius
+        holds = bool(np.any(score[near] >= threshold))
+        _set_gripper(horns, limb.name, 0.0)
+        model.horn_torques(horns, _enabled(), _DT)
+        _set_gripper(horns, limb.name, 1.0)
+        model.horn_torques(horns, _enabled(), _DT)
+        assert model.grip_states()[limb.name] == ("gripped" if holds else "slipped")
+        if not holds:
+            break  # keep enough grips to hold the robot for the next limb
