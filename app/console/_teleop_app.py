@@ -75,7 +75,7 @@ class TeleopApp:
         self.teleop = TeleopPanel(
             server, link.send, link.next_id, on_confirm=self.confirm_step,
             on_cancel=self.cancel_step, on_cluster=self.pick_cluster,
-            on_select=self._on_select,
+            on_select=self._on_select, on_step_up=self.pick_up_slope,
         )
         with self.teleop.tabs.add_tab("Limbs", viser.Icon.LIST):
             self.limbs = LimbsPanel(server)
@@ -92,6 +92,9 @@ class TeleopApp:
         self._preview_id: str | None = None
         self._preview_ok = False
         self._steps: dict[str, tuple[str, tuple[float, float, float]]] = {}
+        self._active_step: tuple[int, str, npt.NDArray[np.float64]] | None = None
+        self._active_since = 0.0
+        self._active_moved = False
         self._last_scene = 0.0
         self.latest: protocol.Telemetry | None = None
         self.preview_shown = threading.Event()
@@ -154,6 +157,22 @@ class TeleopApp:
             return
         i = nearest_point(terrain.scan_points, terrain.clusters[index])
         self.request_preview(terrain.scan_points[i])
+
+    def pick_up_slope(self, distance_m: float) -> None:
+        """Preview the scan point ``distance_m`` up-slope of the swing limb's foot."""
+        terrain, telemetry = self.terrain.terrain, self.latest
+        limb = self.teleop.selected_limb
+        foot = None
+        if telemetry is not None:
+            foot = next((t.foot_world_m for t in telemetry.limbs if t.limb == limb), None)
+        if terrain is None or foot is None:
+            self._notify("No foothold", f"{limb}'s foot position or the map is not known yet.",
+                         "yellow")
+            return
+        with self._lock:
+            pose = self.teleop.t_world_base
+        target = np.asarray(foot) + wall_axes(pose)["up-slope"] * distance_m
+        self.request_preview(terrain.scan_points[nearest_point(terrain.scan_points, target)])
 
     def confirm_step(self) -> None:
         """Send the previewed step (only a feasible preview of the current target)."""
@@ -229,8 +248,15 @@ class TeleopApp:
             if step is not None:
                 record = self.footholds.add_step(*step)
                 self.footholds.clear_target()
+                with self._lock:
+                    self._active_step = (record.number, record.limb,
+                                         np.asarray(record.point_world_m))
+                    self._active_since, self._active_moved = time.monotonic(), False
                 self.teleop.preview.content = (
                     f"step {record.number}: {record.limb} moving to the foothold")
+            elif kind == "stop":
+                self._notify("Stopped", "Motion frozen; grippers stay closed, torque stays on.",
+                             "blue")
             return
         what = COMMAND_WORDS.get(kind or "", kind or "command")
         self._notify(f"Refused: {what}", ack.message or f"the server said {ack.code}")
@@ -266,10 +292,44 @@ class TeleopApp:
         self.plots.refresh()
         if telemetry.swing_limb is not None:
             self.teleop.set_selected(telemetry.swing_limb)
+        self._show_reach(telemetry)
         self.footholds.mark_initial({
             limb.limb: limb.foot_world_m for limb in telemetry.limbs
             if limb.foot_world_m is not None and limb.grip == "gripped"
         })
+
+    def _show_reach(self, telemetry: protocol.Telemetry) -> None:
+        """'N mm to go' for the step in progress, then 'reached' (the operator watches)."""
+        with self._lock:
+            active = self._active_step
+        if active is None:
+            return
+        number, limb, point = active
+        foot = next((t.foot_world_m for t in telemetry.limbs if t.limb == limb), None)
+        if foot is None:
+            return
+        dist_mm = float(np.linalg.norm(np.asarray(foot) - point)) * 1000.0
+        moving = telemetry.primitive is not None and telemetry.primitive.limb == limb
+        if moving:
+            self._active_moved = True
+        elif not self._active_moved and time.monotonic() - self._active_since < 2.0:
+            return  # the swing has not started yet
+        if not moving and dist_mm < 15.0:
+            self.teleop.preview.content = (
+                f"step {number}: **{limb} reached the foothold** ({dist_mm:.0f} mm off); "
+                "press *Grip*")
+            with self._lock:
+                self._active_step = None
+        elif moving:
+            p = telemetry.primitive
+            progress = f", {p.name} {p.progress * 100:.0f} %" if p is not None else ""
+            self.teleop.preview.content = (
+                f"step {number}: {limb} moving, {dist_mm:.0f} mm to go{progress}")
+        else:
+            self.teleop.preview.content = (
+                f"step {number}: {limb} stopped {dist_mm:.0f} mm from the foothold")
+            with self._lock:
+                self._active_step = None
 
     def close(self) -> None:
         """Stop the panels' threads (the link and the viser server are the caller's)."""

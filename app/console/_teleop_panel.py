@@ -67,6 +67,7 @@ class TeleopPanel:
         on_cancel: Callable[[], None],
         on_cluster: Callable[[int], None],
         on_select: Callable[[str], None],
+        on_step_up: Callable[[float], None],
     ) -> None:
         self._send = send
         self._next_id = next_id
@@ -88,6 +89,11 @@ class TeleopPanel:
             gui.add_markdown("Click the terrain to pick a foothold, or pick a cluster:")
             self.clusters = gui.add_dropdown("Graspable cluster", ("(none)",))
             self.clusters.on_update(lambda _e: self._on_cluster_change(on_cluster))
+            self.step_mm = gui.add_number("Step up-slope (mm)", 40.0, min=5.0, max=150.0,
+                                          step=5.0)
+            self.step_up = gui.add_button("Pick foothold up-slope of the foot",
+                                          icon=viser.Icon.ARROW_UP)
+            self.step_up.on_click(lambda _e: on_step_up(float(self.step_mm.value) / 1000.0))
             self.preview = gui.add_markdown("_no foothold picked_")
             self.confirm = gui.add_button("Confirm step", color="green", disabled=True,
                                           icon=viser.Icon.CHECK)
