@@ -2,9 +2,10 @@
 Delaunay triangulation (spec B4), so shadowed gaps in the scan become terrain.
 
 The grid, its spacing and the dropped nodes follow the reference exactly. The reference's
-interpolator (delaunator-cpp + libInterpolate) and scipy's Qhull give the same triangles and
-the same values on the parity data, bit for bit after the float32 cast; the node values are
-computed here from Qhull's triangles by :mod:`._triangle_fill`.
+interpolator (delaunator-cpp + libInterpolate) and scipy's Qhull + LinearNDInterpolator give
+the same values on the parity data, bit for bit after the float32 cast. Here the triangles come
+from a compiled sweep-hull triangulator (:mod:`._delaunay`, Qhull as fallback) and the node
+values from :mod:`._triangle_fill`, which uses scipy's exact barycentric arithmetic.
 """
 
 from __future__ import annotations
@@ -13,8 +14,8 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import Delaunay, QhullError
 
+from ._delaunay import delaunay_triangles
 from ._errors import TerrainError
 from ._mask import round_half_away
 from ._plane_frame import PlaneFrame
@@ -105,13 +106,8 @@ def fill_occlusions(points_plane: np.ndarray, frame: PlaneFrame | None = None) -
     xs = accumulated_axis(float(lo[0]), float(hi[0]), g)
     ys = accumulated_axis(float(lo[1]), float(hi[1]), g)
     xy = p[:, :2].astype(np.float64)
-    try:
-        tri = Delaunay(xy)
-    except QhullError as exc:
-        raise TerrainError(
-            "the points are degenerate in the plane (Qhull: no triangulation)"
-        ) from exc
-    z = interpolate_on_grid(tri, p[:, 2].astype(np.float64), xs, ys)
+    simplices = delaunay_triangles(xy)
+    z = interpolate_on_grid(simplices, xy, p[:, 2].astype(np.float64), xs, ys)
     gx, gy = np.meshgrid(xs, ys, indexing="ij")
     keep = (z != 0.0) & np.isfinite(z)
     out = np.column_stack([gx[keep], gy[keep], z[keep]]).astype(_F)

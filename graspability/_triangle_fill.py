@@ -17,7 +17,6 @@ from llvmlite import ir
 from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
-from scipy.spatial import Delaunay
 
 logger = logging.getLogger(__name__)
 
@@ -202,14 +201,16 @@ def barycentric_transforms(simplices: np.ndarray, points: np.ndarray) -> np.ndar
 
 
 def interpolate_on_grid(
-    tri: Delaunay, z: np.ndarray, xs: np.ndarray, ys: np.ndarray
+    simplices: np.ndarray, xy: np.ndarray, z: np.ndarray, xs: np.ndarray, ys: np.ndarray
 ) -> np.ndarray:
-    """Piecewise-linear z of a 2-D Delaunay triangulation at the nodes ``xs x ys``.
+    """Piecewise-linear z of a 2-D triangulation at the nodes ``xs x ys``.
 
     Parameters
     ----------
-    tri : scipy.spatial.Delaunay
-        Triangulation of the (x, y) points, float64.
+    simplices : (T, 3) int
+        Triangles (e.g. ``scipy.spatial.Delaunay(xy).simplices``).
+    xy : (N, 2) float64
+        Triangulated points.
     z : (N,) float64
         Value at each triangulated point.
     xs, ys : (nx,), (ny,) float64, ascending
@@ -220,8 +221,8 @@ def interpolate_on_grid(
     (nx, ny) float64
         Interpolated values; exactly 0.0 outside the convex hull (the reference's fill).
     """
-    simplices = np.ascontiguousarray(tri.simplices, dtype=np.int64)
-    points = np.ascontiguousarray(tri.points, dtype=np.float64)
+    simplices = np.ascontiguousarray(simplices, dtype=np.int64)
+    points = np.ascontiguousarray(xy, dtype=np.float64)
     transform = barycentric_transforms(simplices, points)
     return np.asarray(
         _rasterize(

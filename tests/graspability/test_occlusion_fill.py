@@ -44,7 +44,7 @@ def test_grid_values_equal_linear_nd_interpolator() -> None:
     tri = Delaunay(xy)
     xs = np.linspace(-3, 3, 157)
     ys = np.linspace(-2.5, 2.5, 131)
-    ours = interpolate_on_grid(tri, z, xs, ys)
+    ours = interpolate_on_grid(tri.simplices, xy, z, xs, ys)
     gx, gy = np.meshgrid(xs, ys, indexing="ij")
     ref = LinearNDInterpolator(tri, z, fill_value=0.0)(gx, gy)
     assert np.array_equal(ours.astype(np.float32), ref.astype(np.float32))
