@@ -181,3 +181,32 @@ def open_page(chromium: Any) -> Iterator[Any]:
 def port() -> int:
     """A free port for a console."""
     return free_port()
+
+
+def project_to_screen(camera: Any, point_world: Any) -> tuple[float, float]:
+    """Where a world point appears in the browser, as window fractions (x right, y down).
+
+    viser's camera pose is OpenCV-style (x right, y down, z forward), ``fov`` vertical [rad].
+    """
+    import numpy as np  # noqa: PLC0415
+    import viser.transforms as vtf  # noqa: PLC0415
+
+    rot = vtf.SO3(np.asarray(camera.wxyz)).as_matrix()
+    p_cam = rot.T @ (np.asarray(point_world, dtype=float) - np.asarray(camera.position))
+    if p_cam[2] <= 0:
+        raise AssertionError(f"point {point_world} is behind the camera")
+    half_h = np.tan(camera.fov / 2.0)
+    half_w = half_h * camera.aspect
+    return (0.5 + 0.5 * p_cam[0] / p_cam[2] / half_w, 0.5 + 0.5 * p_cam[1] / p_cam[2] / half_h)
+
+
+@pytest.fixture
+def screen_of() -> Any:
+    """``screen_of(camera, point) -> (fx, fy)``: :func:`project_to_screen` for tests."""
+    return project_to_screen
+
+
+@pytest.fixture
+def another_port() -> Any:
+    """A function returning further free ports."""
+    return free_port
