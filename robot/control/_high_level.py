@@ -96,10 +96,14 @@ class ControlView:
 
 @dataclass(frozen=True)
 class BusRequest:
-    """Something only the bus's thread may do: ``kind`` on ``servo`` (None = all servos)."""
+    """Something only the bus's thread may do: ``kind`` on ``servo`` (None = all servos).
+
+    ``attempt`` counts the tries: a request lost to a communication error is tried again.
+    """
 
     kind: Literal["torque_off", "torque_on", "reboot"]
     servo: str | None = None
+    attempt: int = 1
 
 
 @dataclass(frozen=True)

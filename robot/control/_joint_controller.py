@@ -14,7 +14,14 @@ from collections.abc import Mapping
 from concurrent.futures import Future
 
 from robot._description import RobotDescription
-from robot.bus import BusError, BusThread, DynamixelBus, JointStates, decode_hardware_error
+from robot.bus import (
+    BusError,
+    BusThread,
+    CommunicationError,
+    DynamixelBus,
+    JointStates,
+    decode_hardware_error,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -41,6 +48,37 @@ def clip_goals(
             value = min(max(value, before - max_step_rad), before + max_step_rad)
         sent[name] = value
     return sent
+
+
+def implausible_positions(
+    positions_rad: Mapping[str, float],
+    ranges_rad: Mapping[str, tuple[float, float]],
+    slack_rad: float = 0.2,
+) -> list[str]:
+    """Servos whose reported position [rad] lies well outside where the robot can be.
+
+    A reply that arrives after its timeout can be taken for the next one and decode to
+    nonsense; such a reading must not reach the estimator or become a goal.
+    """
+    return [
+        name
+        for name, q in positions_rad.items()
+        if name in ranges_rad
+        and not (ranges_rad[name][0] - slack_rad <= q <= ranges_rad[name][1] + slack_rad)
+    ]
+
+
+def position_ranges(description: RobotDescription) -> dict[str, tuple[float, float]]:
+    """Where each servo can be [rad]: joint limits, and the gripper's travel (worm wheel)."""
+    ranges = dict(description.joint_limits())
+    gripper = description.gripper
+    ends = sorted(
+        (gripper.open_horn_rad * gripper.sign / gripper.worm_reduction,
+         gripper.closed_horn_rad * gripper.sign / gripper.worm_reduction)
+    )
+    for limb in description.limbs:
+        ranges[limb.gripper_name] = (ends[0], ends[1])
+    return ranges
 
 
 def fault_flags(states: JointStates) -> dict[str, tuple[str, ...]]:
@@ -82,9 +120,11 @@ class JointController:
         thread: BusThread,
         limits_rad: Mapping[str, tuple[float, float]],
         max_step_rad: float,
+        ranges_rad: Mapping[str, tuple[float, float]] | None = None,
     ) -> None:
         self.thread = thread
         self.limits_rad = dict(limits_rad)
+        self.ranges_rad = dict(ranges_rad or limits_rad)
         self.max_step_rad = max_step_rad
         self._sent: dict[str, float] = {}
 
@@ -131,6 +171,9 @@ class JointController:
         def enable(bus: DynamixelBus) -> None:
             present = bus.sync_read_with_alerts("Present_Position", names).values
             goals = {n: present[n]["Present_Position"] for n in names}
+            odd = implausible_positions(goals, self.ranges_rad)
+            if odd:
+                raise CommunicationError("read Present_Position", odd, "implausible value", 1)
             bus.sync_write("Goal_Position", goals)
             thread.set_goals(goals)
             bus.sync_write("Torque_Enable", dict.fromkeys(names, 1.0))

@@ -21,7 +21,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from robot._description import RobotDescription
-from robot.bus import BusError, BusThread, DynamixelBus, JointStates
+from robot.bus import (
+    BusError,
+    BusThread,
+    CommunicationError,
+    DynamixelBus,
+    JointStates,
+    ModelMismatchError,
+)
 from robot.control import safety
 from robot.control._estimator import (
     HOLDING_STATES,
@@ -30,7 +37,13 @@ from robot.control._estimator import (
     classify_grip,
 )
 from robot.control._high_level import BusRequest, ControlView, HighLevelController
-from robot.control._joint_controller import JointController, configure_servos, fault_flags
+from robot.control._joint_controller import (
+    JointController,
+    configure_servos,
+    fault_flags,
+    implausible_positions,
+    position_ranges,
+)
 from robot.control._prediction import StancePredictor
 from robot.control._primitives import ServoReading
 from robot.control._settings import ControlSettings
@@ -49,6 +62,12 @@ from robot.kinematics import limb_forward
 logger = logging.getLogger(__name__)
 
 FloatArray = NDArray[np.float64]
+
+REQUEST_ATTEMPTS = 3
+"""Tries of a reboot or torque request whose replies get lost on the bus."""
+
+MAX_SKIPPED_SNAPSHOTS = 10
+"""Consecutive snapshots with positions beyond where the robot can be that are ignored."""
 
 
 def wall_base_pose(description: RobotDescription, incline_deg: float = 60.0) -> FloatArray:
@@ -132,6 +151,7 @@ class RobotSystem:
         self.controller = HighLevelController(description, self.settings, self.predictor)
         self.estimator = BasePoseEstimator(initial, self.settings.slip_threshold_m)
         self._torque_limits = self._servo_torque_limits()
+        self._ranges = position_ranges(description)
         self._lock = threading.RLock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -149,6 +169,7 @@ class RobotSystem:
         self._drift: dict[str, float] = {}
         self._feet_world: dict[str, FloatArray] = {}
         self._loop_error: BaseException | None = None
+        self._skipped = 0
 
     # ---- lifecycle -----------------------------------------------------------------------
     def start(self) -> None:
@@ -159,22 +180,21 @@ class RobotSystem:
             self.port, self.baudrate, self.description.motor_specs(),
             latency_timer_ms=self.latency_timer_ms,
         )
-        self._connect(bus)
-        try:
-            configure_servos(bus, self.description)
-            bus_thread = BusThread(bus, self.rate_hz, watchdog_s=self.watchdog_s)
-            bus_thread.start()
-        except BaseException:
-            bus.disconnect()
-            raise
+        bus_thread = self._bring_up(bus)
         self._bus, self._bus_thread = bus, bus_thread
         self._joints = JointController(
-            bus_thread, self.description.joint_limits(), self.settings.max_goal_step_rad
+            bus_thread, self.description.joint_limits(), self.settings.max_goal_step_rad,
+            self._ranges,
         )
-        try:
-            self._joints.torque_on().result(timeout=5.0)
-        except BusError as exc:  # a faulted servo refuses torque: the loop reports it
-            logger.warning("torque on at start: %s", exc)
+        for attempt in range(REQUEST_ATTEMPTS):
+            try:
+                self._joints.torque_on().result(timeout=5.0)
+                break
+            except CommunicationError as exc:
+                logger.warning("torque on at start, try %d: %s", attempt + 1, exc)
+            except BusError as exc:  # a faulted servo refuses torque: the loop reports it
+                logger.warning("torque on at start: %s", exc)
+                break
         self._joints.resync()
         self._tick(first=True)
         self._stop.clear()
@@ -182,20 +202,27 @@ class RobotSystem:
         self._thread.start()
         logger.info("robot system running at %.0f Hz on %s", self.rate_hz, self.port)
 
-    @staticmethod
-    def _connect(bus: DynamixelBus, attempts: int = 3) -> None:
-        """Connect, trying again after a pause: a chain just powered (or an emulator just
-        started on a loaded host) may miss the first pings; a servo that is really missing
-        still fails, naming itself."""
+    def _bring_up(self, bus: DynamixelBus, attempts: int = 3) -> BusThread:
+        """Connect, configure the servos and start the bus thread, trying again after a pause
+        when replies get lost (a chain just powered, or an emulator on a loaded host, may miss
+        some); a servo that is really missing still fails, naming itself."""
         for attempt in range(attempts):
             try:
                 bus.connect(retries=3)
-                return
-            except BusError as exc:
+                configure_servos(bus, self.description)
+                bus_thread = BusThread(bus, self.rate_hz, watchdog_s=self.watchdog_s)
+                bus_thread.start()
+                return bus_thread
+            except (CommunicationError, ModelMismatchError) as exc:
+                bus.disconnect()
                 if attempt == attempts - 1:
                     raise
-                logger.warning("connect attempt %d failed (%s); trying again", attempt + 1, exc)
+                logger.warning("bring-up attempt %d failed (%s); trying again", attempt + 1, exc)
                 time.sleep(0.2)
+            except BaseException:
+                bus.disconnect()
+                raise
+        raise AssertionError("unreachable")
 
     def stop(self) -> None:
         """Stop the control loop and the bus thread; torque stays as it is (the robot holds)."""
@@ -319,6 +346,14 @@ class RobotSystem:
     def _tick(self, *, first: bool = False) -> None:
         assert self._joints is not None
         states = self._joints.states()
+        odd = implausible_positions(states.positions_rad, self._ranges)
+        if odd and not first and self._skipped < MAX_SKIPPED_SNAPSHOTS:
+            # a garbled reply; but a joint really past its limit (a limp limb that sagged)
+            # must not freeze the loop: after a few skips the reading is believed
+            self._skipped += 1
+            logger.debug("skipping a snapshot with implausible positions of %s", odd)
+            return
+        self._skipped = 0
         now = time.monotonic()
         measured = {
             name: ServoReading(states.positions_rad[name], states.currents_a[name])
@@ -429,6 +464,12 @@ class RobotSystem:
                 continue
             error = future.exception()
             target = request.servo or "every servo"
+            if isinstance(error, CommunicationError) and request.attempt < REQUEST_ATTEMPTS:
+                logger.info("%s of %s lost a reply (%s); trying again", request.kind, target, error)
+                self.controller.bus_requests.append(
+                    BusRequest(request.kind, request.servo, request.attempt + 1)
+                )
+                continue
             if error is not None:
                 self.controller.last_event = f"{request.kind} of {target} failed: {error}"
                 logger.warning(self.controller.last_event)
