@@ -14,6 +14,7 @@ from robot.kinematics._torques import (
     limb_gravity_torques,
     limb_joint_torques,
     limb_link_masses,
+    limb_mass_points,
 )
 
 __all__ = [
@@ -30,5 +31,6 @@ __all__ = [
     "limb_jacobian",
     "limb_joint_torques",
     "limb_link_masses",
+    "limb_mass_points",
     "point_jacobian",
 ]

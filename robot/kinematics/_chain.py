@@ -92,9 +92,12 @@ def point_jacobian(chain: LimbChain, point_in_base: np.ndarray, last_joint: int 
 
     Column j is ``axis_j x (point - origin_j)`` for the joints up to ``last_joint``, zero beyond.
     """
-    axes = chain.axes_in_base
-    lever = np.asarray(point_in_base, dtype=float) - chain.origins_in_base
-    # the cross products written out: np.cross costs ~10x more on tiny arrays
-    cols = axes[:, [1, 2, 0]] * lever[:, [2, 0, 1]] - axes[:, [2, 0, 1]] * lever[:, [1, 2, 0]]
-    cols[last_joint + 1 :] = 0.0
-    return cols.T.copy()
+    a = chain.axes_in_base.T
+    lever = (np.asarray(point_in_base, dtype=float) - chain.origins_in_base).T
+    # the cross products written out on rows: np.cross costs ~10x more on tiny arrays
+    jac = np.empty((3, 4))
+    jac[0] = a[1] * lever[2] - a[2] * lever[1]
+    jac[1] = a[2] * lever[0] - a[0] * lever[2]
+    jac[2] = a[0] * lever[1] - a[1] * lever[0]
+    jac[:, last_joint + 1 :] = 0.0
+    return jac

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from robot._description import LimbDescription
@@ -36,25 +34,40 @@ def foot_torques_for_chain(
     return tau
 
 
+# Lumped masses sit at: the pitch1 axis (shoulder), mid-thigh, mid-shank, the wrist axis, and
+# half-way from the wrist axis to the palm (gripper). As weights of [o_pitch1, o_pitch2, o_wrist,
+# foot] (all links are straight between the axes):
+_MASS_POINT_WEIGHTS = np.array(
+    [
+        [1.0, 0.0, 0.0, 0.0],
+        [0.5, 0.5, 0.0, 0.0],
+        [0.0, 0.5, 0.5, 0.0],
+        [0.0, 0.0, 1.0, 0.0],
+        [0.0, 0.0, 0.5, 0.5],
+    ]
+)
+_MASS_LAST_JOINT = (0, 1, 2, 2, 3)  # the last joint that moves each mass
+# distal[j, k] = 1 if mass k moves with joint j
+_DISTAL = np.array([[1.0 if last >= j else 0.0 for last in _MASS_LAST_JOINT] for j in range(4)])
+
+
+def limb_mass_points(limb: LimbDescription, chain: LimbChain) -> tuple[np.ndarray, np.ndarray]:
+    """``(5,)`` lumped masses [kg] and their ``(5,3)`` positions [m, B] (shoulder, thigh, shank,
+    wrist servo, gripper)."""
+    m = limb.masses
+    masses = np.array([m.shoulder_kg, m.thigh_kg, m.shank_kg, m.wrist_kg, m.gripper_kg])
+    points = np.vstack([chain.origins_in_base[1:], chain.foot_in_base])
+    return masses, _MASS_POINT_WEIGHTS @ points
+
+
 def limb_link_masses(
     limb: LimbDescription, chain: LimbChain
 ) -> list[tuple[float, np.ndarray, int]]:
     """Lumped masses of a limb as ``(mass_kg, position_in_base, last_joint_moving_it)``."""
-    m = limb.masses
-    geo = limb.geometry
-    t1, t2, t3 = chain.link_angles_rad.tolist()
-    radial = chain.radial_in_base
-    up = np.array([0.0, 0.0, 1.0])
-    o_pitch1, o_pitch2, o_wrist = chain.origins_in_base[1:]
-    thigh_mid = o_pitch1 + 0.5 * geo.thigh_m * (math.cos(t1) * radial + math.sin(t1) * up)
-    shank_mid = o_pitch2 + 0.5 * geo.shank_m * (math.cos(t2) * radial + math.sin(t2) * up)
-    gripper_mid = 0.5 * (o_wrist + chain.foot_in_base)
+    masses, points = limb_mass_points(limb, chain)
     return [
-        (m.shoulder_kg, o_pitch1, 0),
-        (m.thigh_kg, thigh_mid, 1),
-        (m.shank_kg, shank_mid, 2),
-        (m.wrist_kg, o_wrist, 2),
-        (m.gripper_kg, gripper_mid, 3),
+        (float(mass), point, last)
+        for mass, point, last in zip(masses, points, _MASS_LAST_JOINT, strict=True)
     ]
 
 
@@ -78,12 +91,15 @@ def gravity_torques_for_chain(
 ) -> np.ndarray:
     """:func:`limb_gravity_torques` for an already computed chain."""
     g = np.asarray(gravity_in_base, dtype=float).reshape(3)
-    parts = limb_link_masses(limb, chain)
-    masses = np.array([mass for mass, _, _ in parts])
-    weighted = masses[:, None] * np.array([pos for _, pos, _ in parts])
-    last = np.array([k for _, _, k in parts])
-    distal = (last[None, :] >= np.arange(4)[:, None]).astype(float)  # (4 joints, 5 masses)
+    masses, points = limb_mass_points(limb, chain)
     # the motors cancel gravity's moment about axis j of everything distal to joint j
-    lever = distal @ weighted - (distal @ masses)[:, None] * chain.origins_in_base
-    moment = lever[:, [1, 2, 0]] * g[[2, 0, 1]] - lever[:, [2, 0, 1]] * g[[1, 2, 0]]
-    return -np.einsum("ij,ij->i", chain.axes_in_base, moment)
+    first_moments = _DISTAL @ (masses[:, None] * points)
+    lever = (first_moments - (_DISTAL @ masses)[:, None] * chain.origins_in_base).T
+    moment = np.array(
+        [
+            lever[1] * g[2] - lever[2] * g[1],
+            lever[2] * g[0] - lever[0] * g[2],
+            lever[0] * g[1] - lever[1] * g[0],
+        ]
+    )
+    return -(chain.axes_in_base * moment.T).sum(axis=1)

@@ -7,7 +7,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from robot._description import RobotDescription
-from robot.kinematics import LimbChain, limb_chain, limb_link_masses
+from robot.kinematics import LimbChain, limb_chain, limb_mass_points
 
 
 def robot_com_world(
@@ -27,7 +27,7 @@ def robot_com_world(
     total = description.base.mass_kg
     for limb in description.limbs:
         chain = chains[limb.name] if chains else limb_chain(limb, joint_positions[limb.name])
-        for mass, pos, _ in limb_link_masses(limb, chain):
-            weighted = weighted + mass * pos
-            total += mass
+        masses, points = limb_mass_points(limb, chain)
+        weighted = weighted + masses @ points
+        total += float(masses.sum())
     return rotation @ (weighted / total) + origin, total
