@@ -124,11 +124,17 @@ def score_terrain(
     Raises
     ------
     ValueError
-        If the mask was built for another voxel size than the terrain.
+        If the mask was built for another voxel size than the terrain, or ``extra_sheet``
+        puts the candidate outside its own window.
     """
     if not np.isclose(mask.voxel_size_m, terrain.voxel_size_m, rtol=1e-9, atol=0.0):
         raise ValueError(
             f"mask voxel {mask.voxel_size_m} m differs from terrain voxel {terrain.voxel_size_m} m"
+        )
+    if not 1 <= settings.extra_sheet <= mask.height:
+        raise ValueError(
+            f"extra_sheet {settings.extra_sheet} must be within 1..{mask.height} (the mask height) "
+            "so that each window contains its own candidate voxel"
         )
     start_k = lowest_candidate_layer(
         float(terrain.origin_m[2]), terrain.voxel_size_m, settings.z_threshold_m

@@ -60,8 +60,9 @@ class MatchingSettings(BaseModel):
     voxel_size_m: float = Field(default=0.002, gt=0.0002, le=0.1)
     solid_voxel_threshold: int = Field(default=100, ge=1)
     """TSV: a window with at most this many solid voxels is penalised (when g >= 60 %)."""
-    extra_sheet: int = Field(default=3, ge=0)
-    """H_add: the candidate sits at mask layer ``extra_sheet`` counted from the palm."""
+    extra_sheet: int = Field(default=3, ge=1)
+    """H_add: the candidate sits at mask layer ``extra_sheet`` counted from the palm (>= 1, so
+    the window holds the candidate itself; at most the mask height, checked when scoring)."""
     z_threshold_m: float = Field(default=0.0, ge=0.0)
     """Candidates lie at least this far above the regression plane (reference ships 0.015)."""
     graspability_threshold_percent: float = Field(default=90.0, ge=-1e9, le=100.0)

@@ -105,3 +105,51 @@ def test_voxel_size_mismatch_is_refused() -> None:
     terrain = _tiny_terrain([(0, 0, 0)], (1, 1, 1))
     with pytest.raises(ValueError, match="differs from terrain voxel"):
         score_terrain(terrain, mask, MatchingSettings(voxel_size_m=0.004))
+
+
+def _dense_reference_counts(
+    terrain: TerrainVoxels, mask_solid: np.ndarray, candidates: np.ndarray, extra_sheet: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The reference's loop on a dense, zero-padded array (test-sized terrains only)."""
+    size, _, height = mask_solid.shape
+    half = (size - 1) // 2 if size % 2 else size // 2 - 1
+    below = height - extra_sheet
+    dense = np.zeros((terrain.shape[0], terrain.shape[1], terrain.shape[2] + below + height), bool)
+    dense[terrain.ijk[:, 0], terrain.ijk[:, 1], terrain.ijk[:, 2] + below] = True
+    n_t, n_m = [], []
+    for i, j, k in candidates.tolist():
+        window = dense[i - half : i - half + size, j - half : j - half + size, k : k + height]
+        n_t.append(int(window.sum()))
+        n_m.append(int((window & mask_solid).sum()))
+    return np.array(n_t), np.array(n_m)
+
+
+@pytest.mark.parametrize(
+    ("gripper", "voxel", "extra_sheet"),
+    [("limbero", 0.004, 3), ("hubrobo", 0.003, 1), ("scar-e", 0.008, 2), ("hubrobo", 0.004, 4)],
+)
+def test_sparse_counts_equal_a_dense_brute_force(
+    gripper: str, voxel: float, extra_sheet: int
+) -> None:
+    # random multi-layer terrain (several voxels per column, unlike the interpolated lattice)
+    mask = build_gripper_mask(load_gripper(gripper), voxel)
+    rng = np.random.default_rng(11)
+    shape = (mask.size + 30, mask.size + 25, 3 * mask.height)
+    count = shape[0] * shape[1] // 2
+    ijk = np.column_stack([rng.integers(0, s, count) for s in shape])
+    terrain = TerrainVoxels.from_indices(ijk, shape, np.array([0, 0, -0.002]), voxel)
+    settings = MatchingSettings(voxel_size_m=voxel, extra_sheet=extra_sheet)
+    scores = score_terrain(terrain, mask, settings)
+    assert scores.ijk.shape[0] > 100
+    n_t, n_m = _dense_reference_counts(terrain, mask.solid, scores.ijk, extra_sheet)
+    assert np.array_equal(scores.solid_in_window, n_t)
+    assert np.array_equal(scores.solid_in_mask, n_m)
+
+
+def test_extra_sheet_outside_the_mask_is_refused() -> None:
+    mask = build_gripper_mask(load_gripper("hubrobo"), 0.004)
+    terrain = _tiny_terrain([(0, 0, 0)], (1, 1, 1))
+    with pytest.raises(ValueError, match="extra_sheet 5 must be within 1..4"):
+        score_terrain(terrain, mask, MatchingSettings(voxel_size_m=0.004, extra_sheet=5))
+    with pytest.raises(ValueError):
+        MatchingSettings(extra_sheet=0)
