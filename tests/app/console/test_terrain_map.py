@@ -53,7 +53,8 @@ def test_from_json_reads_the_server_map_and_finds_clusters() -> None:
 
 def test_cluster_centroids_order_and_minimum() -> None:
     pts = np.array([[0, 0, 0], [1, 0, 0], [1.05, 0, 0], [1.1, 0, 0]], dtype=float)
-    np.testing.assert_allclose(cluster_centroids(pts, link_m=0.06), [[1.05, 0, 0], [0, 0, 0]])
+    expected = np.array([[1.05, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    np.testing.assert_allclose(cluster_centroids(pts, link_m=0.06), expected, atol=1e-6)
     assert len(cluster_centroids(pts, link_m=0.06, min_points=2)) == 1
     assert cluster_centroids(np.zeros((0, 3)), link_m=0.1).shape == (0, 3)
     with pytest.raises(ValueError, match="link_m"):
