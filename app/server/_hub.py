@@ -17,6 +17,7 @@ import logging
 import time
 import uuid
 from collections import Counter
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 from app import protocol
@@ -34,7 +35,7 @@ __all__ = ["ServerHub"]
 logger = logging.getLogger(__name__)
 
 _WATCHDOG_PERIOD_S = 0.02
-_OBSERVER_COMMANDS = frozenset({"preview_foothold", "take_control"})
+_MAX_PENDING_PREVIEWS = 4
 
 
 class ServerHub:
@@ -57,6 +58,8 @@ class ServerHub:
         self._started_s = time.monotonic()
         self._faults: tuple[protocol.FaultReport, ...] = ()
         self._tasks: list[asyncio.Task[None]] = []
+        self._preview_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="preview")
+        self._previews_pending = 0
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -78,6 +81,7 @@ class ServerHub:
             with contextlib.suppress(Exception):
                 await client.websocket.close(code=1001)
         self.clients.clear()
+        self._preview_pool.shutdown(wait=True, cancel_futures=True)
 
     def uptime_s(self) -> float:
         """Seconds since the session started."""
@@ -217,14 +221,36 @@ class ServerHub:
         self._broadcast_lease(reason=f"{client.client_id} took control")
 
     def _preview(self, client: ClientSession, message: protocol.PreviewFoothold) -> None:
+        """Acknowledge at once; compute in the preview thread (IK and statics take ~10 ms, too
+        long for the event loop) and send the :class:`~app.protocol.FootholdPreview` after."""
         if not self.robot.running:
             self._ack(client, message.id, message.type,
                       protocol.RefusalCode.ROBOT_UNAVAILABLE, "the robot system is not running")
             return
-        preview = self.robot.preview(message)
+        if self._previews_pending >= _MAX_PENDING_PREVIEWS:
+            self._ack(client, message.id, message.type, protocol.RefusalCode.BUSY,
+                      f"{self._previews_pending} previews are being computed; ask again")
+            return
         self._ack(client, message.id, message.type, None, "preview follows")
+        self._previews_pending += 1
+        future = asyncio.get_running_loop().run_in_executor(self._preview_pool,
+                                                            self.robot.preview, message)
+        future.add_done_callback(lambda done: self._send_preview(client, message, done))
+
+    def _send_preview(self, client: ClientSession, message: protocol.PreviewFoothold,
+                      done: asyncio.Future[protocol.FootholdPreview]) -> None:
+        self._previews_pending -= 1
+        try:
+            preview = done.result()
+        except Exception as exc:
+            logger.exception("preview %s failed", message.id)
+            preview = protocol.FootholdPreview(
+                id=message.id, limb=message.limb, point_world_m=message.point_world_m,
+                reachable=False, feasible=False, code="internal_error",
+                message=f"the preview failed: {type(exc).__name__}: {exc}")
         self._record("/server/preview", client.client_id, preview.model_dump())
-        client.send_reply(protocol.encode(preview))
+        if client.client_id in self.clients:
+            client.send_reply(protocol.encode(preview))
 
     def _ack(self, client: ClientSession, message_id: str | None, kind: str | None,
              code: str | None, text: str) -> None:

@@ -158,10 +158,14 @@ class ScriptClient:
         ack = self.send(request, timeout_s=timeout_s)
         if not ack.accepted:
             raise ValueError(f"preview refused: {ack.code}: {ack.message}")
+        return self.wait_preview(request.id, timeout_s=timeout_s)
+
+    def wait_preview(self, message_id: str, *, timeout_s: float = 5.0) -> protocol.FootholdPreview:
+        """The preview answering request ``message_id`` (waits for it)."""
         with self._cond:
-            if not self._cond.wait_for(lambda: request.id in self.previews, timeout_s):
-                raise TimeoutError(f"no preview for {request.id}")
-            return self.previews[request.id]
+            if not self._cond.wait_for(lambda: message_id in self.previews, timeout_s):
+                raise TimeoutError(f"no preview for {message_id}")
+            return self.previews[message_id]
 
     # ------------------------------------------------------------------ telemetry
 

@@ -160,3 +160,23 @@ def test_reconnect_never_replays_old_commands(shared_server: RunningServer,
     expected = dict(submitted)
     expected["stop"] = expected.get("stop", 0) + 1
     assert dict(shared_server.hub.submitted) == expected
+
+
+def test_previews_run_beside_the_loop_and_are_bounded(shared_server: RunningServer,
+                                                      client_factory: Factory) -> None:
+    client = client_factory(shared_server, name="previewer")
+    requests = [p.PreviewFoothold(id=f"pv{i}", limb="limb_1", point_world_m=(0.0, 0.0, 0.0),
+                                  normal_world=(0.0, 0.0, 1.0)) for i in range(12)]
+    for request in requests:
+        client.send_nowait(request)
+    acks = [client.wait_ack(r.id) for r in requests]
+    accepted = [a.id for a in acks if a.accepted]
+    busy = [a for a in acks if not a.accepted]
+    assert accepted and busy, acks
+    assert all(a.code == "busy" for a in busy)
+    for message_id in accepted:
+        assert client.wait_preview(message_id).limb == "limb_1"
+    deadline = client.latest().time_s + 1.0
+    while client.latest().time_s < deadline:
+        pass
+    assert set(client.previews) == set(accepted)  # one preview per accepted request, no more
