@@ -138,3 +138,32 @@ def test_playback_renders_the_cursor(viser_server: viser.ViserServer, tmp_path: 
         assert 0.3 < app.cursor_s < 1.5
     finally:
         app.close()
+
+
+def test_jog_hold_renews_and_release_sends_zero(viser_server: viser.ViserServer) -> None:
+    from app.console._teleop_panel import TeleopPanel  # noqa: PLC0415
+
+    sent: list[object] = []
+    ids = iter(range(1000))
+
+    def send(command: object) -> str:
+        sent.append(command)
+        return "x"
+
+    panel = TeleopPanel(viser_server, send, lambda: f"c{next(ids)}", on_confirm=lambda: None,
+                        on_cancel=lambda: None, on_cluster=lambda _i: None,
+                        on_select=lambda _l: None, on_step_up=lambda _d: None)
+    try:
+        hold = panel._jog_callback("up-slope")
+        for _ in range(3):  # what viser's on_hold does at 5 Hz while the button is down
+            hold(None)  # type: ignore[arg-type]
+            time.sleep(0.1)
+        jogs = [c for c in sent if isinstance(c, protocol.JogLimb)]
+        assert len(jogs) == 3 and all(np.linalg.norm(j.velocity_world_m_s) > 0 for j in jogs)
+        time.sleep(0.6)  # released: the watchdog sends one zero velocity, then nothing
+        jogs = [c for c in sent if isinstance(c, protocol.JogLimb)]
+        assert len(jogs) == 4 and jogs[-1].velocity_world_m_s == (0.0, 0.0, 0.0)
+        panel._on_stop(None)  # type: ignore[arg-type]
+        assert isinstance(sent[-1], protocol.Stop)
+    finally:
+        panel.close()
