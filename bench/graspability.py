@@ -1,0 +1,168 @@
+"""Benchmark of the graspability engine: seconds per stage and peak memory (spec A3).
+
+Each configuration runs in a fresh interpreter so that memory peaks do not mix: the child
+loads the scan, runs ``assess`` once to warm numba's on-disk caches, then ``--repeat`` timed
+runs (median per stage), and reports the peak traced by ``tracemalloc`` (numpy buffers) and the
+process's ``ru_maxrss`` before and after. Finally the whole ``limbero score`` process is timed,
+interpreter start and imports included. Figures are printed as a table; nothing is asserted.
+
+    .venv/bin/python bench/graspability.py [--repeat 3] [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import time
+import tracemalloc
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+TERRAIN = REPO.parent / "shared" / "data" / "terrain"
+REFERENCE_SUMMARY = REPO.parent / "shared" / "data" / "reference" / "testfield_L2" / "summary.json"
+
+# (label, scan file name, voxel m)
+CONFIGS: list[tuple[str, str, float]] = [
+    ("testfield 2 mm", "limbero_testfield.pcd", 0.002),
+    ("testfield 3 mm", "limbero_testfield.pcd", 0.003),
+    ("testfield 4 mm", "limbero_testfield.pcd", 0.004),
+    ("testfield 1 mm", "limbero_testfield.pcd", 0.001),
+    ("artificial_rocks 2 mm", "artificial_rocks.pcd", 0.002),
+]
+STAGE_COLUMNS = ("downsample", "plane_frame", "fill", "voxelize", "score", "cluster", "total")
+
+
+def _child(scan: str, voxel: float, repeat: int) -> dict[str, object]:
+    """Measure one configuration in this (fresh) process."""
+    # Imported here so the parent never loads the engine; by importlib because this script's
+    # own name is ``graspability`` too (the repository root is put first on sys.path).
+    engine = importlib.import_module("graspability")
+    assess = engine.assess
+    load_point_cloud = engine.load_point_cloud
+    load_gripper = engine.load_gripper
+    MatchingSettings = engine.MatchingSettings  # noqa: N806
+
+    points = load_point_cloud(TERRAIN / scan)
+    gripper = load_gripper("limbero")
+    settings = MatchingSettings(voxel_size_m=voxel)
+    rss_before_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    start = time.perf_counter()
+    scored = assess(points, gripper, settings)  # warm-up: loads the compiled kernels
+    first_s = time.perf_counter() - start
+    runs: list[dict[str, float]] = []
+    cpu: list[float] = []
+    tracemalloc.start()
+    for _ in range(repeat):
+        cpu_start = time.process_time()
+        runs.append(assess(points, gripper, settings).seconds)
+        cpu.append(time.process_time() - cpu_start)
+    _, traced_peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    rss_after_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    median = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
+    return {
+        "points": int(points.shape[0]),
+        "candidates": scored.counts["candidates"],
+        "graspable": scored.counts["graspable"],
+        "terrain_shape": list(scored.terrain_shape),
+        "first_run_s": first_s,
+        "median_s": median,
+        "median_cpu_s": statistics.median(cpu),
+        "traced_peak_mb": traced_peak / 2**20,
+        "rss_before_mb": rss_before_mb,
+        "rss_peak_mb": rss_after_mb,
+    }
+
+
+def _run_child(scan: str, voxel: float, repeat: int) -> dict[str, object]:
+    out = subprocess.run(
+        [sys.executable, __file__, "--child", scan, str(voxel), "--repeat", str(repeat)],
+        capture_output=True, text=True, check=True, timeout=1800,
+    )
+    result: dict[str, object] = json.loads(out.stdout.strip().splitlines()[-1])
+    return result
+
+
+def _whole_process_s(scan: str, runs: int) -> float:
+    """Median wall time of ``limbero score FILE --json``, process start to exit."""
+    limbero = Path(sys.executable).with_name("limbero")
+    times = []
+    for _ in range(runs):
+        start = time.perf_counter()
+        subprocess.run(
+            [str(limbero), "score", str(TERRAIN / scan), "--json"],
+            capture_output=True, check=True, timeout=600,
+        )
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def _reference_seconds() -> tuple[float, float]:
+    """The reference's fastest figures: 16.0 s end to end (spec A3, best median) and the
+    fastest of its three voxel-matching runs in the parity summary."""
+    summary = json.loads(REFERENCE_SUMMARY.read_text())
+    matching_ms = min(run["voxel_matching"] for run in summary["timing_ms_runs"])
+    return 16.0, matching_ms / 1000.0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run every configuration and print the table."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=3, help="timed runs per configuration")
+    parser.add_argument("--quick", action="store_true", help="2 mm test field only")
+    parser.add_argument("--child", nargs=2, metavar=("SCAN", "VOXEL"), help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.child:
+        print(json.dumps(_child(args.child[0], float(args.child[1]), args.repeat)))
+        return 0
+    if not TERRAIN.is_dir():
+        print(f"shared terrain scans not found at {TERRAIN}", file=sys.stderr)
+        return 2
+    configs = CONFIGS[:1] if args.quick else CONFIGS
+    ref_total, ref_matching = _reference_seconds()
+    header = (
+        f"{'configuration':<22} {'points':>7} {'cand':>6} "
+        + " ".join(f"{c:>10}" for c in STAGE_COLUMNS)
+        + f" {'cpu':>6} {'traced MB':>9} {'rss0 MB':>8} {'maxrss MB':>9}"
+    )
+    print(f"machine: {os.cpu_count()} cpus; load average {os.getloadavg()[0]:.2f} at start")
+    print("seconds are medians of", args.repeat, "in-process runs after one warm-up run;")
+    print("traced MB = tracemalloc peak (numpy), rss0 = ru_maxrss after imports and loading,")
+    print("maxrss = ru_maxrss peak of the whole child process; cpu = process CPU s per run")
+    print(header)
+    results: dict[str, dict[str, object]] = {}
+    for label, scan, voxel in configs:
+        r = _run_child(scan, voxel, args.repeat)
+        results[label] = r
+        med = r["median_s"]
+        assert isinstance(med, dict)
+        cells = " ".join(f"{med.get(c, float('nan')):>10.3f}" for c in STAGE_COLUMNS)
+        print(
+            f"{label:<22} {r['points']:>7} {r['candidates']:>6} {cells} {r['median_cpu_s']:>6.3f} "
+            f"{r['traced_peak_mb']:>9.1f} {r['rss_before_mb']:>8.1f} {r['rss_peak_mb']:>9.1f}"
+        )
+    two_mm = results["testfield 2 mm"]["median_s"]
+    assert isinstance(two_mm, dict)
+    print(
+        f"\nreference, fastest figures: total {ref_total:.2f} s (spec A3), "
+        f"voxel matching {ref_matching:.2f} s (fastest run in summary.json)"
+    )
+    print(
+        f"speed-up at 2 mm: end to end {ref_total / two_mm['total']:.0f}x, "
+        f"voxel matching {ref_matching / two_mm['score']:.0f}x"
+    )
+    whole = _whole_process_s("limbero_testfield.pcd", runs=3)
+    print(f"whole `limbero score limbero_testfield.pcd --json` process: {whole:.2f} s (median, 3)")
+    print(f"load average {os.getloadavg()[0]:.2f} at end")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.path[0:1] = [str(REPO)]  # the package, not this script, is ``graspability``
+    raise SystemExit(main())
