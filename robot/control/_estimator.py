@@ -80,13 +80,15 @@ def classify_grip(
     tolerance_rad: float,
     grip_current_a: float,
     drifting: bool,
+    bitten: bool = True,
 ) -> GripState:
     """A gripper's state from its servo and the last command (``intent``).
 
     Closing ends in ``gripped`` at the closed position or when the current reaches
     ``grip_current_a`` (spines bit on rock), and stays gripped (the worm gear holds) until told
-    to open; a gripped foot that is ``drifting`` is ``slipping``. With no command yet, the
-    position alone decides.
+    to open; a gripped foot that is ``drifting`` is ``slipping``. A gripper that closed all the
+    way without its current ever rising (``bitten`` false) closed on nothing: ``slipping``.
+    With no command yet, the position alone decides.
     """
     if intent is None:
         nearer_closed = abs(position_rad - closed_rad) < abs(position_rad - open_rad)
@@ -95,10 +97,13 @@ def classify_grip(
         return "slipping" if drifting else "gripped"
     if intent == "open":
         return "open" if abs(position_rad - open_rad) <= tolerance_rad else "opening"
-    holding = previous in HOLDING_STATES
-    closed = abs(position_rad - closed_rad) <= tolerance_rad
-    if holding or closed or abs(current_a) >= grip_current_a:
+    if previous in HOLDING_STATES:
+        missed = previous == "slipping" and not bitten  # closed on nothing stays so
+        return "slipping" if drifting or missed else "gripped"
+    if abs(current_a) >= grip_current_a:
         return "slipping" if drifting else "gripped"
+    if abs(position_rad - closed_rad) <= tolerance_rad:
+        return "slipping" if drifting or not bitten else "gripped"
     return "closing"
 
 

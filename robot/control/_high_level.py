@@ -515,8 +515,11 @@ class HighLevelController:
             )
         if limb in self.grippers:
             return CommandResult.refuse("busy", f"{limb}'s gripper is still moving")
+        holding = set(view.gripping)
+        if view.grip.get(limb) == "slipping":
+            holding.add(limb)  # a slipping grip may be opened if the firm ones are enough
         rule = safety.check_release(
-            limb, view.gripping, self.margin_without(limb, view), self.limits,
+            limb, holding, self.margin_without(limb, view), self.limits,
             override=command.override,
         )
         if not rule.accepted:

@@ -22,6 +22,9 @@ class ControlSettings:
     gripper_speed_fraction : fraction of the gripper servo's no-load speed used to close/open.
     grip_current_fraction : gripper current, as a fraction of its servo's stall current, at
         which closing stops (the spines have bitten).
+    bite_current_fraction : gripper current, as a fraction of its servo's stall current, that
+        shows the spines met rock while closing; a gripper that closes without it closed on
+        nothing.
     gripper_tolerance_rad : how close [rad, worm-wheel side] to its target a gripper counts as
         there.
     release_closure : closure (0 open .. 1 closed) a release opens to.
@@ -39,6 +42,7 @@ class ControlSettings:
     path_spacing_m: float = 0.005
     gripper_speed_fraction: float = 0.95
     grip_current_fraction: float = 0.5
+    bite_current_fraction: float = 0.08
     gripper_tolerance_rad: float = 0.02
     release_closure: float = 0.0
     slip_threshold_m: float = 0.01
@@ -55,6 +59,7 @@ class ControlSettings:
             "path_spacing_m": self.path_spacing_m,
             "gripper_speed_fraction": self.gripper_speed_fraction,
             "grip_current_fraction": self.grip_current_fraction,
+            "bite_current_fraction": self.bite_current_fraction,
             "gripper_tolerance_rad": self.gripper_tolerance_rad,
             "slip_threshold_m": self.slip_threshold_m,
             "jog_expiry_s": self.jog_expiry_s,

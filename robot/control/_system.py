@@ -170,6 +170,9 @@ class RobotSystem:
         self._feet_world: dict[str, FloatArray] = {}
         self._loop_error: BaseException | None = None
         self._skipped = 0
+        self._bitten: dict[str, bool] = dict.fromkeys(LIMB_NAMES, True)
+        gripper_model = description.servo_model(description.gripper.model)
+        self._bite_current_a = self.settings.bite_current_fraction * gripper_model.stall_current_a
 
     # ---- lifecycle -----------------------------------------------------------------------
     def start(self) -> None:
@@ -416,19 +419,30 @@ class RobotSystem:
         for limb in LIMB_NAMES:
             reading = measured[f"{limb}_gripper"]
             previous = self._grip[limb]
+            intent = self.controller.intent[limb]
+            if intent != "close" or previous == "open":
+                self._bitten[limb] = intent is None  # start-up grips are taken as holding
+            if abs(reading.current_a) >= self._bite_current_a:
+                self._bitten[limb] = True
             state = classify_grip(
-                previous, self.controller.intent[limb], reading.position_rad, reading.current_a,
+                previous, intent, reading.position_rad, reading.current_a,
                 open_rad=open_target, closed_rad=closed,
                 tolerance_rad=self.settings.gripper_tolerance_rad,
                 grip_current_a=self.controller.grip_current_a,
                 drifting=estimate.drift_m.get(limb, 0.0) > self.settings.slip_threshold_m,
+                bitten=self._bitten[limb],
             )
-            if state in HOLDING_STATES and previous not in HOLDING_STATES:
+            if state == "gripped" and limb not in self.estimator.anchors:
                 self.estimator.anchor(limb, feet_base[limb])
             elif state not in HOLDING_STATES and previous in HOLDING_STATES:
                 self.estimator.forget(limb)
             if state == "slipping" and previous != "slipping":
-                logger.warning("%s is slipping (%.1f mm)", limb, 1000 * estimate.drift_m[limb])
+                if self._bitten[limb]:
+                    logger.warning("%s is slipping (%.1f mm)", limb,
+                                   1000 * estimate.drift_m.get(limb, 0.0))
+                else:
+                    self.controller.last_event = f"{limb} closed on nothing: no grip"
+                    logger.warning(self.controller.last_event)
             self._grip[limb] = state
         q_by_limb = {
             limb: np.array([measured[j].position_rad
@@ -545,7 +559,7 @@ class RobotSystem:
             foot = self._feet_world[limb]
             limbs[limb] = LimbTelemetry(
                 limb=limb,
-                contact=grip in HOLDING_STATES,
+                contact=grip in HOLDING_STATES and limb in self.estimator.anchors,
                 grip=grip,
                 foot_world=(float(foot[0]), float(foot[1]), float(foot[2])),
                 gripper_closure=gripper.closure_fraction(horn),

@@ -74,6 +74,15 @@ def test_grip_states_follow_the_command_and_the_servo():
     assert classify_grip("opening", "open", -1.25, 0.05, drifting=False, **GRIP) == "open"
 
 
+def test_a_grip_that_closes_without_biting_holds_nothing():
+    closing = classify_grip("closing", "close", -0.01, 0.0, drifting=False, bitten=False, **GRIP)
+    assert closing == "slipping"
+    assert classify_grip("slipping", "close", -0.01, 0.0, drifting=False, bitten=False,
+                         **GRIP) == "slipping"
+    assert classify_grip("closing", "close", -0.01, 0.3, drifting=False, bitten=True,
+                         **GRIP) == "gripped"
+
+
 def test_grip_state_at_start_up_comes_from_the_position():
     assert classify_grip("open", None, -0.05, 0.0, drifting=False, **GRIP) == "gripped"
     assert classify_grip("open", None, -1.2, 0.0, drifting=False, **GRIP) == "open"

@@ -44,6 +44,8 @@ def test_swing_reaches_the_foothold_and_grips_there(sim, release, settle, wait_u
     assert sim.submit(cmd.Grip("limb_0")).code == "busy"
     state = settle(sim, 15.0)
     assert state.last_event == "", state.last_event
+    time.sleep(0.3)  # the servos settle on the last goals
+    state = sim.wait_for(sim.state().sequence)
     truth = sim.world.foot_positions_world()["limb_0"]
     assert np.linalg.norm(truth - target) < 0.004  # the simulated world's truth
     assert np.linalg.norm(np.array(state.limbs["limb_0"].foot_world) - target) < 0.004
@@ -68,7 +70,9 @@ def test_move_base_keeps_the_stance_feet_on_the_rock(sim, settle):
     for limb in feet_before:
         assert np.linalg.norm(feet_after[limb] - feet_before[limb]) < 1e-6
     assert sim.world.grip_states() == dict.fromkeys(feet_before, "gripped")
-    assert np.allclose(state.T_world_base, sim.world.base_pose_world(), atol=2e-3)
+    time.sleep(0.3)  # the servos settle on the last goals
+    state = sim.wait_for(sim.state().sequence)
+    assert np.allclose(state.T_world_base, sim.world.base_pose_world(), atol=1e-3)
 
 
 def test_jog_stops_by_itself_half_a_second_after_the_last_renewal(sim, release, wait_until):
@@ -122,3 +126,19 @@ def test_stop_freezes_motion_and_keeps_every_grip_closed(sim, wait_until):
     assert sim.world.grip_states() == dict.fromkeys(later.limbs, "gripped")
     moved = float((sim.world.base_pose_world()[:3, 3] - frozen.T_world_base[:3, 3]) @ up_slope)
     assert abs(moved) < 1e-3
+
+
+def test_a_grip_closed_in_the_air_is_seen_holding_nothing(sim, release, settle, wait_until):
+    release(sim, "limb_0")
+    T = sim.state().T_world_base
+    assert sim.submit(cmd.JogLimb("limb_0", 0.03 * T[:3, 2])).accepted  # 1.5 cm off the wall
+    settle(sim, 2.0)
+    assert sim.submit(cmd.Grip("limb_0")).accepted
+    state = wait_until(sim, lambda s: s.limbs["limb_0"].grip == "slipping", 10.0, "the miss")
+    assert not state.limbs["limb_0"].contact
+    assert state.last_event == "limb_0 closed on nothing: no grip"
+    assert sim.world.grip_states()["limb_0"] == "slipped"  # the simulated truth agrees
+    assert state.gripping == ("limb_1", "limb_2", "limb_3")
+    assert sim.submit(cmd.MoveBase(0.01 * T[:3, 0])).code == "too_few_grips"
+    assert sim.submit(cmd.Release("limb_0")).accepted  # open it again to try elsewhere
+    wait_until(sim, lambda s: s.limbs["limb_0"].grip == "open", 10.0, "limb_0 open")
