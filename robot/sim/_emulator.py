@@ -213,6 +213,14 @@ class EmulatedChain:
         with self._lock:
             self._servo(servo_id).stalled = stalled
 
+    def set_input_voltage(self, volts: float, servo_id: int | None = None) -> None:
+        """Supply voltage [V] at ``servo_id`` (all servos if None); outside the servo's voltage
+        limits it latches the input-voltage error (torque stays on with the factory Shutdown)."""
+        with self._lock:
+            targets = self.servos.values() if servo_id is None else [self._servo(servo_id)]
+            for servo in targets:
+                servo.input_voltage_v = float(volts)
+
     def unplug(self, servo_id: int) -> None:
         """Disconnect ``servo_id``: it neither hears nor answers (its watchdog may trip)."""
         with self._lock:
@@ -272,9 +280,17 @@ class EmulatedChain:
                     data = b""
                 except OSError:  # the slave side went away; keep serving
                     time.sleep(0.001)
+            replies: list[bytes] = []
             with self._lock:
-                self._advance_physics()
-                replies = [self._handle(p) for p in self._parser.feed(data)] if data else []
+                try:
+                    self._advance_physics()
+                except Exception:  # a broken load model must not silence the whole chain
+                    logger.exception("physics step failed; servos keep their last state")
+                for packet in self._parser.feed(data) if data else []:
+                    try:
+                        replies.append(self._handle(packet))
+                    except Exception:
+                        logger.exception("emulator failed on 0x%02X", packet.instruction)
             out = b"".join(replies)
             if out:
                 self._write(master, out)

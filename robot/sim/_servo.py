@@ -38,6 +38,7 @@ STALL_RISE_C = 70.0
 #: A stalled servo's integrator drives its current from 0 to the current limit in this time [s].
 STALL_RAMP_S = 0.2
 INPUT_VOLTAGE_V = 12.0
+INPUT_VOLTAGE_BIT = 1 << 0
 
 _GOALS = ("Goal_Position", "Goal_Velocity", "Goal_Current", "Goal_PWM")
 
@@ -70,6 +71,7 @@ class EmulatedServo:
         self.velocity_tick_s = 0.0
         self.current_a = 0.0
         self.temperature_c = AMBIENT_C
+        self.input_voltage_v = INPUT_VOLTAGE_V
         self.load_torque_nm = 0.0
         self.stalled = False
         self.unplugged = False
@@ -125,7 +127,7 @@ class EmulatedServo:
         self.set("Present_Velocity", round(rpm_units))
         self.set("Velocity_Trajectory", round(rpm_units))
         self.set("Present_Current", max(-32768, min(32767, round(self.current_a / CURRENT_UNIT_A))))
-        self.set("Present_Input_Voltage", round(INPUT_VOLTAGE_V * 10))
+        self.set("Present_Input_Voltage", round(self.input_voltage_v * 10))
         self.set("Present_Temperature", max(0, min(255, round(self.temperature_c))))
         self.set("Moving", int(abs(rpm_units) > self.get("Moving_Threshold")))
         self.set("Realtime_Tick", int(self._clock_s * 1000) % 32768)
@@ -202,11 +204,13 @@ class EmulatedServo:
         self._reset_table(keep_eeprom=True)
 
     def latch_fault(self, bits: int) -> None:
-        """Latch Hardware Error Status bits and cut torque, as the firmware does."""
+        """Latch Hardware Error Status bits; cut torque if any of them is selected in Shutdown
+        (63; factory 52 = overheating, electrical shock, overload, not input voltage)."""
         self.set("Hardware_Error_Status", self.hardware_error | bits)
-        self.set("Torque_Enable", 0)
-        self.velocity_tick_s = 0.0
-        self._stall_current_a = 0.0
+        if bits & self.get("Shutdown"):
+            self.set("Torque_Enable", 0)
+            self.velocity_tick_s = 0.0
+            self._stall_current_a = 0.0
 
     # ---- physics -------------------------------------------------------------------------
     def _max_speed_tick_s(self) -> float:
@@ -290,6 +294,10 @@ class EmulatedServo:
         stall_a = self.model.stall_current_a
         heating = STALL_RISE_C * (self.current_a / stall_a) ** 2
         self.temperature_c += (heating - (self.temperature_c - AMBIENT_C)) * dt_s / THERMAL_TAU_S
+        volts_10 = self.input_voltage_v * 10
+        if not self.get("Min_Voltage_Limit") <= volts_10 <= self.get("Max_Voltage_Limit"):
+            if not self.hardware_error & INPUT_VOLTAGE_BIT:
+                self.latch_fault(INPUT_VOLTAGE_BIT)
         if not self.torque_enabled:
             self._overload_s = 0.0
             return

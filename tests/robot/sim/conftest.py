@@ -22,9 +22,9 @@ class RawLink:
 
     @classmethod
     def open(cls, device_path: str) -> RawLink:
-        """Open ``device_path`` at 4 Mbit/s; an 82 ms packet timeout because the shared test
-        machine stalls threads for tens of ms at times."""
-        port = LowLatencyPortHandler(device_path, latency_timer_ms=40.0)
+        """Open ``device_path`` at 4 Mbit/s with a ~200 ms packet timeout: these raw SDK calls
+        have no retries, and the shared test machine stalls threads for ~100 ms at times."""
+        port = LowLatencyPortHandler(device_path, latency_timer_ms=100.0)
         assert port.openPort() and port.setBaudRate(4_000_000)
         return cls(port, PacketHandler(2.0))
 

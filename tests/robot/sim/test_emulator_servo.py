@@ -158,3 +158,37 @@ def test_load_model_drives_present_current_over_the_sdk() -> None:
     finally:
         link.close()
         chain.stop()
+
+
+def test_low_supply_latches_input_voltage_error_but_keeps_torque(
+    link: RawLink, chain: EmulatedChain
+) -> None:
+    p, port = link.packet, link.port
+    assert p.write1ByteTxRx(port, 42, 64, 1) == (COMM_SUCCESS, 0)
+    chain.set_input_voltage(9.0, 42)  # below Min_Voltage_Limit 9.5 V
+    time.sleep(0.05)
+    volts, result, error = p.read2ByteTxRx(port, 42, 144)
+    assert (volts, result) == (90, COMM_SUCCESS) and error & 0x80
+    assert p.read1ByteTxRx(port, 42, 70)[0] == 0x01
+    assert chain.register(42, "Torque_Enable") == 1  # factory Shutdown 52 excludes bit 0
+
+
+class BrokenLoad:
+    """A LoadModel that fails: the chain must keep answering."""
+
+    def horn_torques(
+        self, horn_positions_rad: Mapping[int, float], torque_enabled: Mapping[int, bool],
+        dt_s: float,
+    ) -> dict[int, float]:
+        raise RuntimeError("load model bug")
+
+
+def test_a_failing_load_model_does_not_silence_the_chain() -> None:
+    chain = EmulatedChain({11: "XM540-W270"}, BrokenLoad())
+    chain.start()
+    link = RawLink.open(chain.device_path)
+    try:
+        assert link.packet.ping(link.port, 11)[:2] == (1120, COMM_SUCCESS)
+    finally:
+        link.close()
+        chain.stop()
