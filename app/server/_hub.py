@@ -321,7 +321,7 @@ class ServerHub:
                 client.send_telemetry(text)
             self.telemetry_sent += 1
             if self.recorder is not None:
-                self.recorder.log("/telemetry", telemetry)
+                self.recorder.log("/telemetry", text)
             faults = fault_reports(state)
             if faults != self._faults:
                 self._faults = faults

@@ -176,12 +176,15 @@ class SessionRecorder:
         self._thread.start()
         logger.info("recording session to %s", self.path)
 
-    def log(self, topic: str, message: BaseModel | Mapping[str, Any], *,
+    def log(self, topic: str, message: BaseModel | Mapping[str, Any] | str, *,
             log_time_ns: int | None = None) -> None:
-        """Queue one message for ``topic`` (thread-safe, never blocks)."""
+        """Queue one message for ``topic`` (thread-safe, never blocks); a ``str`` is taken as
+        the message's JSON text already encoded (telemetry is encoded once for all uses)."""
         if topic not in TOPICS:
             raise ValueError(f"unknown topic {topic!r}; topics: {', '.join(TOPICS)}")
-        if isinstance(message, BaseModel):
+        if isinstance(message, str):
+            data = message.encode()
+        elif isinstance(message, BaseModel):
             data = message.model_dump_json().encode()
         else:
             data = json.dumps(message, separators=(",", ":"), allow_nan=False).encode()
