@@ -98,19 +98,26 @@ class ServerHub:
         except protocol.ProtocolError as exc:
             self._record_invalid(client_id, first_frame, exc.code, str(exc))
             return protocol.HelloRefused(code=exc.code, message=f"first message: {exc}")
+        refusal = None
         if not isinstance(hello, protocol.Hello):
-            return protocol.HelloRefused(code=protocol.RefusalCode.HELLO_REQUIRED,
-                                         message=f"first message must be a hello, got {hello.type}")
-        self._record("/client/command", client_id, hello.model_dump(exclude={"token"}))
-        if hello.version != protocol.PROTOCOL_VERSION:
-            return protocol.HelloRefused(
+            refusal = protocol.HelloRefused(
+                code=protocol.RefusalCode.HELLO_REQUIRED,
+                message=f"first message must be a hello, got {hello.type}")
+        elif hello.version != protocol.PROTOCOL_VERSION:
+            refusal = protocol.HelloRefused(
                 code=protocol.RefusalCode.WRONG_VERSION,
                 message=f"server speaks protocol {protocol.PROTOCOL_VERSION}, "
                 f"the client {hello.version}")
-        if hello.token is not None and not self.lease.token_ok(hello.token):
-            return protocol.HelloRefused(
+        elif hello.token is not None and not self.lease.token_ok(hello.token):
+            refusal = protocol.HelloRefused(
                 code=protocol.RefusalCode.BAD_TOKEN,
                 message="wrong control token (connect without one to watch)")
+        if refusal is not None:
+            shown = hello.model_dump_json(exclude={"token"})
+            self._record_invalid(client_id, shown, refusal.code, refusal.message)
+            return refusal
+        assert isinstance(hello, protocol.Hello)
+        self._record("/client/command", client_id, hello.model_dump(exclude={"token"}))
         client = ClientSession(client_id, websocket, name=hello.client,
                                authenticated=hello.token is not None)
         self.clients[client_id] = client
@@ -297,6 +304,7 @@ class ServerHub:
         loop = asyncio.get_running_loop()
         deadline = loop.time()
         seq = 0
+        failing = ""
         while True:
             deadline += period
             delay = deadline - loop.time()
@@ -311,9 +319,12 @@ class ServerHub:
                 telemetry = telemetry_from_state(
                     state, seq=seq, time_s=self.uptime_s(), swing_limb=self.swing_limb,
                     controlled=self.lease.holder is not None)
-            except Exception:
-                logger.exception("telemetry snapshot failed")
+            except Exception as exc:
+                if repr(exc) != failing:  # once per distinct failure, not 50 times a second
+                    logger.exception("telemetry snapshot failed")
+                    failing = repr(exc)
                 continue
+            failing = ""
             seq += 1
             self.last_telemetry = telemetry
             text = protocol.encode(telemetry)
