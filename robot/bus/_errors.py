@@ -35,7 +35,8 @@ class InstructionError(BusError):
         self.error_byte = error_byte
         code = error_byte & 0x7F
         meaning = STATUS_ERRORS.get(code, f"unknown error {code}")
-        super().__init__(f"{joint}: {what} refused by the servo: {meaning} (0x{code:02X})")
+        alert = "; its hardware alert is set (see ServoFault)" if error_byte & 0x80 else ""
+        super().__init__(f"{joint}: {what} refused by the servo: {meaning} (0x{code:02X}){alert}")
 
 
 class ModelMismatchError(BusError):

@@ -256,6 +256,10 @@ class EmulatedChain:
         with self._lock:
             return list(self._exchanges)
 
+    def wire_times_s(self) -> list[float]:
+        """Simulated wire time [s] of each recorded exchange at the chain's ``baudrate``."""
+        return [e.wire_time_s(self.baudrate) for e in self.exchanges()]
+
     def clear_exchanges(self) -> None:
         """Forget the recorded exchanges."""
         with self._lock:

@@ -106,7 +106,7 @@ def test_stall_overload_raises_decoded_fault_and_reboot_restores(
     assert fault.flags == ["overload"]
     assert fault.hardware_error_status == 0x20
     assert chain.register(sid, "Torque_Enable") == 0
-    with pytest.raises(InstructionError):
+    with pytest.raises(InstructionError, match="hardware alert is set"):
         bus.torque_enable([name])  # a faulted servo refuses torque
     chain.stall(sid, stalled=False)
     where = bus.read("Present_Position", name, raise_on_fault=False)

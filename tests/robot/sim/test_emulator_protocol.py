@@ -164,3 +164,4 @@ def test_wire_time_is_recorded_per_exchange(link: RawLink, chain: EmulatedChain)
     assert ping.return_delay_s == pytest.approx(500e-6)  # the factory 250 x 2 us
     assert ping.wire_time_s(1_000_000) == pytest.approx(24 * 10 / 1e6 + 500e-6)
     assert ping.wire_time_s(4_000_000) == pytest.approx(24 * 10 / 4e6 + 500e-6)
+    assert chain.wire_times_s() == [pytest.approx(24 * 10 / chain.baudrate + 500e-6)]
