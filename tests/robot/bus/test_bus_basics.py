@@ -176,3 +176,15 @@ def test_missing_device_is_a_bus_error(motors: dict[str, MotorSpec]) -> None:
     bus = DynamixelBus("/dev/does-not-exist", 4_000_000, motors)
     with pytest.raises(Exception, match="cannot open /dev/does-not-exist"):
         bus.connect()
+
+
+def test_torque_disabled_restores_only_the_motors_that_had_torque(
+    bus: DynamixelBus, chain: EmulatedChain
+) -> None:
+    bus.torque_enable(["limb_3_yaw"])
+    with bus.torque_disabled(["limb_3_yaw", "limb_3_pitch1"]):
+        assert chain.register(41, "Torque_Enable") == 0
+        bus.write("Return_Delay_Time", "limb_3_yaw", 0.0)  # EEPROM: allowed now
+        bus.write("Return_Delay_Time", "limb_3_pitch1", 0.0)
+    assert chain.register(41, "Torque_Enable") == 1
+    assert chain.register(42, "Torque_Enable") == 0
