@@ -385,12 +385,17 @@ def delaunay_triangles(xy: np.ndarray) -> np.ndarray:
     if pts.shape[0] >= 3:
         i0, i1, i2, ccx, ccy, dists = _seed(pts)
         if i0 >= 0:
-            # by distance, ties by x then y, so exact duplicates are consecutive (and skipped)
-            order = np.lexsort((pts[:, 1], pts[:, 0], dists))
-            flat, hull = _sweep(pts, order, i0, i1, i2, ccx, ccy)
-            simplices = flat.reshape(-1, 3)
-            if _valid(simplices, pts, hull):
-                return simplices
+            # by distance; on failure again with ties broken by x then y, which makes exact
+            # duplicates consecutive so that the sweep skips them
+            for tie_break in (False, True):
+                if tie_break:
+                    order = np.lexsort((pts[:, 1], pts[:, 0], dists))
+                else:
+                    order = np.argsort(dists)
+                flat, hull = _sweep(pts, order, i0, i1, i2, ccx, ccy)
+                simplices = flat.reshape(-1, 3)
+                if _valid(simplices, pts, hull):
+                    return simplices
     logger.debug("sweep-hull check failed for %d points; using Qhull", pts.shape[0])
     try:
         return np.asarray(Delaunay(pts).simplices, dtype=np.int64)

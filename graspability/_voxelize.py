@@ -89,6 +89,15 @@ class TerrainVoxels:
         return out.astype(_F)
 
 
+def _shares_a_leaf(points: np.ndarray, voxel_size_m: float) -> bool:
+    """Whether two points fall in one PCL leaf (then the voxel-grid pass averages them)."""
+    cells = np.floor(points * (_F(1.0) / _F(voxel_size_m))).astype(np.int64)
+    cells -= cells.min(axis=0)
+    span = cells.max(axis=0) + 1
+    linear = np.sort(cells[:, 0] + span[0] * (cells[:, 1] + span[1] * cells[:, 2]))
+    return bool(np.any(linear[1:] == linear[:-1]))
+
+
 def voxelize(
     points_plane: np.ndarray, voxel_size_m: float, frame: PlaneFrame | None = None
 ) -> TerrainVoxels:
@@ -118,8 +127,9 @@ def voxelize(
     hi = p.max(axis=0)
     v = float(voxel_size_m)
     dims = np.trunc((hi - lo).astype(np.float64) / v).astype(np.int64) + 1
-    leaf_means = voxel_downsample(p, v).points
-    rel = (leaf_means - lo).astype(np.float64)
+    if _shares_a_leaf(p, v):
+        p = voxel_downsample(p, v).points  # the reference's second voxel-grid pass
+    rel = (p - lo).astype(np.float64)
     idx = np.trunc(rel / v + v / 4.0).astype(np.int64)
     inside = np.all(idx < dims, axis=1) & np.all(idx >= 0, axis=1)
     if not np.all(inside):
@@ -128,6 +138,15 @@ def voxelize(
             "bounds there); dropped", int((~inside).sum())
         )
         idx = idx[inside]
-    terrain = TerrainVoxels.from_indices(idx, dims, lo, v, frame)
+    linear = np.unique((idx[:, 0] * dims[1] + idx[:, 1]) * dims[2] + idx[:, 2])
+    i, rest = np.divmod(linear, dims[1] * dims[2])
+    j, k = np.divmod(rest, dims[2])
+    terrain = TerrainVoxels(
+        ijk=np.column_stack([i, j, k]).astype(np.int32),
+        shape=(int(dims[0]), int(dims[1]), int(dims[2])),
+        origin_m=lo.astype(_F),
+        voxel_size_m=v,
+        frame=frame,
+    )
     logger.debug("terrain %s, %d solid voxels", terrain.shape, terrain.ijk.shape[0])
     return terrain
