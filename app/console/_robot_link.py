@@ -12,6 +12,7 @@ import asyncio
 import itertools
 import logging
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -74,6 +75,7 @@ class RobotLink:
         self._thread = threading.Thread(target=self._run, name="robot-link", daemon=True)
         self._ws: ClientConnection | None = None
         self._stopping = False
+        self._last_beat = 0.0
 
     # ------------------------------------------------------------------ any thread
     def start(self) -> None:
@@ -170,14 +172,21 @@ class RobotLink:
             try:
                 async for raw in ws:
                     self._handle(raw)
+                    # Buffered frames may not yield to the loop: beat from here too.
+                    await self._beat_if_due(ws)
             finally:
                 heartbeat.cancel()
 
+    async def _beat_if_due(self, ws: ClientConnection) -> None:
+        now = time.monotonic()
+        if self.role == "controller" and now - self._last_beat >= HEARTBEAT_PERIOD_S:
+            self._last_beat = now
+            await ws.send(protocol.encode(protocol.Heartbeat(id=f"hb{next(self._ids)}")))
+
     async def _heartbeat(self, ws: ClientConnection) -> None:
         while True:
-            if self.role == "controller":
-                await ws.send(protocol.encode(protocol.Heartbeat(id=f"hb{next(self._ids)}")))
-            await asyncio.sleep(HEARTBEAT_PERIOD_S)
+            await self._beat_if_due(ws)
+            await asyncio.sleep(HEARTBEAT_PERIOD_S / 2)
 
     def _handle(self, raw: str | bytes) -> None:
         try:

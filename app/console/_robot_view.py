@@ -32,7 +32,8 @@ def load_urdf(urdf_text: str) -> object:
     """Parse URDF text (primitive geometry) into a ``yourdfpy.URDF`` with a scene graph."""
     import yourdfpy  # noqa: PLC0415  (heavy: only the modes that draw a robot pay for it)
 
-    return yourdfpy.URDF.load(io.StringIO(urdf_text), build_scene_graph=True, load_meshes=True)
+    return yourdfpy.URDF.load(io.BytesIO(urdf_text.encode()), build_scene_graph=True,
+                              load_meshes=True)
 
 
 def pose_of(t_world_base: npt.ArrayLike) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:

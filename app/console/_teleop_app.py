@@ -95,8 +95,10 @@ class TeleopApp:
         self._active_step: tuple[int, str, npt.NDArray[np.float64]] | None = None
         self._active_since = 0.0
         self._active_moved = False
-        self._last_scene = 0.0
         self.latest: protocol.Telemetry | None = None
+        self._telemetry_event = threading.Event()
+        self._closing = threading.Event()
+        self._framed = False
         self.preview_shown = threading.Event()
         if terrain is not None:
             self.set_terrain(terrain)
@@ -106,12 +108,20 @@ class TeleopApp:
         link.listeners.lease.append(self._on_lease)
         link.listeners.status.append(self._on_status)
         server.scene.on_click()(self._on_scene_click)
+        self._renderer = threading.Thread(target=self._render_loop, name="telemetry-render",
+                                          daemon=True)
+        self._renderer.start()
 
     # ------------------------------------------------------------------ terrain
     def set_terrain(self, terrain: TerrainMap) -> None:
         """Draw the scored map and list its clusters for the deterministic pick path."""
+        first = self.terrain.terrain is None
         self.terrain.show(terrain)
-        self.terrain.frame_camera()
+        if first:
+            self.terrain.frame_camera()
+            for client in self.server.get_clients().values():
+                self.terrain.frame_camera(None, client)
+            self._framed = True
         labels = []
         for i, c in enumerate(terrain.clusters):
             score, _, _ = terrain.score_at(c)
@@ -258,6 +268,9 @@ class TeleopApp:
                 self._notify("Stopped", "Motion frozen; grippers stay closed, torque stays on.",
                              "blue")
             return
+        if kind == "heartbeat":
+            logger.info("heartbeat refused: %s", ack.message)
+            return
         what = COMMAND_WORDS.get(kind or "", kind or "command")
         self._notify(f"Refused: {what}", ack.message or f"the server said {ack.code}")
         if is_preview:
@@ -277,15 +290,31 @@ class TeleopApp:
         self.preview_shown.set()
 
     def _on_telemetry(self, telemetry: protocol.Telemetry) -> None:
-        self.latest = telemetry
+        """On the link's loop: keep it cheap (the heartbeat shares that loop)."""
         pose = None if telemetry.T_world_base is None else np.asarray(telemetry.T_world_base)
         with self._lock:
+            self.latest = telemetry
             self.teleop.t_world_base = pose
         self.plots.add(telemetry)
-        now = time.monotonic()
-        if now - self._last_scene < 1.0 / SCENE_RATE_HZ:
-            return
-        self._last_scene = now
+        self._telemetry_event.set()
+
+    def _render_loop(self) -> None:
+        """Draw the newest snapshot at most :data:`SCENE_RATE_HZ` times a second."""
+        while not self._closing.is_set():
+            if not self._telemetry_event.wait(0.2):
+                continue
+            self._telemetry_event.clear()
+            with self._lock:
+                telemetry = self.latest
+            if telemetry is None:
+                continue
+            try:
+                self._render(telemetry)
+            except Exception:
+                logger.exception("drawing telemetry %d failed", telemetry.seq)
+            self._closing.wait(1.0 / SCENE_RATE_HZ)
+
+    def _render(self, telemetry: protocol.Telemetry) -> None:
         self.robot.update(telemetry)
         self.limbs.update(telemetry)
         self.faults.update(telemetry.faults)
@@ -297,6 +326,12 @@ class TeleopApp:
             limb.limb: limb.foot_world_m for limb in telemetry.limbs
             if limb.foot_world_m is not None and limb.grip == "gripped"
         })
+        if not self._framed and self.terrain.terrain is None and telemetry.T_world_base:
+            pose = np.asarray(telemetry.T_world_base)
+            self.terrain.look_from(pose[:3, 3], pose[:3, 2], 1.0)
+            for client in self.server.get_clients().values():
+                self.terrain.look_from(pose[:3, 3], pose[:3, 2], 1.0, client)
+            self._framed = True
 
     def _show_reach(self, telemetry: protocol.Telemetry) -> None:
         """'N mm to go' for the step in progress, then 'reached' (the operator watches)."""
@@ -333,4 +368,6 @@ class TeleopApp:
 
     def close(self) -> None:
         """Stop the panels' threads (the link and the viser server are the caller's)."""
+        self._closing.set()
+        self._renderer.join(timeout=2.0)
         self.teleop.close()

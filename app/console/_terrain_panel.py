@@ -141,19 +141,31 @@ class TerrainPanel:
             return
         center = 0.5 * (pts.min(axis=0) + pts.max(axis=0)).astype(np.float64)
         extent = float(np.max(pts.max(axis=0) - pts.min(axis=0)))
-        # From outside the wall and a little below, so rocks show their relief.
-        normal = view_direction(pts)
-        down = np.array([0.0, 0.0, -1.0]) - normal * (-normal[2])
+        self.look_from(center, view_direction(pts), max(extent * 0.85, 0.3), client)
+
+    def look_from(
+        self,
+        center: npt.ArrayLike,
+        normal: npt.ArrayLike,
+        distance_m: float,
+        client: viser.ClientHandle | None = None,
+    ) -> None:
+        """Camera ``distance_m`` out along ``normal`` from ``center`` (W), tilted to look a
+        little up the wall so relief shows; the initial camera, or one client's."""
+        c = np.asarray(center, dtype=np.float64).reshape(3)
+        n = np.asarray(normal, dtype=np.float64).reshape(3)
+        n = n / np.linalg.norm(n)
+        down = np.array([0.0, 0.0, -1.0]) + n * n[2]
         down = down / np.linalg.norm(down) if np.linalg.norm(down) > 1e-6 else np.zeros(3)
-        position = center + (normal * 0.9 + down * 0.45) * max(extent * 0.85, 0.3)
+        position = c + (n * 0.9 + down * 0.45) * distance_m
         if client is None:
-            self._server.initial_camera.position = tuple(position)
-            self._server.initial_camera.look_at = tuple(center)
+            self._server.initial_camera.position = position
+            self._server.initial_camera.look_at = c
             self._server.initial_camera.up = (0.0, 0.0, 1.0)
         else:
             with client.atomic():
                 client.camera.position = position
-                client.camera.look_at = center
+                client.camera.look_at = c
                 client.camera.up_direction = (0.0, 0.0, 1.0)
 
     def _on_show_scan(self, _event: viser.GuiEvent) -> None:
