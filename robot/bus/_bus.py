@@ -199,6 +199,13 @@ class DynamixelBus:
         self._motor(name)
         return self._tables[name]
 
+    def joint_torque_nm(self, name: str, current_a: float) -> float:
+        """Joint torque [N·m] from a (joint-signed) current [A]: current x Kt x reduction x
+        efficiency, with Kt = stall torque / stall current at 12 V (linear, an estimate)."""
+        motor = self._motor(name)
+        kt = self._tables[name].torque_constant_nm_per_a
+        return current_a * kt * motor.reduction * motor.efficiency
+
     def _motor(self, name: str) -> MotorSpec:
         try:
             return self.motors[name]

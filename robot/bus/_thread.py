@@ -365,11 +365,7 @@ class BusThread:
             else:
                 self._faults[n] = 0
         values = result.values
-        torques = {}
-        for n in self.names:
-            motor = self.bus.motors[n]
-            kt = self.bus.model(n).torque_constant_nm_per_a
-            torques[n] = values[n]["Present_Current"] * kt * motor.reduction * motor.efficiency
+        torques = {n: self.bus.joint_torque_nm(n, values[n]["Present_Current"]) for n in self.names}
         snapshot = JointStates(
             timestamp_s=time.monotonic(),
             positions_rad=_frozen({n: v["Present_Position"] for n, v in values.items()}),

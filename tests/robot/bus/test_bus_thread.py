@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import asyncio
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 
 import pytest
 
-from robot.bus import BusError, BusThread, DynamixelBus, JointStates
+from robot.bus import BusError, BusThread, DynamixelBus, JointStates, MotorSpec
 from robot.sim import EmulatedChain
 
 
@@ -54,6 +54,40 @@ def test_goals_move_the_joints_and_watchdog_does_not_trip_while_running(
     assert s.stale is False
     assert chain.register(12, "Bus_Watchdog") == 50  # armed, not tripped (-1)
     assert chain.register(12, "Profile_Velocity") == round(0.5 * 3.5 / (0.229 * 0.10472))
+
+
+class ConstantLoad:
+    """A LoadModel: a constant external torque [N·m] on one horn while its torque is on."""
+
+    def __init__(self, servo_id: int, horn_nm: float) -> None:
+        self.servo_id, self.horn_nm = servo_id, horn_nm
+
+    def horn_torques(
+        self, horn_positions_rad: Mapping[int, float], torque_enabled: Mapping[int, bool],
+        dt_s: float,
+    ) -> dict[int, float]:
+        return {self.servo_id: self.horn_nm if torque_enabled[self.servo_id] else 0.0}
+
+
+def test_torques_come_from_the_load_through_kt_and_the_reducer(
+    motors: dict[str, MotorSpec],
+) -> None:
+    chain = EmulatedChain(list(motors.values()), ConstantLoad(12, 1.5))
+    bus = DynamixelBus(chain.start(), 4_000_000, motors, latency_timer_ms=40.0)
+    bus.connect()
+    thread = BusThread(bus, watchdog_s=1.0)
+    thread.start()
+    try:
+        thread.torque_enable(["limb_0_pitch1"]).result(timeout=2)
+        s = wait_for(thread, lambda s: s.currents_a["limb_0_pitch1"] != 0.0)
+        # The servo holds the load: horn current -1.5 / Kt, joint torque x 3.5 x 0.9.
+        assert s.currents_a["limb_0_pitch1"] == pytest.approx(-1.5 / (10.6 / 4.4), abs=0.003)
+        assert s.torques_nm["limb_0_pitch1"] == pytest.approx(-1.5 * 3.5 * 0.9, abs=0.03)
+        assert s.torques_nm["limb_0_pitch2"] == 0.0
+    finally:
+        thread.stop()
+        bus.disconnect()
+        chain.stop()
 
 
 def test_bad_goals_are_refused_in_the_callers_thread(thread: BusThread, bus: DynamixelBus) -> None:
