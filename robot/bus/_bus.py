@@ -26,6 +26,7 @@ from robot.bus._errors import (
 )
 from robot.bus._motor import MotorSpec
 from robot.bus._port import LowLatencyPortHandler
+from robot.bus._recovery import reboot_and_restore
 from robot.bus._tables import (
     ALERT_BIT,
     OPERATING_MODES,
@@ -40,17 +41,6 @@ from robot.bus._units import decode_bytes, encode_bytes, raw_to_si, si_to_raw
 logger = logging.getLogger(__name__)
 
 SUPPORTED_BAUDRATES = (57_600, 115_200, 1_000_000, 2_000_000, 3_000_000, 4_000_000)
-
-#: What a reboot must put back before torque returns (EEPROM first, then RAM).
-RESTORED_AFTER_REBOOT = (
-    "Operating_Mode",
-    "Min_Position_Limit",
-    "Max_Position_Limit",
-    "Current_Limit",
-    "Velocity_Limit",
-    "Profile_Acceleration",
-    "Profile_Velocity",
-)
 
 
 @dataclass(frozen=True)
@@ -531,19 +521,15 @@ class DynamixelBus:
     def reboot(
         self, name: str, *, torque_on: bool = True, retries: int = 2, timeout_s: float = 2.0
     ) -> None:
-        """Reboot ``name`` (clears a fault) and put back what a reboot loses before torque returns.
+        """Reboot ``name`` (clears a fault) and put back what a reboot loses before torque
+        returns: see ``robot.bus._recovery.reboot_and_restore``."""
+        reboot_and_restore(self, name, torque_on=torque_on, retries=retries, timeout_s=timeout_s)
 
-        Reads operating mode, limits, profile and watchdog first; after the reboot writes back
-        any that changed (EEPROM with torque still off), sets the goal to the present position
-        (so the joint holds where it is instead of jumping), then turns torque on.
-        """
+    def send_reboot(self, name: str, *, retries: int = 2, timeout_s: float = 2.0) -> None:
+        """Only the REBOOT instruction, then wait until ``name`` answers pings again. It comes
+        back with torque off, RAM at factory values and the goal at its present position."""
         self._require_connected()
         motor = self._motor(name)
-        saved = {
-            r: self.read_raw(r, name, retries=retries, raise_on_fault=False)
-            for r in RESTORED_AFTER_REBOOT
-        }
-        watchdog = self.read_raw("Bus_Watchdog", name, retries=retries, raise_on_fault=False)
         reason = ""
         for attempt in range(retries + 1):
             result, error = self._packet.reboot(self._port, motor.id)
@@ -554,19 +540,6 @@ class DynamixelBus:
             logger.debug("reboot %s try %d: %s", name, attempt + 1, reason)
         else:
             raise CommunicationError("reboot", [name], reason, retries + 1)
-        self._wait_for_boot(name, timeout_s)
-        for r, raw in saved.items():
-            if self.read_raw(r, name, retries=retries, raise_on_fault=False) != raw:
-                self.write_raw(r, name, raw, retries=retries)
-        if watchdog > 0:
-            self.write_raw("Bus_Watchdog", name, watchdog, retries=retries)
-        present = self.read_raw("Present_Position", name, retries=retries)
-        self.write_raw("Goal_Position", name, present, retries=retries)
-        if torque_on:
-            self.write_raw("Torque_Enable", name, 1, retries=retries)
-        logger.info("%s rebooted and restored (torque %s)", name, "on" if torque_on else "off")
-
-    def _wait_for_boot(self, name: str, timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s
         while True:
             try:
