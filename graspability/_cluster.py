@@ -6,9 +6,7 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
+from numba import njit
 
 from ._plane_frame import PlaneFrame
 
@@ -41,6 +39,40 @@ class Clusters:
     frame: PlaneFrame | None = None
 
 
+@njit(cache=True, nogil=True)
+def _find(parent: np.ndarray, a: int) -> int:  # pragma: no cover - compiled
+    while parent[a] != a:
+        parent[a] = parent[parent[a]]
+        a = parent[a]
+    return a
+
+
+@njit(cache=True, nogil=True)
+def _link_within(points: np.ndarray, tolerance: float) -> np.ndarray:  # pragma: no cover
+    # union-find over all pairs closer than the tolerance, found by a sweep along x
+    count = points.shape[0]
+    parent = np.arange(count)
+    order = np.argsort(points[:, 0])
+    limit = tolerance * tolerance
+    for a in range(count):
+        pa = order[a]
+        for b in range(a + 1, count):
+            pb = order[b]
+            dx = points[pb, 0] - points[pa, 0]
+            if dx > tolerance:
+                break
+            dy = points[pb, 1] - points[pa, 1]
+            dz = points[pb, 2] - points[pa, 2]
+            if dx * dx + dy * dy + dz * dz <= limit:
+                ra = _find(parent, pa)
+                rb = _find(parent, pb)
+                if ra != rb:
+                    parent[max(ra, rb)] = min(ra, rb)
+    for a in range(count):
+        parent[a] = _find(parent, a)
+    return parent
+
+
 def euclidean_clusters(
     points: np.ndarray,
     tolerance_m: float,
@@ -62,11 +94,8 @@ def euclidean_clusters(
             np.empty((0, 3), np.float32), np.empty(0, np.int64), np.empty(0, np.int64),
             float(tolerance_m), frame,
         )
-    pairs = cKDTree(p.astype(np.float64)).query_pairs(tolerance_m, output_type="ndarray")
-    graph = coo_matrix(
-        (np.ones(pairs.shape[0], dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(count, count)
-    )
-    _, raw_labels = connected_components(graph, directed=False)
+    roots = _link_within(p.astype(np.float64), float(tolerance_m))
+    _, raw_labels = np.unique(roots, return_inverse=True)
     sizes = np.bincount(raw_labels)
     first_seen = np.full(sizes.size, count, dtype=np.int64)
     np.minimum.at(first_seen, raw_labels, np.arange(count))

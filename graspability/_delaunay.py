@@ -14,7 +14,6 @@ import math
 
 import numpy as np
 from numba import njit
-from scipy.spatial import Delaunay, QhullError
 
 from ._errors import TerrainError
 
@@ -397,6 +396,9 @@ def delaunay_triangles(xy: np.ndarray) -> np.ndarray:
                 if _valid(simplices, pts, hull):
                     return simplices
     logger.debug("sweep-hull check failed for %d points; using Qhull", pts.shape[0])
+    # scipy only on this rare path: importing scipy.spatial costs ~0.2 s of the CLI budget
+    from scipy.spatial import Delaunay, QhullError  # noqa: PLC0415
+
     try:
         return np.asarray(Delaunay(pts).simplices, dtype=np.int64)
     except (QhullError, ValueError) as exc:
