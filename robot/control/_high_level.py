@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from robot._description import RobotDescription
 from robot.control import safety
 from robot.control._estimator import HOLDING_STATES, GripIntent, GripState
-from robot.control._limb_controller import LimbController, joint_velocity_limits
+from robot.control._low_level import LowLevelController
 from robot.control._prediction import StancePredictor
 from robot.control._primitives import (
     GripperPrimitive,
@@ -32,15 +32,8 @@ from robot.control._primitives import (
     ServoReading,
 )
 from robot.control._settings import ControlSettings
-from robot.control._task_space import (
-    point_world_to_base,
-    samples_for,
-    swing_foot_path,
-    translated,
-    unit,
-    vector_world_to_base,
-)
-from robot.control._trajectory import JointPath, plan_joint_path, straight_line
+from robot.control._task_space import vector_world_to_base
+from robot.control._trajectory import JointPath
 from robot.control.commands import (
     LIMB_NAMES,
     Command,
@@ -57,7 +50,6 @@ from robot.control.commands import (
     TorqueOn,
 )
 from robot.errors import UnreachableError
-from robot.kinematics import limb_inverse
 
 logger = logging.getLogger(__name__)
 
@@ -131,15 +123,8 @@ class HighLevelController:
         self.settings = settings
         self.limits = settings.safety
         self.predictor = predictor or StancePredictor(description, settings.gravity_world)
-        self.limbs: dict[str, LimbController] = {
-            limb.name: LimbController(
-                limb,
-                joint_velocity_limits(description, limb, settings.joint_speed_fraction),
-                settings.joint_acceleration_rad_s2,
-            )
-            for limb in description.limbs
-        }
-        self.joint_limits = description.joint_limits()
+        self.low_level = LowLevelController(description, settings)
+        self.limbs = self.low_level.limbs
         self.swing_limb: str | None = None
         self.intent: dict[str, GripIntent] = dict.fromkeys(LIMB_NAMES)
         self.motion: Primitive | None = None
@@ -149,7 +134,7 @@ class HighLevelController:
         self.last_event = ""
         gripper = description.gripper
         self._closed_rad = gripper.closed_horn_rad / gripper.worm_reduction * gripper.sign
-        self._open_rad = (
+        self.open_rad = (
             gripper.horn_for_closure(settings.release_closure) / gripper.worm_reduction
         ) * gripper.sign
         model = description.servo_model(gripper.model)
@@ -266,27 +251,13 @@ class HighLevelController:
         Reach and joint limits along the whole path, the torques of the stance that carries
         the robot meanwhile, and its stability with the limb at the foothold.
         """
-        controller = self.limbs[limb]
         T = view.T_world_base
-        q_now = view.limb_q(self.description, limb)
-        fk = controller.forward(q_now)
-        goal_base = point_world_to_base(T, point_world)
-        normal_base = unit(vector_world_to_base(T, normal_world))
-        phases = swing_foot_path(
-            fk.foot_in_base, fk.palm_normal_in_base, goal_base, normal_base,
-            clearance_m=self.settings.swing_clearance_m, spacing_m=self.settings.path_spacing_m,
+        result, segments = self.low_level.swing(
+            limb, view.limb_q(self.description, limb), T, point_world, normal_world
         )
-        segments: list[tuple[str, JointPath]] = []
-        q_start = q_now
-        for phase, feet, normals in phases:
-            result, waypoints = self._solve_path(
-                limb, feet, normals, q_start, f"the foothold ({phase})"
-            )
-            if waypoints is None:
-                return SwingPlan(result, reachable=False)
-            segments.append((phase, controller.plan(waypoints)))
-            q_start = waypoints[-1]
-        q_goal = q_start
+        if not segments:
+            return SwingPlan(result, reachable=False)
+        q_goal = segments[-1][1].goal
         q_by_limb = view.q_by_limb(self.description)
         stance = [name for name in view.gripping if name != limb]
         worst_torques: dict[str, float] = {}
@@ -321,31 +292,6 @@ class HighLevelController:
             result, True, q_goal, tuple(segments), margins,
             None if math.isnan(stability) else stability,
         )
-
-    def _solve_path(
-        self, limb: str, feet: FloatArray, normals: FloatArray, q_start: FloatArray, what: str
-    ) -> tuple[CommandResult, FloatArray | None]:
-        controller = self.limbs[limb]
-        result, waypoints = safety.check_reach(
-            limb, lambda: controller.solve_path(feet, normals, q_start), UnreachableError, what
-        )
-        if waypoints is None:
-            # reachable with the joints past their limits? then say which joint
-            try:
-                q_free = limb_inverse(controller.limb, feet[-1], normals[-1], check_limits=False)
-            except UnreachableError:
-                return result, None
-            named = dict(zip(controller.joint_names, np.asarray(q_free).tolist(), strict=True))
-            limits = safety.check_joint_limits(named, self.joint_limits)
-            return (limits if not limits.accepted else result), None
-        named_rows = [
-            dict(zip(controller.joint_names, row.tolist(), strict=True)) for row in waypoints
-        ]
-        for row in named_rows:
-            limits = safety.check_joint_limits(row, self.joint_limits)
-            if not limits.accepted:
-                return limits, None
-        return OK, waypoints
 
     def _set_foothold(self, command: SetFoothold, view: ControlView) -> CommandResult:
         result = safety.first_refusal(
@@ -390,20 +336,16 @@ class HighLevelController:
         if not busy.accepted:
             return busy
         controller = self.limbs[command.limb]
-        fk = controller.forward(view.limb_q(self.description, command.limb))
-        lookahead = fk.foot_in_base + velocity_base * 0.1
-        reach, _ = safety.check_reach(
-            command.limb,
-            lambda: controller.solve(lookahead, fk.palm_normal_in_base),
-            UnreachableError,
-            "further in that direction",
+        reach, start = self.low_level.jog(
+            command.limb, view.limb_q(self.description, command.limb), view.T_world_base,
+            velocity_world,
         )
-        if not reach.accepted:
+        if start is None:
             return reach
         self.motion = JogPrimitive(
             command.limb, controller.joint_names, solve=controller.solve,
-            unreachable=UnreachableError, foot_start_base=fk.foot_in_base,
-            normal_base=fk.palm_normal_in_base, velocity_base=velocity_base,
+            unreachable=UnreachableError, foot_start_base=start.foot_base,
+            normal_base=start.normal_base, velocity_base=start.velocity_base,
             start_s=view.now_s, expiry_s=self.settings.jog_expiry_s,
         )
         return CommandResult.ok(
@@ -428,31 +370,15 @@ class HighLevelController:
             )
         displacement_world = np.array(command.displacement_world)
         distance = float(np.linalg.norm(displacement_world))
-        T = view.T_world_base
-        displacement_base = vector_world_to_base(T, displacement_world)
-        samples = samples_for(distance, self.settings.path_spacing_m)
-        columns: list[FloatArray] = []
-        joints: list[str] = []
-        velocity_limits: list[FloatArray] = []
-        q_final: dict[str, FloatArray] = {}
-        for limb, controller in self.limbs.items():
-            q_now = view.limb_q(self.description, limb)
-            fk = controller.forward(q_now)
-            feet = straight_line(fk.foot_in_base, fk.foot_in_base - displacement_base, samples)
-            normals = np.repeat(fk.palm_normal_in_base[None], samples, 0)
-            reach, waypoints = self._solve_path(limb, feet, normals, q_now, "its foothold")
-            if waypoints is None:
-                return CommandResult.refuse(
-                    reach.code, f"moving the base by {100 * distance:.1f} cm: {reach.message}"
-                )
-            columns.append(waypoints)
-            joints.extend(controller.joint_names)
-            velocity_limits.append(controller.velocity_limit_rad_s)
-            q_final[limb] = waypoints[-1]
-        T_final = translated(T, displacement_world)
+        reach, plan = self.low_level.base_move(
+            view.q_by_limb(self.description), view.T_world_base, displacement_world,
+            command.duration_s or 0.0,
+        )
+        if plan is None:
+            return reach
         stance = list(LIMB_NAMES)
-        torques = self.predictor.torques_nm(T_final, q_final, stance)
-        stability = self.predictor.margin_m(T_final, q_final, stance)
+        torques = self.predictor.torques_nm(plan.T_world_base_final, plan.q_final, stance)
+        stability = self.predictor.margin_m(plan.T_world_base_final, plan.q_final, stance)
         result = safety.first_refusal(
             safety.check_torques(
                 torques, self.predictor.torque_limits_nm, self.limits.torque_safety_factor,
@@ -464,13 +390,8 @@ class HighLevelController:
         )
         if not result.accepted:
             return result
-        path = plan_joint_path(
-            np.hstack(columns),
-            np.concatenate(velocity_limits),
-            self.settings.joint_acceleration_rad_s2,
-            min_duration_s=command.duration_s or 0.0,
-        )
-        self.motion = JointPathPrimitive("move_base", None, joints, [("move_base", path)],
+        path = plan.path
+        self.motion = JointPathPrimitive("move_base", None, plan.joints, [("move_base", path)],
                                          view.now_s)
         return CommandResult.ok(
             f"moving the base {100 * distance:.1f} cm in {path.duration_s:.1f} s"
@@ -536,7 +457,7 @@ class HighLevelController:
             return loads
         self.intent[limb] = "open"
         self.grippers[limb] = GripperPrimitive(
-            "release", limb, f"{limb}_gripper", target_rad=self._open_rad,
+            "release", limb, f"{limb}_gripper", target_rad=self.open_rad,
             speed_rad_s=self.gripper_speed_rad_s,
             tolerance_rad=self.settings.gripper_tolerance_rad, start_s=view.now_s,
         )

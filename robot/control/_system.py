@@ -26,16 +26,9 @@ from robot.bus import (
     BusThread,
     CommunicationError,
     DynamixelBus,
-    JointStates,
     ModelMismatchError,
 )
 from robot.control import safety
-from robot.control._estimator import (
-    HOLDING_STATES,
-    BasePoseEstimator,
-    GripState,
-    classify_grip,
-)
 from robot.control._high_level import BusRequest, ControlView, HighLevelController
 from robot.control._joint_controller import (
     JointController,
@@ -47,16 +40,11 @@ from robot.control._joint_controller import (
 from robot.control._prediction import StancePredictor
 from robot.control._primitives import ServoReading
 from robot.control._settings import ControlSettings
-from robot.control._state import (
-    FootholdPreview,
-    JointTelemetry,
-    LimbTelemetry,
-    PrimitiveStatus,
-    RobotState,
-    frozen_array,
-)
+from robot.control._snapshot import build_state, servo_torque_limits_nm, stopped
+from robot.control._state import FootholdPreview, RobotState
+from robot.control._state_estimator import Estimate, StateEstimator
 from robot.control._terrain import GraspabilityLookup
-from robot.control.commands import LIMB_NAMES, CommandResult, SetFoothold
+from robot.control.commands import CommandResult, SetFoothold
 from robot.kinematics import limb_forward
 
 logger = logging.getLogger(__name__)
@@ -149,8 +137,15 @@ class RobotSystem:
         )
         self.predictor = StancePredictor(description, self.settings.gravity_world)
         self.controller = HighLevelController(description, self.settings, self.predictor)
-        self.estimator = BasePoseEstimator(initial, self.settings.slip_threshold_m)
-        self._torque_limits = self._servo_torque_limits()
+        gripper_model = description.servo_model(description.gripper.model)
+        self.estimator = StateEstimator(
+            description, self.settings, self.predictor, initial,
+            open_target_rad=self.controller.open_rad,
+            grip_current_a=self.controller.grip_current_a,
+            bite_current_a=self.settings.bite_current_fraction * gripper_model.stall_current_a,
+        )
+        self._estimate: Estimate | None = None
+        self._torque_limits = servo_torque_limits_nm(description)
         self._ranges = position_ranges(description)
         self._lock = threading.RLock()
         self._stop = threading.Event()
@@ -161,18 +156,11 @@ class RobotSystem:
         self._view: ControlView | None = None
         self._state: RobotState | None = None
         self._sequence = 0
-        self._grip: dict[str, GripState] = {}
         self._torque_enabled = True
         self._pending: list[tuple[BusRequest, Future[None]]] = []
         self._known_faults: dict[str, tuple[str, ...]] = {}
-        self._stability_m = math.nan
-        self._drift: dict[str, float] = {}
-        self._feet_world: dict[str, FloatArray] = {}
         self._loop_error: BaseException | None = None
         self._skipped = 0
-        self._bitten: dict[str, bool] = dict.fromkeys(LIMB_NAMES, True)
-        gripper_model = description.servo_model(description.gripper.model)
-        self._bite_current_a = self.settings.bite_current_fraction * gripper_model.stall_current_a
 
     # ---- lifecycle -----------------------------------------------------------------------
     def start(self) -> None:
@@ -241,7 +229,7 @@ class RobotSystem:
             self._bus = None
         with self._lock:
             if self._state is not None:
-                self._publish(self._state_to_publish(running=False))
+                self._state = stopped(self._state, self._state.sequence + 1)
 
     def __enter__(self) -> RobotSystem:
         self.start()
@@ -365,7 +353,13 @@ class RobotSystem:
         faults = fault_flags(states)
         with self._lock:
             self._finish_requests()
-            self._estimate(measured, first=first)
+            if first:
+                estimate = self.estimator.start(measured)
+            else:
+                estimate = self.estimator.update(measured, self.controller.intent)
+            self._estimate = estimate
+            for event in estimate.events:
+                self.controller.last_event = event
             new = sorted(set(faults) - set(self._known_faults))
             if new:
                 self.controller.freeze(
@@ -380,79 +374,20 @@ class RobotSystem:
                 goals[name] = measured[name].position_rad
             self._view = ControlView(
                 now, {n: r.position_rad for n, r in measured.items()},
-                self.estimator.T_world_base, dict(self._grip), faults, self._torque_enabled,
+                estimate.T_world_base, estimate.grip, faults, self._torque_enabled,
             )
             self._start_requests()
             if not first:
                 sendable = {n: q for n, q in goals.items() if n not in follow}
                 self._joints.send(sendable)
-            self._publish(self._state_to_publish(states=states, now=now, running=True))
-
-    def _estimate(self, measured: dict[str, ServoReading], *, first: bool) -> None:
-        feet_base = {
-            limb: limb_forward(
-                self.description.limb(limb),
-                [measured[j].position_rad for j in self.description.limb(limb).joint_names],
-            ).foot_in_base
-            for limb in LIMB_NAMES
-        }
-        gripper = self.description.gripper
-        closed = gripper.closed_horn_rad / gripper.worm_reduction * gripper.sign
-        opened = gripper.open_horn_rad / gripper.worm_reduction * gripper.sign
-        open_target = self.controller._open_rad
-        if first:
-            self._grip = {}
-            for limb in LIMB_NAMES:
-                reading = measured[f"{limb}_gripper"]
-                self._grip[limb] = classify_grip(
-                    "open", None, reading.position_rad, reading.current_a,
-                    open_rad=opened, closed_rad=closed,
-                    tolerance_rad=self.settings.gripper_tolerance_rad,
-                    grip_current_a=self.controller.grip_current_a, drifting=False,
-                )
-            holding = {limb: feet_base[limb] for limb in LIMB_NAMES
-                       if self._grip[limb] in HOLDING_STATES}
-            self.estimator.reset(self._initial_T, holding)
-        estimate = self.estimator.update(feet_base)
-        self._drift = estimate.drift_m
-        self._feet_world = estimate.feet_world
-        for limb in LIMB_NAMES:
-            reading = measured[f"{limb}_gripper"]
-            previous = self._grip[limb]
-            intent = self.controller.intent[limb]
-            if intent != "close" or previous == "open":
-                self._bitten[limb] = intent is None  # start-up grips are taken as holding
-            if abs(reading.current_a) >= self._bite_current_a:
-                self._bitten[limb] = True
-            state = classify_grip(
-                previous, intent, reading.position_rad, reading.current_a,
-                open_rad=open_target, closed_rad=closed,
-                tolerance_rad=self.settings.gripper_tolerance_rad,
-                grip_current_a=self.controller.grip_current_a,
-                drifting=estimate.drift_m.get(limb, 0.0) > self.settings.slip_threshold_m,
-                bitten=self._bitten[limb],
+            self._sequence += 1
+            self._state = build_state(
+                description=self.description, sequence=self._sequence, states=states,
+                estimate=estimate, faults=faults, goals=self.controller.goals,
+                torque_limits_nm=self._torque_limits, torque_enabled=self._torque_enabled,
+                swing_limb=self.controller.swing_limb, primitive=self.controller.primitive,
+                now_s=now, last_event=self.controller.last_event,
             )
-            if state == "gripped" and limb not in self.estimator.anchors:
-                self.estimator.anchor(limb, feet_base[limb])
-            elif state not in HOLDING_STATES and previous in HOLDING_STATES:
-                self.estimator.forget(limb)
-            if state == "slipping" and previous != "slipping":
-                if self._bitten[limb]:
-                    logger.warning("%s is slipping (%.1f mm)", limb,
-                                   1000 * estimate.drift_m.get(limb, 0.0))
-                else:
-                    self.controller.last_event = f"{limb} closed on nothing: no grip"
-                    logger.warning(self.controller.last_event)
-            self._grip[limb] = state
-        q_by_limb = {
-            limb: np.array([measured[j].position_rad
-                            for j in self.description.limb(limb).joint_names])
-            for limb in LIMB_NAMES
-        }
-        gripping = [limb for limb in LIMB_NAMES if self._grip[limb] == "gripped"]
-        self._stability_m = self.predictor.margin_m(
-            self.estimator.T_world_base, q_by_limb, gripping
-        )
 
     # ---- bus requests --------------------------------------------------------------------
     def _start_requests(self) -> None:
@@ -506,90 +441,3 @@ class RobotSystem:
             time.monotonic(), view.positions_rad, view.T_world_base, view.grip, view.faults,
             view.torque_enabled,
         )
-
-    def _servo_torque_limits(self) -> dict[str, float]:
-        limits = {name: self.description.stall_torque_joint_nm(name)
-                  for name in self.description.joint_names}
-        gripper = self.description.gripper
-        stall = self.description.servo_model(gripper.model).stall_torque_nm
-        for limb in self.description.limbs:
-            limits[limb.gripper_name] = stall * gripper.worm_reduction * gripper.worm_efficiency
-        return limits
-
-    def _state_to_publish(
-        self, *, states: JointStates | None = None, now: float | None = None, running: bool
-    ) -> RobotState:
-        if states is None:
-            assert self._state is not None
-            old = self._state
-            return RobotState(
-                old.sequence + 1, time.time(), old.joints, old.total_power_w, old.faults,
-                old.T_world_base, old.limbs, old.stability_margin_m, old.swing_limb,
-                None, old.torque_enabled, running, old.bus_age_s, old.last_event, old.gripping,
-            )
-        faults = self._known_faults
-        goals = self.controller.goals
-        joints: dict[str, JointTelemetry] = {}
-        total_power = 0.0
-        for name in states.positions_rad:
-            current = states.currents_a[name]
-            power = abs(states.voltages_v.get(name, 12.0) * current)
-            total_power += power
-            torque = states.torques_nm[name]
-            limit = self._torque_limits[name]
-            joints[name] = JointTelemetry(
-                name=name,
-                position_rad=states.positions_rad[name],
-                velocity_rad_s=states.velocities_rad_s[name],
-                current_a=current,
-                torque_nm=torque,
-                torque_limit_nm=limit,
-                torque_margin_nm=limit - abs(torque),
-                temperature_c=states.temperatures_c[name],
-                power_w=power,
-                goal_rad=goals.get(name, states.positions_rad[name]),
-                torque_enabled=self._torque_enabled and name not in faults,
-                fault=faults.get(name, ()),
-            )
-        gripper = self.description.gripper
-        limbs = {}
-        for limb in LIMB_NAMES:
-            grip = self._grip[limb]
-            horn = states.positions_rad[f"{limb}_gripper"] * gripper.worm_reduction * gripper.sign
-            foot = self._feet_world[limb]
-            limbs[limb] = LimbTelemetry(
-                limb=limb,
-                contact=grip in HOLDING_STATES and limb in self.estimator.anchors,
-                grip=grip,
-                foot_world=(float(foot[0]), float(foot[1]), float(foot[2])),
-                gripper_closure=gripper.closure_fraction(horn),
-                drift_m=self._drift.get(limb, 0.0),
-            )
-        primitive = self.controller.primitive
-        status = None
-        if primitive is not None and now is not None:
-            status = PrimitiveStatus(
-                primitive.name, primitive.limb, primitive.phase, primitive.progress(now)
-            )
-        return RobotState(
-            sequence=self._sequence + 1,
-            timestamp_s=time.time(),
-            joints=joints,
-            total_power_w=total_power,
-            faults=dict(faults),
-            T_world_base=frozen_array(self.estimator.T_world_base),
-            limbs=limbs,
-            stability_margin_m=self._stability_m,
-            swing_limb=self.controller.swing_limb,
-            primitive=status,
-            torque_enabled=self._torque_enabled,
-            running=running,
-            bus_age_s=(time.monotonic() - states.timestamp_s),
-            last_event=self.controller.last_event,
-            gripping=tuple(limb for limb in LIMB_NAMES if self._grip[limb] == "gripped"),
-        )
-
-    def _publish(self, state: RobotState) -> None:
-        self._sequence = state.sequence
-        self._state = state
-
