@@ -9,6 +9,7 @@ logged at debug level) and raises once. Not thread-safe, like the SDK: give it o
 from __future__ import annotations
 
 import logging
+import os
 import time
 from collections.abc import Iterable, Iterator, Mapping
 from contextlib import contextmanager
@@ -25,7 +26,7 @@ from robot.bus._errors import (
     ServoFault,
 )
 from robot.bus._motor import MotorSpec
-from robot.bus._port import LowLatencyPortHandler
+from robot.bus._port import LowLatencyPortHandler, usb_latency_timer_ms
 from robot.bus._recovery import reboot_and_restore
 from robot.bus._tables import (
     ALERT_BIT,
@@ -124,6 +125,14 @@ class DynamixelBus:
             raise BusError(f"cannot open {self.port_name}: {exc}") from exc
         if not opened or not self._port.setBaudRate(self.baudrate):
             raise BusError(f"cannot open {self.port_name} at {self.baudrate} bit/s")
+        adapter_ms = usb_latency_timer_ms(self.port_name)
+        if adapter_ms is not None and adapter_ms > self.latency_timer_ms:
+            logger.warning(
+                "%s: the USB adapter's latency timer is %d ms (packet timeouts assume %g ms); "
+                "set it: echo 1 > /sys/bus/usb-serial/devices/%s/latency_timer",
+                self.port_name, adapter_ms, self.latency_timer_ms,
+                os.path.basename(os.path.realpath(self.port_name)),
+            )
         self._connected = True
         try:
             self._check_models(retries)

@@ -9,6 +9,7 @@ emulator, the GIL) is free meanwhile. The packet logic stays the SDK's own.
 
 from __future__ import annotations
 
+import os
 import select
 
 from dynamixel_sdk import PortHandler
@@ -42,3 +43,15 @@ class LowLatencyPortHandler(PortHandler):  # type: ignore[misc]
             if ready:
                 data = self.ser.read(length)
         return data
+
+
+def usb_latency_timer_ms(port: str, sysfs_root: str = "/sys/bus/usb-serial/devices") -> int | None:
+    """The FTDI/U2D2 latency timer [ms] the kernel uses for ``port`` (``/dev/ttyUSB0``), or None
+    when the port is not a USB serial adapter (a pty, a missing device)."""
+    name = os.path.basename(os.path.realpath(port))
+    path = os.path.join(sysfs_root, name, "latency_timer")
+    try:
+        with open(path, encoding="ascii") as f:
+            return int(f.read().strip())
+    except (OSError, ValueError):
+        return None

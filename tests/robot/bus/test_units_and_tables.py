@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
 from robot.bus import MODELS, PRESENT_STATE, MotorSpec, ServoFault, decode_hardware_error
+from robot.bus._port import usb_latency_timer_ms
 from robot.bus._tables import block_span, model_table
 from robot.bus._units import decode_bytes, encode_bytes, raw_to_si, si_to_raw
 
@@ -73,3 +75,10 @@ def test_hardware_error_decoding_names_every_bit() -> None:
     fault = ServoFault("limb_0_yaw", 0x30)
     assert fault.flags == ["electrical shock", "overload"]
     assert "limb_0_yaw" in str(fault) and "overload" in str(fault)
+
+
+def test_usb_latency_timer_is_read_from_sysfs(tmp_path: Path) -> None:
+    (tmp_path / "ttyUSB0").mkdir()
+    (tmp_path / "ttyUSB0" / "latency_timer").write_text("16\n")
+    assert usb_latency_timer_ms("/dev/ttyUSB0", str(tmp_path)) == 16
+    assert usb_latency_timer_ms("/dev/pts/3", str(tmp_path)) is None
