@@ -66,7 +66,7 @@ class RobotView:
             "/support/feet", np.zeros((1, 3), np.float32), (0, 0, 0), point_size=0.02,
             precision="float32", point_shape="circle", visible=False,
         )
-        self._last_margin: float | None = None
+        self._last_label: tuple[str, tuple[float, ...]] = ("", ())
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -77,18 +77,21 @@ class RobotView:
         """Pose the robot, gravity arrow, support polygon and margin label from ``telemetry``."""
         by_name = {j.name: j.position_rad for j in telemetry.joints}
         base_pos = np.zeros(3)
+        out = np.array([0.0, 0.0, 1.0])
         with self._server.atomic():
             if telemetry.T_world_base is not None:
                 wxyz, base_pos = pose_of(telemetry.T_world_base)
+                out = np.asarray(telemetry.T_world_base, dtype=np.float64)[:3, 2]
                 self._base.wxyz = wxyz
                 self._base.position = base_pos
             if self._urdf is not None and self._joint_names:
                 cfg = np.array([by_name.get(n, 0.0) for n in self._joint_names])
                 self._urdf.update_cfg(cfg)
-            self._draw_support(telemetry, base_pos)
+            self._draw_support(telemetry, base_pos, out)
 
     def _draw_support(
-        self, telemetry: protocol.Telemetry, base_pos: npt.NDArray[np.float64]
+        self, telemetry: protocol.Telemetry, base_pos: npt.NDArray[np.float64],
+        out: npt.NDArray[np.float64],
     ) -> None:
         gripping = [
             limb for limb in telemetry.limbs
@@ -97,10 +100,12 @@ class RobotView:
         margin = telemetry.stability_margin_m
         stable = margin is not None and margin > 0.0
         g_dir = GRAVITY_WORLD / np.linalg.norm(GRAVITY_WORLD)
-        arrow = np.stack([base_pos, base_pos + g_dir * 0.12])[None, :, :].astype(np.float32)
+        # Drawn above the body (out of the wall), where it is not hidden by the base.
+        start = base_pos + out * 0.12
+        arrow = np.stack([start, start + g_dir * 0.15])[None, :, :].astype(np.float32)
         self._server.scene.add_arrows(
-            "/gravity", arrow, (40, 40, 200), shaft_radius=0.003, head_radius=0.008,
-            head_length=0.02,
+            "/gravity", arrow, (40, 40, 200), shaft_radius=0.004, head_radius=0.01,
+            head_length=0.025,
         )
         if gripping:
             feet = np.array([limb.foot_world_m for limb in gripping], dtype=np.float64)
@@ -117,9 +122,8 @@ class RobotView:
             self._feet.visible = True
         else:
             self._feet.visible = False
-        if margin != self._last_margin:
-            text = "margin: n/a" if margin is None else f"margin {margin * 1000:.0f} mm"
-            self._server.scene.add_label(
-                "/support/margin", text, position=tuple(base_pos + np.array([0.0, 0.0, 0.08])),
-            )
-            self._last_margin = margin
+        text = "margin: n/a" if margin is None else f"margin {margin * 1000:.0f} mm"
+        where = base_pos + out * 0.12
+        if (text, tuple(np.round(where, 3))) != self._last_label:
+            self._server.scene.add_label("/support/margin", text, position=where)
+            self._last_label = (text, tuple(np.round(where, 3)))
