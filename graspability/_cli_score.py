@@ -41,15 +41,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 class _Progress:
-    """One self-overwriting stderr line per stage, shown only once a run gets long."""
+    """One self-overwriting stderr line per stage, shown on a terminal once a run gets long."""
 
-    def __init__(self, enabled: bool) -> None:
+    def __init__(self, enabled: bool, after_s: float = _PROGRESS_AFTER_S) -> None:
         self._enabled = enabled
+        self._after_s = after_s
         self._start = time.perf_counter()
         self._shown = False
 
     def __call__(self, stage: str, index: int, total: int) -> None:
-        if not self._enabled or time.perf_counter() - self._start < _PROGRESS_AFTER_S:
+        if not self._enabled or time.perf_counter() - self._start < self._after_s:
             return
         self._shown = True
         sys.stderr.write(f"\r{_PROG}: [{index + 1}/{total}] {stage:<12}")
@@ -108,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
     from ._errors import TerrainError  # noqa: PLC0415 - lazy: 2 s budget
     from ._export import save_npz, save_ply  # noqa: PLC0415 - lazy: 2 s budget
 
-    progress = _Progress(enabled=sys.stderr.isatty() or not args.json)
+    progress = _Progress(enabled=sys.stderr.isatty())
     try:
         scored = assess(points, gripper, settings, progress=progress)
     except TerrainError as exc:

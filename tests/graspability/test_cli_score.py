@@ -177,3 +177,21 @@ def test_bad_output_suffix(testfield_pcd: Path, tmp_path: Path) -> None:
     target = tmp_path / "out.txt"
     _assert_one_line_error(_run(testfield_pcd, "--out", target), target, ".npz or .ply")
     assert not target.exists()
+
+
+def test_progress_line_on_long_runs(capsys: pytest.CaptureFixture[str]) -> None:
+    from graspability._cli_score import _Progress  # noqa: PLC0415 - the private helper
+
+    quiet = _Progress(enabled=True, after_s=3600.0)
+    quiet("fill", 2, 8)
+    quiet.close()
+    assert capsys.readouterr().err == ""
+    shown = _Progress(enabled=True, after_s=0.0)
+    shown("fill", 2, 8)
+    shown("score", 5, 8)
+    shown.close()
+    err = capsys.readouterr().err
+    assert "[3/8] fill" in err and "[6/8] score" in err and err.endswith("\r")
+    off = _Progress(enabled=False, after_s=0.0)
+    off("fill", 2, 8)
+    assert capsys.readouterr().err == ""
