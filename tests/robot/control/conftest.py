@@ -75,6 +75,26 @@ def settle(wait_until: WaitUntil) -> Callable[..., RobotState]:
     def run(system: SimulatedRobotSystem, timeout_s: float = 15.0) -> RobotState:
         start = system.state().sequence
         wait_until(system, lambda s: s.sequence > start + 1, 2.0, "a new snapshot")
-        return wait_until(system, lambda s: s.primitive is None, timeout_s, "the primitive to end")
+        wait_until(system, lambda s: s.primitive is None, timeout_s, "the primitive to end")
+        return wait_until(system, on_goal, 3.0, "the servos to reach their goals")
+
+    return run
+
+
+def on_goal(state: RobotState, tolerance_rad: float = 2e-3) -> bool:
+    """Every joint (not the grippers) is within ``tolerance_rad`` of its goal."""
+    return all(
+        abs(joint.position_rad - joint.goal_rad) < tolerance_rad
+        for name, joint in state.joints.items()
+        if not name.endswith("_gripper")
+    )
+
+
+@pytest.fixture
+def settled(wait_until: WaitUntil) -> Callable[..., RobotState]:
+    """``settled(system)``: wait until every joint has reached its goal."""
+
+    def run(system: SimulatedRobotSystem) -> RobotState:
+        return wait_until(system, on_goal, 3.0, "the servos to reach their goals")
 
     return run

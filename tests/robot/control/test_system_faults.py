@@ -23,7 +23,9 @@ def _still(sim, seconds=0.4, tolerance_rad=2e-3):
     return max(abs(after[n] - before[n]) for n in before) < tolerance_rad
 
 
-def test_overload_mid_motion_stops_everything_and_a_reboot_recovers(sim, wait_until, settle):
+def test_overload_mid_motion_stops_everything_and_a_reboot_recovers(
+    sim, wait_until, settle, settled
+):
     up_slope = sim.world.base_pose_world()[:3, 0]
     assert sim.submit(cmd.MoveBase(0.02 * up_slope, duration_s=3.0)).accepted
     wait_until(sim, lambda s: s.primitive is not None, 2.0, "the base move")
@@ -34,7 +36,8 @@ def test_overload_mid_motion_stops_everything_and_a_reboot_recovers(sim, wait_un
     state = wait_until(sim, lambda s: s.primitive is None, 1.0, "motion to stop")
     assert "servo fault on limb_1_pitch1 (overload)" in state.last_event
     assert not state.joints["limb_1_pitch1"].torque_enabled
-    assert _still(sim)  # the base move did not go on
+    state = settled(sim)  # the servos reach the goals they were last given...
+    assert _still(sim)  # ...and stay there: the base move did not go on
     moved = float((sim.world.base_pose_world()[:3, 3] - state.T_world_base[:3, 3]) @ up_slope)
     assert abs(moved) < 2e-3
     refused = sim.submit(cmd.MoveBase(0.01 * up_slope))
@@ -151,7 +154,7 @@ def test_torque_off_is_deliberate_and_the_grips_hold(sim, wait_until):
     assert sim.submit(cmd.TorqueOn()).accepted
     state = wait_until(sim, lambda s: s.torque_enabled, 3.0, "torque on")
     assert all(j.torque_enabled for j in state.joints.values())
-    assert _still(sim)
+    assert _still(sim)  # torque came back on the present positions: no jump
 
 
 def test_bad_input_is_refused_and_changes_nothing(sim):

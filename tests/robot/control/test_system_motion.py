@@ -44,8 +44,6 @@ def test_swing_reaches_the_foothold_and_grips_there(sim, release, settle, wait_u
     assert sim.submit(cmd.Grip("limb_0")).code == "busy"
     state = settle(sim, 15.0)
     assert state.last_event == "", state.last_event
-    time.sleep(0.3)  # the servos settle on the last goals
-    state = sim.wait_for(sim.state().sequence)
     truth = sim.world.foot_positions_world()["limb_0"]
     assert np.linalg.norm(truth - target) < 0.004  # the simulated world's truth
     assert np.linalg.norm(np.array(state.limbs["limb_0"].foot_world) - target) < 0.004
@@ -70,12 +68,12 @@ def test_move_base_keeps_the_stance_feet_on_the_rock(sim, settle):
     for limb in feet_before:
         assert np.linalg.norm(feet_after[limb] - feet_before[limb]) < 1e-6
     assert sim.world.grip_states() == dict.fromkeys(feet_before, "gripped")
-    time.sleep(0.3)  # the servos settle on the last goals
-    state = sim.wait_for(sim.state().sequence)
     assert np.allclose(state.T_world_base, sim.world.base_pose_world(), atol=1e-3)
 
 
-def test_jog_stops_by_itself_half_a_second_after_the_last_renewal(sim, release, wait_until):
+def test_jog_stops_by_itself_half_a_second_after_the_last_renewal(
+    sim, release, wait_until, settled
+):
     release(sim, "limb_3")
     T = sim.state().T_world_base
     start = sim.world.foot_positions_world()["limb_3"]
@@ -86,7 +84,7 @@ def test_jog_stops_by_itself_half_a_second_after_the_last_renewal(sim, release, 
     ended = wait_until(sim, lambda s: s.primitive is None, 2.0, "the jog to expire")
     elapsed = time.monotonic() - begun
     assert 0.45 < elapsed < 0.9
-    time.sleep(0.3)  # the servos catch up with the last goal
+    settled(sim)  # the servos catch up with the last goal
     moved = sim.world.foot_positions_world()["limb_3"] - start
     assert np.linalg.norm(moved - velocity * 0.5) < 0.003
     time.sleep(0.3)
@@ -94,7 +92,7 @@ def test_jog_stops_by_itself_half_a_second_after_the_last_renewal(sim, release, 
     assert ended.limbs["limb_3"].grip == "open"
 
 
-def test_renewed_jogs_keep_the_foot_moving(sim, release, wait_until):
+def test_renewed_jogs_keep_the_foot_moving(sim, release, wait_until, settled):
     release(sim, "limb_3")
     T = sim.state().T_world_base
     start = sim.world.foot_positions_world()["limb_3"]
@@ -103,19 +101,18 @@ def test_renewed_jogs_keep_the_foot_moving(sim, release, wait_until):
         assert sim.submit(cmd.JogLimb("limb_3", velocity)).accepted
         time.sleep(0.2)
     wait_until(sim, lambda s: s.primitive is None, 2.0, "the jog to expire")
-    time.sleep(0.3)
+    settled(sim)
     travelled = float((sim.world.foot_positions_world()["limb_3"] - start) @ T[:3, 2])
     assert 0.02 * 1.2 < travelled < 0.02 * 1.8  # ~1.5 s of motion: 1 s renewed + 0.5 s expiry
 
 
-def test_stop_freezes_motion_and_keeps_every_grip_closed(sim, wait_until):
+def test_stop_freezes_motion_and_keeps_every_grip_closed(sim, wait_until, settled):
     up_slope = sim.world.base_pose_world()[:3, 0]
     assert sim.submit(cmd.MoveBase(0.02 * up_slope, duration_s=4.0)).accepted
     wait_until(sim, lambda s: s.primitive is not None, 2.0, "the base move")
     time.sleep(1.0)
     assert sim.submit(cmd.Stop()).accepted
-    time.sleep(0.3)
-    frozen = sim.state()
+    frozen = settled(sim)
     assert frozen.primitive is None and frozen.torque_enabled
     time.sleep(0.5)
     later = sim.state()
