@@ -73,6 +73,8 @@ def _child(scan: str, voxel: float, repeat: int) -> dict[str, object]:
         "terrain_shape": list(scored.terrain_shape),
         "first_run_s": first_s,
         "median_s": median,
+        "best_s": {k: min(r[k] for r in runs) for k in runs[0]},
+        "best_cpu_s": min(cpu),
         "median_cpu_s": statistics.median(cpu),
         "traced_peak_mb": traced_peak / 2**20,
         "rss_before_mb": rss_before_mb,
@@ -114,7 +116,7 @@ def _reference_seconds() -> tuple[float, float]:
 def main(argv: list[str] | None = None) -> int:
     """Run every configuration and print the table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=3, help="timed runs per configuration")
+    parser.add_argument("--repeat", type=int, default=5, help="timed runs per configuration")
     parser.add_argument("--quick", action="store_true", help="2 mm test field only")
     parser.add_argument("--child", nargs=2, metavar=("SCAN", "VOXEL"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -148,14 +150,22 @@ def main(argv: list[str] | None = None) -> int:
             f"{r['traced_peak_mb']:>9.1f} {r['rss_before_mb']:>8.1f} {r['rss_peak_mb']:>9.1f}"
         )
     two_mm = results["testfield 2 mm"]["median_s"]
-    assert isinstance(two_mm, dict)
+    best = results["testfield 2 mm"]["best_s"]
+    best_cpu = results["testfield 2 mm"]["best_cpu_s"]
+    assert isinstance(two_mm, dict) and isinstance(best, dict) and isinstance(best_cpu, float)
     print(
         f"\nreference, fastest figures: total {ref_total:.2f} s (spec A3), "
         f"voxel matching {ref_matching:.2f} s (fastest run in summary.json)"
     )
     print(
-        f"speed-up at 2 mm: end to end {ref_total / two_mm['total']:.0f}x, "
+        f"speed-up at 2 mm (median wall): end to end {ref_total / two_mm['total']:.0f}x, "
         f"voxel matching {ref_matching / two_mm['score']:.0f}x"
+    )
+    print(
+        f"speed-up at 2 mm (best wall of {args.repeat}): end to end {ref_total / best['total']:.0f}x "
+        f"({best['total']:.3f} s), voxel matching {ref_matching / best['score']:.0f}x "
+        f"({best['score']:.3f} s); best CPU time per run {best_cpu:.3f} s "
+        f"({ref_total / best_cpu:.0f}x)"
     )
     whole = _whole_process_s("limbero_testfield.pcd", runs=3)
     print(f"whole `limbero score limbero_testfield.pcd --json` process: {whole:.2f} s (median, 3)")
