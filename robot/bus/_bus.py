@@ -38,6 +38,7 @@ from robot.bus._tables import (
     model_table,
 )
 from robot.bus._units import decode_bytes, encode_bytes, raw_to_si, si_to_raw
+from robot.errors import UnknownNameError
 
 logger = logging.getLogger(__name__)
 
@@ -210,12 +211,16 @@ class DynamixelBus:
             return self.motors[name]
         except KeyError:
             valid = ", ".join(self.motors)
-            raise KeyError(f"no motor {name!r} on this bus; motors: {valid}") from None
+            raise UnknownNameError(f"no motor {name!r} on this bus; motors: {valid}") from None
 
     def register(self, register: str, name: str) -> Register:
-        """The ``Register`` called ``register`` in ``name``'s model."""
+        """The ``Register`` called ``register`` in ``name``'s model (UnknownNameError listing
+        the registers otherwise)."""
         self._motor(name)
-        return self._tables[name].register(register)
+        try:
+            return self._tables[name].register(register)
+        except KeyError as exc:
+            raise UnknownNameError(exc.args[0]) from None
 
     def _names(self, names: Iterable[str] | None) -> list[str]:
         chosen = list(self.motors) if names is None else list(names)

@@ -15,6 +15,7 @@ from robot.bus import (
     ModelMismatchError,
     MotorSpec,
 )
+from robot.errors import UnknownNameError
 from robot.sim import EmulatedChain
 
 
@@ -93,9 +94,9 @@ def test_out_of_range_value_raises_before_sending(bus: DynamixelBus, chain: Emul
 
 
 def test_unknown_names_list_the_valid_ones(bus: DynamixelBus) -> None:
-    with pytest.raises(KeyError, match="limb_0_yaw"):
+    with pytest.raises(UnknownNameError, match="limb_0_yaw"):
         bus.read("Present_Position", "limb_9_yaw")
-    with pytest.raises(KeyError, match="Present_Position"):
+    with pytest.raises(UnknownNameError, match="Present_Position"):
         bus.read("Present_Positon", "limb_0_yaw")
 
 
