@@ -162,7 +162,8 @@ def main(argv: list[str] | None = None) -> int:
         f"voxel matching {ref_matching / two_mm['score']:.0f}x"
     )
     print(
-        f"speed-up at 2 mm (best wall of {args.repeat}): end to end {ref_total / best['total']:.0f}x "
+        f"speed-up at 2 mm (best wall of {args.repeat}): "
+        f"end to end {ref_total / best['total']:.0f}x "
         f"({best['total']:.3f} s), voxel matching {ref_matching / best['score']:.0f}x "
         f"({best['score']:.3f} s); best CPU time per run {best_cpu:.3f} s "
         f"({ref_total / best_cpu:.0f}x)"
