@@ -284,7 +284,11 @@ class BusThread:
             if self.watchdog_s and start - previous > 0.8 * self.watchdog_s:
                 self._rearm_watchdog(start - previous)
             previous = start
-            self._cycle()
+            try:
+                self._cycle()
+            except Exception:  # never let one bad cycle end the loop that holds the robot
+                self._comm_errors += 1
+                logger.exception("bus cycle failed")
             self._serve_requests()
             deadline += period
             now = time.monotonic()
