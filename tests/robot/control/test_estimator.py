@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -59,7 +61,9 @@ def test_rigid_fit_rejects_mismatched_input():
         rigid_fit(np.zeros((3, 3)), np.zeros((2, 3)))
 
 
-GRIP = {"open_rad": -1.2566, "closed_rad": 0.0, "tolerance_rad": 0.02, "grip_current_a": 0.8}
+GRIP: dict[str, Any] = {
+    "open_rad": -1.2566, "closed_rad": 0.0, "tolerance_rad": 0.02, "grip_current_a": 0.8
+}
 
 
 def test_grip_states_follow_the_command_and_the_servo():

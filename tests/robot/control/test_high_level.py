@@ -32,8 +32,14 @@ def wall_pose(incline_deg: float = 60.0, standoff_m: float = 0.1714) -> np.ndarr
 T_WALL = wall_pose()
 
 
+def _v(vector) -> tuple[float, float, float]:
+    """A 3-vector as the tuple the commands store."""
+    x, y, z = (float(c) for c in vector)
+    return (x, y, z)
+
+
 def _positions(description, gripper_rad=0.0):
-    positions = {}
+    positions: dict[str, float] = {}
     for limb in description.limbs:
         nominal = limb.nominal_stance.as_array().tolist()
         positions.update(zip(limb.joint_names, nominal, strict=True))
@@ -107,9 +113,10 @@ def test_swing_reaches_the_foothold(description, hlc):
     target = start + 0.04 * up_slope
     normal = T_WALL[:3, 2]
     view = _view(description, positions, grip)
-    assert hlc.submit(cmd.SetFoothold("limb_0", target, normal), view).code == "limb_not_selected"
+    swing = cmd.SetFoothold("limb_0", _v(target), _v(normal))
+    assert hlc.submit(swing, view).code == "limb_not_selected"
     hlc.submit(cmd.SelectSwingLimb("limb_0"), view)
-    result = hlc.submit(cmd.SetFoothold("limb_0", target, normal), view)
+    result = hlc.submit(swing, view)
     assert result.accepted, result.message
     assert hlc.submit(cmd.MoveBase((0, 0.01, 0)), view).code == "busy"
     peak_lift = 0.0
@@ -135,7 +142,7 @@ def test_swing_to_an_unreachable_foothold_is_refused_and_nothing_moves(descripti
     view = _view(description, positions, grip)
     hlc.submit(cmd.SelectSwingLimb("limb_0"), view)
     far = _foot_world(description, positions, "limb_0") + 0.5 * T_WALL[:3, 0]
-    result = hlc.submit(cmd.SetFoothold("limb_0", far, T_WALL[:3, 2]), view)
+    result = hlc.submit(cmd.SetFoothold("limb_0", _v(far), _v(T_WALL[:3, 2])), view)
     assert result.code in {"unreachable", "joint_limit"} and "limb_0" in result.message
     assert hlc.motion is None
 
@@ -144,7 +151,7 @@ def test_a_gripping_limb_cannot_swing_or_jog(description, hlc):
     view = _view(description, _positions(description))
     hlc.submit(cmd.SelectSwingLimb("limb_3"), view)
     foot = _foot_world(description, _positions(description), "limb_3")
-    assert hlc.submit(cmd.SetFoothold("limb_3", foot, (0, 0, 1)), view).code == "limb_gripping"
+    assert hlc.submit(cmd.SetFoothold("limb_3", _v(foot), (0, 0, 1)), view).code == "limb_gripping"
     assert hlc.submit(cmd.JogLimb("limb_3", (0, 0.01, 0)), view).code == "limb_gripping"
 
 
@@ -167,7 +174,7 @@ def test_move_base_keeps_the_feet_fixed_in_the_world(description, hlc):
     before = {limb: _foot_world(description, positions, limb) for limb in LIMBS}
     view = _view(description, positions)
     displacement = 0.02 * T_WALL[:3, 0]
-    result = hlc.submit(cmd.MoveBase(displacement), view)
+    result = hlc.submit(cmd.MoveBase(_v(displacement)), view)
     assert result.accepted, result.message
     _run(hlc, positions, 0.0, 30.0, dt=0.05)
     assert hlc.motion is None
@@ -191,7 +198,7 @@ def test_stop_freezes_a_swing_where_it_is(description, hlc):
     view = _view(description, positions, grip)
     hlc.submit(cmd.SelectSwingLimb("limb_0"), view)
     target = _foot_world(description, positions, "limb_0") + 0.04 * T_WALL[:3, 0]
-    assert hlc.submit(cmd.SetFoothold("limb_0", target, T_WALL[:3, 2]), view).accepted
+    assert hlc.submit(cmd.SetFoothold("limb_0", _v(target), _v(T_WALL[:3, 2])), view).accepted
     _run(hlc, positions, 0.0, 0.5)
     frozen = dict(positions)
     assert hlc.submit(cmd.Stop(), view).accepted
