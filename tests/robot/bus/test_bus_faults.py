@@ -82,7 +82,9 @@ def test_goal_is_reached_within_the_profile_time(bus: DynamixelBus) -> None:
         assert t < expected_s + 0.25, f"goal not reached after {t:.2f} s"
         time.sleep(0.01)
     assert t > 0.8 * expected_s
-    assert bus.read("Moving", name) in (0.0, 1.0)
+    time.sleep(0.05)
+    assert bus.read("Moving", name) == 0.0  # arrived and settled
+    assert bus.read("Present_Velocity", name) == 0.0
 
 
 def test_stall_overload_raises_decoded_fault_and_reboot_restores(
