@@ -278,6 +278,11 @@ class EmulatedServo:
         else:
             self.velocity_tick_s += dv
             new = self.position_tick + self.velocity_tick_s * dt_s
+            goal = float(self.get("Goal_Position"))
+            if mode in (3, 4, 5) and abs(goal - new) < 0.5 and abs(self.velocity_tick_s) <= max(
+                abs(dv), accel * dt_s if accel != math.inf else math.inf
+            ):
+                new, self.velocity_tick_s = goal, 0.0  # arrived: settle instead of limit-cycling
             if mode == 3:
                 lo, hi = self.get("Min_Position_Limit"), self.get("Max_Position_Limit")
                 new = max(float(lo), min(float(hi), new))
