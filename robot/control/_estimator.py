@@ -9,6 +9,7 @@ slipping. Grip states come from the gripper servo (position, current) and the la
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Literal
@@ -202,7 +203,7 @@ class BasePoseEstimator:
         self, limbs: list[str], feet_base: Mapping[str, NDArray[np.float64]]
     ) -> dict[str, float]:
         return {
-            limb: float(np.linalg.norm(self._to_world(feet_base[limb]) - self._anchors[limb]))
+            limb: math.hypot(*(self._to_world(feet_base[limb]) - self._anchors[limb]).tolist())
             for limb in limbs
         }
 

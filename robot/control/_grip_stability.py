@@ -59,7 +59,7 @@ def grip_stability_margin(
     feet = np.asarray(feet_world, dtype=float).reshape(-1, 3)
     com = np.asarray(com_world, dtype=float).reshape(3)
     gravity = np.asarray(gravity_world, dtype=float).reshape(3)
-    weight = mass_kg * float(np.linalg.norm(gravity))
+    weight = mass_kg * math.hypot(*gravity.tolist())
     if feet.shape[0] < 3 or weight <= 0:
         return math.nan
     centroid = feet.mean(axis=0)
@@ -70,18 +70,26 @@ def grip_stability_margin(
     if float(normal @ np.asarray(outward_world, dtype=float)) < 0:
         normal = -normal
     e1 = vt[0]
-    e2 = np.cross(normal, e1)
+    e2 = _cross(normal, e1)
     flat = np.stack([(feet - centroid) @ e1, (feet - centroid) @ e2], axis=1)
     hull = _hull_order(flat)
+    weight_vector = mass_kg * gravity
     margins = []
     for k, i in enumerate(hull):
         j = hull[(k + 1) % len(hull)]
         edge = feet[j] - feet[i]
-        edge = edge - (edge @ normal) * normal
-        axis = edge / np.linalg.norm(edge)  # tumbling about +axis lifts the inside off the wall
-        inward = np.cross(normal, axis)
-        tumbling = float(np.cross(com - feet[i], mass_kg * gravity) @ axis)
+        edge = edge - float(edge @ normal) * normal
+        axis = edge / math.hypot(*edge.tolist())  # tumbling about +axis lifts the inside
+        inward = _cross(normal, axis)
+        tumbling = float(_cross(com - feet[i], weight_vector) @ axis)
         levers = np.clip((feet - feet[i]) @ inward, 0.0, None)
         restoring = holding_force_n * float(levers.sum()) + holding_moment_nm * feet.shape[0]
         margins.append((restoring - tumbling) / weight)
     return float(min(margins))
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product of two 3-vectors (``np.cross`` costs ten times more on tiny arrays)."""
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
