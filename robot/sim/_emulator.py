@@ -27,6 +27,7 @@ from robot.sim._protocol2 import (
     BULK_READ,
     ERR_CRC,
     ERR_DATA_LENGTH,
+    ERR_DATA_RANGE,
     ERR_INSTRUCTION,
     PING,
     READ,
@@ -328,14 +329,16 @@ class EmulatedChain:
             for sid, servo in self.servos.items():
                 servo.step(dt, float(loads.get(sid, 0.0)))
 
-    def _reply(self, servo: EmulatedServo, error: int, params: bytes = b"") -> bytes:
+    def _reply(
+        self, servo: EmulatedServo, error: int, params: bytes = b"", *, reply_id: int | None = None
+    ) -> bytes:
         if self._drop_by_id.get(servo.id, 0) > 0:
             self._drop_by_id[servo.id] -= 1
             return b""
         if self._drop > 0:
             self._drop -= 1
             return b""
-        packet = build_status(servo.id, error, params)
+        packet = build_status(servo.id if reply_id is None else reply_id, error, params)
         if self._corrupt_by_id.get(servo.id, 0) > 0:
             self._corrupt_by_id[servo.id] -= 1
             return packet[:-1] + bytes(((packet[-1] + 1) & 0xFF,))
@@ -397,13 +400,33 @@ class EmulatedChain:
         if inst == WRITE:
             if len(params) < 3:
                 return self._reply(servo, servo.error_byte(ERR_DATA_LENGTH))
-            error = servo.write(params[0] | params[1] << 8, params[2:])
-            return self._reply(servo, error) if self._status_level_allows(servo, inst) else None
+            old_id = servo.id
+            error = self._write_servo(servo, params[0] | params[1] << 8, params[2:])
+            if not self._status_level_allows(servo, inst):
+                return None
+            return self._reply(servo, error, reply_id=old_id)
         if inst == REBOOT:
             reply = self._reply(servo, servo.error_byte())
             servo.reboot()
             return reply
         return self._reply(servo, servo.error_byte(ERR_INSTRUCTION))
+
+    def _write_servo(self, servo: EmulatedServo, address: int, data: bytes) -> int:
+        """A WRITE to one servo; a new ID moves it on the chain (the status still comes from
+        the old ID, as on a real servo). An ID already taken is refused with a data range
+        error: two servos on one ID cannot be emulated."""
+        id_address = servo.model.register("ID").address
+        if address <= id_address < address + len(data):
+            new_id = data[id_address - address]
+            if new_id != servo.id and new_id in self.servos:
+                return servo.error_byte(ERR_DATA_RANGE)
+        error = servo.write(address, data)
+        new_id = servo.get("ID")
+        if not error & 0x7F and new_id != servo.id:
+            del self.servos[servo.id]
+            servo.id = new_id
+            self.servos = dict(sorted({**self.servos, new_id: servo}.items()))
+        return error
 
     def _ping_reply(self, servo: EmulatedServo) -> bytes:
         number = servo.get("Model_Number")
@@ -425,7 +448,7 @@ class EmulatedChain:
             for k in range(0, len(body) - step + 1, step):
                 servo = self._listening(body[k])
                 if servo is not None:
-                    error = servo.write(address, body[k + 1 : k + step])
+                    error = self._write_servo(servo, address, body[k + 1 : k + step])
                     if error & 0x7F:
                         logger.debug("sync write refused by %d: 0x%02X", servo.id, error)
         elif inst == SYNC_READ and len(params) >= 4:

@@ -165,3 +165,12 @@ def test_wire_time_is_recorded_per_exchange(link: RawLink, chain: EmulatedChain)
     assert ping.wire_time_s(1_000_000) == pytest.approx(24 * 10 / 1e6 + 500e-6)
     assert ping.wire_time_s(4_000_000) == pytest.approx(24 * 10 / 4e6 + 500e-6)
     assert chain.wire_times_s() == [pytest.approx(24 * 10 / chain.baudrate + 500e-6)]
+
+
+def test_writing_the_id_moves_the_servo(link: RawLink, chain: EmulatedChain) -> None:
+    p, port = link.packet, link.port
+    assert p.write1ByteTxRx(port, 45, 7, 46) == (COMM_SUCCESS, 0)
+    assert p.ping(port, 46)[:2] == (1020, COMM_SUCCESS)
+    assert p.ping(port, 45)[1] != COMM_SUCCESS
+    assert p.write1ByteTxRx(port, 46, 7, 11)[1] == 0x04  # 11 is taken: refused
+    assert p.ping(port, 46)[:2] == (1020, COMM_SUCCESS)
