@@ -21,7 +21,9 @@ import subprocess
 import sys
 import time
 import tracemalloc
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
 TERRAIN = REPO.parent / "shared" / "data" / "terrain"
@@ -82,6 +84,55 @@ def _child(scan: str, voxel: float, repeat: int) -> dict[str, object]:
     }
 
 
+def _fill_comparison(repeat: int) -> dict[str, float]:
+    """Qhull + LinearNDInterpolator against the compiled sweep + rasterizer on the reference's
+    transformed 2 mm cloud (best CPU seconds of ``repeat``), and whether the outputs agree."""
+    import numpy as np  # noqa: PLC0415
+    from scipy.interpolate import LinearNDInterpolator  # noqa: PLC0415
+    from scipy.spatial import Delaunay  # noqa: PLC0415
+
+    fill = importlib.import_module("graspability._occlusion_fill")
+    tri_fill = importlib.import_module("graspability._triangle_fill")
+    sweep = importlib.import_module("graspability._delaunay")
+    clouds = np.load(REFERENCE_SUMMARY.parent / "clouds.npz")
+    cloud = clouds["transformed_plane_frame"]
+    xy = cloud[:, :2].astype(np.float64)
+    z = cloud[:, 2].astype(np.float64)
+    lo, hi = cloud.min(axis=0), cloud.max(axis=0)
+    g = fill.grid_spacing(cloud.shape[0], float(hi[0] - lo[0]), float(hi[1] - lo[1]))
+    xs = fill.accumulated_axis(float(lo[0]), float(hi[0]), g)
+    ys = fill.accumulated_axis(float(lo[1]), float(hi[1]), g)
+    gx, gy = np.meshgrid(xs, ys, indexing="ij")
+
+    def best(fn: Callable[[], Any]) -> tuple[float, Any]:
+        times, out = [], None
+        for _ in range(repeat):
+            start = time.process_time()
+            out = fn()
+            times.append(time.process_time() - start)
+        return min(times), out
+
+    sweep.delaunay_triangles(xy)  # load the compiled kernels
+    qhull_s, tri = best(lambda: Delaunay(xy))
+    lnd_s, ref = best(lambda: LinearNDInterpolator(tri, z, fill_value=0.0)(gx, gy))
+    sweep_s, simplices = best(lambda: sweep.delaunay_triangles(xy))
+    raster_s, ours = best(lambda: tri_fill.interpolate_on_grid(simplices, xy, z, xs, ys))
+    same_triangles = {tuple(t) for t in np.sort(np.asarray(simplices), axis=1).tolist()} == {
+        tuple(t) for t in np.sort(tri.simplices, axis=1).tolist()
+    }
+    same_values = bool(
+        np.array_equal(np.asarray(ours).astype(np.float32), np.asarray(ref).astype(np.float32))
+    )
+    return {
+        "qhull_s": qhull_s,
+        "linear_nd_s": lnd_s,
+        "sweep_s": sweep_s,
+        "raster_s": raster_s,
+        "same_triangles": float(same_triangles),
+        "same_float32_values": float(same_values),
+    }
+
+
 def _run_child(scan: str, voxel: float, repeat: int) -> dict[str, object]:
     out = subprocess.run(
         [sys.executable, __file__, "--child", scan, str(voxel), "--repeat", str(repeat)],
@@ -121,7 +172,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--child", nargs=2, metavar=("SCAN", "VOXEL"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
-        print(json.dumps(_child(args.child[0], float(args.child[1]), args.repeat)))
+        if args.child[0] == "fill-comparison":
+            print(json.dumps(_fill_comparison(args.repeat)))
+        else:
+            print(json.dumps(_child(args.child[0], float(args.child[1]), args.repeat)))
         return 0
     if not TERRAIN.is_dir():
         print(f"shared terrain scans not found at {TERRAIN}", file=sys.stderr)
@@ -167,6 +221,13 @@ def main(argv: list[str] | None = None) -> int:
         f"({best['total']:.3f} s), voxel matching {ref_matching / best['score']:.0f}x "
         f"({best['score']:.3f} s); best CPU time per run {best_cpu:.3f} s "
         f"({ref_total / best_cpu:.0f}x)"
+    )
+    cmp = _run_child("fill-comparison", 0.0, args.repeat)
+    print(
+        f"occlusion fill, CPU s (best of {args.repeat}): Qhull Delaunay {cmp['qhull_s']:.3f} + "
+        f"LinearNDInterpolator {cmp['linear_nd_s']:.3f}  vs  sweep {cmp['sweep_s']:.3f} + "
+        f"rasterizer {cmp['raster_s']:.3f}; same triangles: {bool(cmp['same_triangles'])}, "
+        f"same float32 values: {bool(cmp['same_float32_values'])}"
     )
     whole = _whole_process_s("limbero_testfield.pcd", runs=3)
     print(f"whole `limbero score limbero_testfield.pcd --json` process: {whole:.2f} s (median, 3)")
