@@ -6,13 +6,17 @@
 - telemetry rate at a client [Hz] and the control loop's rate meanwhile [Hz].
 
 Run: ``.venv/bin/python bench/latency.py [--samples 200] [--seconds 10] [--synthetic]``.
-The server runs in this process (uvicorn in a thread, as in the tests) on 127.0.0.1.
+The server runs in this process (uvicorn in a thread, as in the tests) on 127.0.0.1, so the
+client, the emulated chain and the server share one interpreter lock: the figures are an upper
+bound on what the server alone costs. (With the server in a process of its own and the chain in
+the benchmark's, the benchmark's client threads starved the chain on this loaded 2-core machine.)
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import socket
 import statistics
 import sys
@@ -68,7 +72,7 @@ def command_to_bus(client: ScriptClient, app: FastAPI, samples: int) -> list[flo
     if not ack.accepted:
         sys.exit(f"release refused: {ack.message}")
     client.wait_for(lambda t: next(x for x in t.limbs if x.limb == "limb_0").grip == "open"
-                    and (t.primitive is None or t.primitive.progress >= 1.0), timeout_s=60)
+                    and (t.primitive is None or t.primitive.progress >= 1.0), timeout_s=180)
     latencies = []
     for i in range(samples):
         settled = _goal_ticks(chain, ids)
@@ -86,7 +90,7 @@ def command_to_bus(client: ScriptClient, app: FastAPI, samples: int) -> list[flo
         while _goal_ticks(chain, ids) == settled:
             if time.perf_counter() - sent > 1.0:
                 sys.exit(f"jog {i} never reached the bus: {client.wait_ack(jog.id)}")
-            time.sleep(0.0002)
+            time.sleep(0.0005)
         latencies.append(time.perf_counter() - sent)
         ack = client.wait_ack(jog.id)
         if not ack.accepted:
@@ -136,6 +140,7 @@ def main() -> int:
         try:
             client.connect()
             watcher.connect()
+            print(f"load average at start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
             telemetry_hz, loop_hz = rates(watcher, app, args.seconds)
             robot_rate = app.state.robot.control_rate_hz
             print(f"telemetry at a client: {telemetry_hz:.1f} Hz "
@@ -151,6 +156,7 @@ def main() -> int:
                   f"p99 {1e3 * _percentile(bus, 99):.2f} ms, max {1e3 * max(bus):.2f} ms")
             telemetry_hz, loop_hz = rates(watcher, app, args.seconds)
             print(f"after the jogs: telemetry {telemetry_hz:.1f} Hz, control loop {loop_hz:.1f} Hz")
+            print(f"load average at the end: {os.getloadavg()[0]:.2f}")
         finally:
             client.close()
             watcher.close()

@@ -183,7 +183,10 @@ class ScriptClient:
         deadline = time.monotonic() + timeout_s
         last: protocol.Telemetry | None = None
         while time.monotonic() < deadline:
-            last = self.latest(timeout_s=max(0.01, deadline - time.monotonic()))
+            try:
+                last = self.latest(timeout_s=max(0.01, deadline - time.monotonic()))
+            except TimeoutError:
+                break
             if predicate(last):
                 return last
         raise TimeoutError(f"telemetry condition not met in {timeout_s} s (last: {last})")
