@@ -9,7 +9,8 @@ from ._assess import STAGES, ProgressCallback, ScoredTerrain, assess
 from ._cluster import Clusters, euclidean_clusters
 from ._downsample import DownsampledCloud, voxel_downsample
 from ._errors import TerrainError
-from ._io import PointCloudError, load_point_cloud
+from ._export import save_npz, save_ply, score_colours
+from ._io import PointCloudError, load_point_cloud, read_pcd_viewpoint, write_pcd
 from ._mask import GripperMask, build_gripper_mask, round_half_away
 from ._occlusion_fill import FilledHeightField, fill_occlusions
 from ._plane_frame import PlaneFrame, fit_plane_frame
@@ -23,7 +24,7 @@ from ._settings import (
     load_gripper,
     load_matching_settings,
 )
-from ._synth import synthetic_test_field
+from ._synth import synthetic_scan_origin, synthetic_test_field, wall_rotation
 from ._threshold import GraspableSelection, select_graspable
 from ._voxelize import TerrainVoxels, voxelize
 
@@ -54,10 +55,17 @@ __all__ = [
     "load_gripper",
     "load_matching_settings",
     "load_point_cloud",
+    "read_pcd_viewpoint",
     "round_half_away",
+    "save_npz",
+    "save_ply",
+    "score_colours",
     "score_terrain",
     "select_graspable",
+    "synthetic_scan_origin",
     "synthetic_test_field",
     "voxel_downsample",
     "voxelize",
+    "wall_rotation",
+    "write_pcd",
 ]
