@@ -169,14 +169,18 @@ class HighLevelController:
             if name in measured:
                 self.goals[name] = measured[name].position_rad
 
-    def freeze(self, reason: str) -> None:
-        """Stop all motion where it is; closing grippers finish closing, opening ones stop."""
+    def freeze(self, reason: str, now_s: float | None = None) -> None:
+        """Stop all motion where it is and keep the grips: closing grippers finish closing, and
+        a gripper still opening closes again (from ``now_s`` [s]; without a time it stops)."""
         if self.motion is not None:
             logger.info("stopping %s: %s", self.motion.name, reason)
             self.motion = None
         for limb, primitive in list(self.grippers.items()):
             if primitive.name == "release":
                 del self.grippers[limb]
+                if now_s is not None:
+                    self._start_grip(limb, now_s)
+                    logger.info("%s: release stopped, closing again", limb)
         self.last_event = reason
 
     @property
@@ -409,14 +413,17 @@ class HighLevelController:
             return CommandResult.refuse("limb_gripping", f"{limb} is already gripping")
         if self.motion is not None and self.motion.limb == limb:
             return CommandResult.refuse("busy", f"{limb} is still moving ({self.motion.name})")
+        self._start_grip(limb, view.now_s)
+        return CommandResult.ok(f"closing {limb}'s gripper")
+
+    def _start_grip(self, limb: str, now_s: float) -> None:
         self.intent[limb] = "close"
         self.grippers[limb] = GripperPrimitive(
-            "grip", limb, gripper, target_rad=self._closed_rad,
+            "grip", limb, f"{limb}_gripper", target_rad=self._closed_rad,
             speed_rad_s=self.gripper_speed_rad_s,
-            tolerance_rad=self.settings.gripper_tolerance_rad, start_s=view.now_s,
+            tolerance_rad=self.settings.gripper_tolerance_rad, start_s=now_s,
             stop_current_a=self.grip_current_a,
         )
-        return CommandResult.ok(f"closing {limb}'s gripper")
 
     def margin_without(self, limb: str, view: ControlView) -> float:
         """Stability margin [m] of the firm grips other than ``limb``'s, at the present pose."""
@@ -465,8 +472,11 @@ class HighLevelController:
 
     # ---- stop, torque, recovery -------------------------------------------------------------
     def _stop(self, command: Stop, view: ControlView) -> CommandResult:
-        self.freeze("stopped by the operator")
-        return CommandResult.ok("stopped: holding position, grippers stay closed, torque on")
+        self.freeze("stopped by the operator", view.now_s)
+        return CommandResult.ok(
+            "stopped: holding position, grippers stay closed (an opening one closes again), "
+            "torque on"
+        )
 
     def _torque_off(self, command: TorqueOff, view: ControlView) -> CommandResult:
         if not command.confirm:

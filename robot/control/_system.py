@@ -177,21 +177,36 @@ class RobotSystem:
             bus_thread, self.description.joint_limits(), self.settings.max_goal_step_rad,
             self._ranges,
         )
-        for attempt in range(REQUEST_ATTEMPTS):
-            try:
-                self._joints.torque_on().result(timeout=5.0)
-                break
-            except CommunicationError as exc:
-                logger.warning("torque on at start, try %d: %s", attempt + 1, exc)
-            except BusError as exc:  # a faulted servo refuses torque: the loop reports it
-                logger.warning("torque on at start: %s", exc)
-                break
+        try:
+            self._torque_on_at_start()
+        except BaseException:
+            bus_thread.stop()
+            bus.disconnect()
+            self._bus = self._bus_thread = None
+            raise
         self._joints.resync()
         self._tick(first=True)
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="control-loop", daemon=True)
         self._thread.start()
         logger.info("robot system running at %.0f Hz on %s", self.rate_hz, self.port)
+
+    def _torque_on_at_start(self, attempts: int = 5) -> None:
+        """Torque on, holding the present pose; a chain that keeps losing replies fails the
+        start (never run with the robot limp while believing it holds)."""
+        assert self._joints is not None
+        for attempt in range(attempts):
+            try:
+                self._joints.torque_on().result(timeout=5.0)
+                return
+            except CommunicationError as exc:
+                if attempt == attempts - 1:
+                    raise
+                logger.warning("torque on at start, try %d: %s", attempt + 1, exc)
+                time.sleep(0.1)
+            except BusError as exc:  # a faulted servo refuses torque: the loop reports it
+                logger.warning("torque on at start: %s", exc)
+                return
 
     def _bring_up(self, bus: DynamixelBus, attempts: int = 3) -> BusThread:
         """Connect, configure the servos and start the bus thread, trying again after a pause
@@ -326,7 +341,7 @@ class RobotSystem:
                 logger.exception("control tick failed")
                 self._loop_error = exc
                 with self._lock:
-                    self.controller.freeze(f"control error: {exc}")
+                    self.controller.freeze(f"control error: {exc}", time.monotonic())
             deadline += period
             now = time.monotonic()
             if now > deadline:
@@ -364,7 +379,8 @@ class RobotSystem:
             if new:
                 self.controller.freeze(
                     "servo fault on " + ", ".join(f"{n} ({', '.join(faults[n])})" for n in new)
-                    + ": motion stopped"
+                    + ": motion stopped",
+                    now,
                 )
             self._known_faults = faults
             follow = list(faults) + (list(measured) if not self._torque_enabled else [])

@@ -242,3 +242,17 @@ def test_grip_closes_until_the_current_threshold(description, hlc):
     measured["limb_0_gripper"] = ServoReading(-0.9, hlc.grip_current_a + 0.1)
     held = hlc.step(1.1, measured)["limb_0_gripper"]
     assert held == pytest.approx(-0.9) and "limb_0" not in hlc.grippers
+
+
+def test_stop_during_a_release_closes_the_gripper_again(description, hlc):
+    positions = _positions(description)
+    view = _view(description, positions)
+    hlc.submit(cmd.SelectSwingLimb("limb_2"), view)
+    assert hlc.submit(cmd.Release("limb_2"), view).accepted
+    _run(hlc, positions, 0.0, 0.5)
+    opened = positions["limb_2_gripper"]
+    assert opened < -0.05  # it was opening
+    assert hlc.submit(cmd.Stop(), _view(description, positions, now_s=0.5)).accepted
+    assert hlc.intent["limb_2"] == "close" and hlc.grippers["limb_2"].name == "grip"
+    _run(hlc, positions, 0.5, 10.0)
+    assert positions["limb_2_gripper"] == pytest.approx(0.0, abs=0.02)

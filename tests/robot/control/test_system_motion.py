@@ -112,6 +112,7 @@ def test_stop_freezes_motion_and_keeps_every_grip_closed(sim, wait_until, settle
     wait_until(sim, lambda s: s.primitive is not None, 2.0, "the base move")
     time.sleep(1.0)
     assert sim.submit(cmd.Stop()).accepted
+    wait_until(sim, lambda s: s.primitive is None, 1.0, "the stop")
     frozen = settled(sim)
     assert frozen.primitive is None and frozen.torque_enabled
     time.sleep(0.5)
@@ -139,3 +140,14 @@ def test_a_grip_closed_in_the_air_is_seen_holding_nothing(sim, release, settle, 
     assert sim.submit(cmd.MoveBase(0.01 * T[:3, 0])).code == "too_few_grips"
     assert sim.submit(cmd.Release("limb_0")).accepted  # open it again to try elsewhere
     wait_until(sim, lambda s: s.limbs["limb_0"].grip == "open", 10.0, "limb_0 open")
+
+
+def test_stop_during_a_release_closes_the_gripper_again(sim, wait_until):
+    assert sim.submit(cmd.SelectSwingLimb("limb_1")).accepted
+    assert sim.submit(cmd.Release("limb_1")).accepted
+    wait_until(sim, lambda s: s.limbs["limb_1"].grip == "opening", 2.0, "opening")
+    time.sleep(0.3)
+    assert sim.submit(cmd.Stop()).accepted
+    state = wait_until(sim, lambda s: s.limbs["limb_1"].grip == "gripped", 10.0, "re-closed")
+    assert state.gripping == ("limb_0", "limb_1", "limb_2", "limb_3")
+    assert sim.world.grip_states()["limb_1"] == "gripped"
