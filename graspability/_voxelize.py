@@ -22,6 +22,17 @@ logger = logging.getLogger(__name__)
 _F = np.float32
 
 
+def sorted_unique(values: np.ndarray) -> np.ndarray:
+    """``np.unique`` of a 1-D int array, by one sort (numpy 2's ``unique`` is ~40x slower)."""
+    ordered = np.sort(values)
+    if ordered.size < 2:
+        return ordered
+    keep = np.empty(ordered.size, dtype=bool)
+    keep[0] = True
+    np.not_equal(ordered[1:], ordered[:-1], out=keep[1:])
+    return ordered[keep]
+
+
 @dataclass(frozen=True)
 class TerrainVoxels:
     """Solid voxels of the terrain matrix, in the regression-plane frame.
@@ -64,7 +75,7 @@ class TerrainVoxels:
         idx = idx.astype(np.int64)
         if idx.size and (idx.min() < 0 or np.any(idx.max(axis=0) >= np.asarray(dims))):
             raise ValueError(f"ijk has indices outside shape {dims}")
-        linear = np.unique((idx[:, 0] * dims[1] + idx[:, 1]) * dims[2] + idx[:, 2])
+        linear = sorted_unique((idx[:, 0] * dims[1] + idx[:, 1]) * dims[2] + idx[:, 2])
         i, rest = np.divmod(linear, dims[1] * dims[2])
         j, k = np.divmod(rest, dims[2])
         out = np.column_stack([i, j, k]).astype(np.int32)
@@ -138,7 +149,7 @@ def voxelize(
             "bounds there); dropped", int((~inside).sum())
         )
         idx = idx[inside]
-    linear = np.unique((idx[:, 0] * dims[1] + idx[:, 1]) * dims[2] + idx[:, 2])
+    linear = sorted_unique((idx[:, 0] * dims[1] + idx[:, 1]) * dims[2] + idx[:, 2])
     i, rest = np.divmod(linear, dims[1] * dims[2])
     j, k = np.divmod(rest, dims[2])
     terrain = TerrainVoxels(
