@@ -30,6 +30,8 @@ class ControlSettings:
     release_closure : closure (0 open .. 1 closed) a release opens to.
     slip_threshold_m : drift of a gripped foot's world position that marks it slipping [m].
     jog_expiry_s : a jog stops this long after its last renewal [s].
+    stale_limit_s : servo readings older than this [s] (the chain stopped answering) stop all
+        motion, as a servo fault does, until fresh ones arrive.
     max_goal_step_rad : the joint controller never moves a goal by more than this per tick
         [rad] (a last line of defence against jumps).
     gravity_world : gravity acceleration in W [m/s²] (the model's IMU).
@@ -48,6 +50,7 @@ class ControlSettings:
     slip_threshold_m: float = 0.01
     jog_expiry_s: float = JOG_EXPIRY_S
     max_goal_step_rad: float = 0.05
+    stale_limit_s: float = 0.25
     gravity_world: tuple[float, float, float] = (0.0, 0.0, -9.81)
     safety: SafetyLimits = field(default_factory=SafetyLimits)
 
@@ -64,6 +67,7 @@ class ControlSettings:
             "slip_threshold_m": self.slip_threshold_m,
             "jog_expiry_s": self.jog_expiry_s,
             "max_goal_step_rad": self.max_goal_step_rad,
+            "stale_limit_s": self.stale_limit_s,
         }
         for name, value in positive.items():
             if not (math.isfinite(value) and value > 0):

@@ -54,6 +54,9 @@ FloatArray = NDArray[np.float64]
 REQUEST_ATTEMPTS = 3
 """Tries of a reboot or torque request whose replies get lost on the bus."""
 
+BUS_FAULT = "bus"
+"""The fault entry that stands for the whole chain going silent (stale readings)."""
+
 MAX_SKIPPED_SNAPSHOTS = 10
 """Consecutive snapshots with positions beyond where the robot can be that are ignored."""
 
@@ -366,6 +369,9 @@ class RobotSystem:
             for name in states.positions_rad
         }
         faults = fault_flags(states)
+        silent_s = now - states.timestamp_s
+        if states.stale and silent_s > self.settings.stale_limit_s:
+            faults[BUS_FAULT] = (f"no fresh servo readings for {silent_s:.1f} s",)
         with self._lock:
             self._finish_requests()
             if first:
@@ -383,7 +389,8 @@ class RobotSystem:
                     now,
                 )
             self._known_faults = faults
-            follow = list(faults) + (list(measured) if not self._torque_enabled else [])
+            limp = [name for name in faults if name in measured]
+            follow = limp + (list(measured) if not self._torque_enabled else [])
             goals = self.controller.step(now, measured)
             self.controller.hold(measured, follow)  # a limp servo's goal follows it
             for name in follow:

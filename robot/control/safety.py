@@ -231,7 +231,7 @@ def check_no_faults(faulted: Mapping[str, Iterable[str]]) -> CommandResult:
             f"{joint} ({', '.join(flags) or 'fault'})" for joint, flags in sorted(faulted.items())
         ]
         return CommandResult.refuse(
-            "fault", f"servo fault on {'; '.join(parts)}: motion is stopped until it is recovered"
+            "fault", f"fault on {'; '.join(parts)}: motion is stopped until it is recovered"
         )
     return OK
 

@@ -170,3 +170,20 @@ def test_bad_input_is_refused_and_changes_nothing(sim):
     after = sim.state()
     assert after.swing_limb is None and after.primitive is None
     assert after.gripping == before.gripping
+
+
+def test_a_silent_chain_stops_motion_until_it_answers_again(sim, wait_until, settle):
+    up_slope = sim.world.base_pose_world()[:3, 0]
+    assert sim.submit(cmd.MoveBase(0.02 * up_slope, duration_s=3.0)).accepted
+    wait_until(sim, lambda s: s.primitive is not None, 2.0, "the base move")
+    sim.chain.unplug(34)  # limb_2_wrist stops answering: every sync read fails
+    state = wait_until(sim, lambda s: "bus" in s.faults, 2.0, "the silence to be noticed")
+    assert state.primitive is None and "no fresh servo readings" in state.faults["bus"][0]
+    refused = sim.submit(cmd.MoveBase(0.01 * up_slope))
+    assert refused.code == "fault" and "bus" in refused.message
+    sim.chain.replug(34)
+    wait_until(sim, lambda s: not s.faults, 3.0, "fresh readings")
+    result = sim.submit(cmd.MoveBase(0.005 * up_slope))
+    assert result.accepted, result.message
+    settle(sim, 10.0)
+    assert sim.world.grip_states() == dict.fromkeys(state.limbs, "gripped")
