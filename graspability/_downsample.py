@@ -72,7 +72,12 @@ def voxel_downsample(points: np.ndarray, voxel_size_m: float) -> DownsampledClou
     span = cells.max(axis=0) - lo + 1
     rel = cells - lo
     linear = rel[:, 0] + span[0] * (rel[:, 1] + span[1] * rel[:, 2])
-    order = np.argsort(linear, kind="stable")
+    count = linear.size
+    if int(linear.max()) < (2**62) // count:
+        # the stable order by one unstable sort of unique keys (about 5x faster than timsort)
+        order = np.sort(linear * count + np.arange(count)) % count
+    else:
+        order = np.argsort(linear, kind="stable")
     linear_sorted = linear[order]
     starts = np.flatnonzero(np.r_[True, linear_sorted[1:] != linear_sorted[:-1]])
     counts = np.diff(np.r_[starts, linear_sorted.size]).astype(_F)
