@@ -297,12 +297,14 @@ class HighLevelController:
             None if math.isnan(stability) else stability,
         )
 
-    def _set_foothold(self, command: SetFoothold, view: ControlView) -> CommandResult:
-        result = safety.first_refusal(
-            self._can_move(view),
-            self._free_limb(command.limb, view, "swing it"),
-            self._idle(),
+    def swing_readiness(self, limb: str, view: ControlView) -> CommandResult:
+        """Whether ``limb`` may swing now: torque on, no fault, selected, released, idle."""
+        return safety.first_refusal(
+            self._can_move(view), self._free_limb(limb, view, "swing it"), self._idle()
         )
+
+    def _set_foothold(self, command: SetFoothold, view: ControlView) -> CommandResult:
+        result = self.swing_readiness(command.limb, view)
         if not result.accepted:
             return result
         plan = self.plan_swing(

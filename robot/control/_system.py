@@ -28,7 +28,6 @@ from robot.bus import (
     DynamixelBus,
     ModelMismatchError,
 )
-from robot.control import safety
 from robot.control._high_level import BusRequest, ControlView, HighLevelController
 from robot.control._joint_controller import (
     JointController,
@@ -288,11 +287,7 @@ class RobotSystem:
             score, graspable = self._lookup.at(request.point_world)
         with self._lock:
             view = self._latest_view()
-            ready = safety.first_refusal(
-                self.controller._can_move(view),
-                self.controller._free_limb(limb, view, "swing it"),
-                self.controller._idle(),
-            )
+            ready = self.controller.swing_readiness(limb, view)
             plan = self.controller.plan_swing(
                 limb, np.array(request.point_world), np.array(request.normal_world), view
             )
