@@ -70,12 +70,14 @@ def main() -> int:
                                          args=CHROMIUM_ARGS, headless=True)
             page = browser.new_page(viewport={"width": 1400, "height": 900})
             page.goto(url)
+            page.get_by_role("tab", name="Map").first.click(timeout=60_000)
             page.wait_for_function("() => document.body.innerText.includes('candidates')",
                                    timeout=120_000, polling=20)
             t_map = time.monotonic() - t0
             page.wait_for_function(
                 "() => document.body.innerText.includes('You control the robot')",
                 timeout=30_000, polling=20)
+            page.get_by_role("tab", name="Step").first.click()
             times_ms: list[float] = []
             previous = ""
             for k in range(args.clicks):

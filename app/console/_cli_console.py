@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import argparse
 import logging
+from pathlib import Path
+
+import graspability
 
 from ._robot_link import RobotLink, http_base_of
 from ._robot_rest import ServerUnavailableError, TerrainPoller, fetch_urdf
+from ._scoring import ScoringKnobs, score_cloud
 from ._serve import start_viser, url_of, wait_until_interrupted
 from ._teleop_app import TeleopApp
 
@@ -19,21 +23,30 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="robot server WebSocket (default ws://127.0.0.1:8000/ws)")
     parser.add_argument("--token", default=None, help="control token (without it: observe)")
     parser.add_argument("--port", type=int, default=8080, help="console port (default 8080)")
+    parser.add_argument("--terrain", type=Path, default=None,
+                        help="a prescanned map to show and pick on (scored here) instead of "
+                             "the server's")
 
 
 class ConsoleSession:
     """A running teleoperation console: viser, the app, the link and the terrain poller."""
 
     def __init__(self, robot_url: str, token: str | None, port: int,
-                 *, timeout_s: float = 20.0) -> None:
+                 *, timeout_s: float = 20.0, terrain_file: Path | None = None) -> None:
         base = http_base_of(robot_url)
+        local = None
+        if terrain_file is not None:  # the operator's prescanned map (the paper's workflow)
+            points = graspability.load_point_cloud(terrain_file)
+            local, _ = score_cloud(points, ScoringKnobs(), label=terrain_file.name)
         urdf = fetch_urdf(base, timeout_s=timeout_s, token=token)
         self.server = start_viser(port)
         self.link = RobotLink(robot_url, token)
-        self.app = TeleopApp(self.server, self.link, urdf_text=urdf, terrain=None)
-        self.poller = TerrainPoller(base, self.app.set_terrain, token=token)
+        self.app = TeleopApp(self.server, self.link, urdf_text=urdf, terrain=local)
+        self.poller: TerrainPoller | None = None
+        if local is None:
+            self.poller = TerrainPoller(base, self.app.set_terrain, token=token)
+            self.poller.start()
         self.link.start()
-        self.poller.start()
 
     @property
     def url(self) -> str:
@@ -42,7 +55,8 @@ class ConsoleSession:
 
     def close(self) -> None:
         """Stop everything this session started."""
-        self.poller.stop()
+        if self.poller is not None:
+            self.poller.stop()
         self.app.close()
         self.link.stop()
         self.server.stop()
@@ -52,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
     """Serve the console until Ctrl+C; 2 when the robot URL is bad or the server is away."""
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     try:
-        session = ConsoleSession(args.robot, args.token, args.port)
+        session = ConsoleSession(args.robot, args.token, args.port, terrain_file=args.terrain)
     except (ValueError, ServerUnavailableError) as exc:
         print(f"limbero console: {exc}")
         return 2

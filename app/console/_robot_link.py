@@ -25,8 +25,8 @@ from app import protocol
 
 logger = logging.getLogger(__name__)
 
-HEARTBEAT_PERIOD_S = 0.1
-"""Well inside the server's 0.2 s requirement and 0.5 s timeout."""
+HEARTBEAT_PERIOD_S = 0.05
+"""Four times inside the server's 0.2 s requirement: a loaded machine stalls threads."""
 RECONNECT_PERIOD_S = 1.0
 
 
@@ -180,6 +180,9 @@ class RobotLink:
     async def _beat_if_due(self, ws: ClientConnection) -> None:
         now = time.monotonic()
         if self.role == "controller" and now - self._last_beat >= HEARTBEAT_PERIOD_S:
+            if self._last_beat and now - self._last_beat > 0.3:
+                logger.warning("heartbeat gap %.2f s (this machine is starved of CPU)",
+                               now - self._last_beat)
             self._last_beat = now
             await ws.send(protocol.encode(protocol.Heartbeat(id=f"hb{next(self._ids)}")))
 

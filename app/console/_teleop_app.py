@@ -25,7 +25,7 @@ from ._terrain_panel import TerrainPanel
 
 logger = logging.getLogger(__name__)
 
-SCENE_RATE_HZ = 20.0
+SCENE_RATE_HZ = 10.0
 COMMAND_WORDS: dict[str, str] = {
     "set_foothold": "step", "preview_foothold": "foothold preview", "jog_limb": "jog",
     "move_base": "base move", "grip": "grip", "release": "release", "stop": "stop",
@@ -99,6 +99,7 @@ class TeleopApp:
         self._telemetry_event = threading.Event()
         self._closing = threading.Event()
         self._framed = False
+        self._was_controller = False
         self.preview_shown = threading.Event()
         if terrain is not None:
             self.set_terrain(terrain)
@@ -245,6 +246,14 @@ class TeleopApp:
         self.status.content = f"robot link: {text}"
 
     def _on_lease(self, lease: protocol.LeaseState) -> None:
+        lost = self._was_controller and lease.role != "controller" and not lease.controlled
+        self._was_controller = lease.role == "controller"
+        if lost and self.link.token is not None:
+            # The robot has already stopped (freeze and hold); take the free lease back so
+            # the operator can go on, and say what happened.
+            self._notify("Link hiccup: the robot stopped",
+                         f"{lease.reason or 'control was lost'}; taking control back.", "yellow")
+            self.link.send(protocol.TakeControl(id=self.link.next_id(), token=self.link.token))
         role = "**You control the robot.**" if lease.role == "controller" else (
             "Observing" + (" (someone else controls)" if lease.controlled else ""))
         self.status.content = role + (f"  \n{lease.reason}" if lease.reason else "")

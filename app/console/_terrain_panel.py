@@ -44,7 +44,7 @@ class TerrainPanel:
         self,
         server: viser.ViserServer,
         *,
-        max_display_points: int = 150_000,
+        max_display_points: int = 120_000,
         graspable_threshold: float | None = None,
         order: float = 0.5,
     ) -> None:

@@ -20,9 +20,33 @@ from app.console._teleop_panel import wall_axes
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 
+def _rocky_wall_scan(path: Path, incline_deg: float = 60.0) -> Path:
+    """A prescanned map of the simulated wall (W): the wall plane with a few rocks on it."""
+    rng = np.random.default_rng(3)
+    a = np.deg2rad(incline_deg)
+    x_axis, up, normal = np.eye(3)[0], np.array([0, np.cos(a), np.sin(a)]), np.array(
+        [0, -np.sin(a), np.cos(a)])
+    u, v = np.meshgrid(np.arange(-0.45, 0.45, 0.003), np.arange(-0.45, 0.45, 0.003))
+    h = rng.normal(0.0, 0.0003, u.shape)
+    for cx, cy in rng.uniform(-0.4, 0.4, size=(25, 2)):
+        r = rng.uniform(0.015, 0.03)
+        d2 = (u - cx) ** 2 + (v - cy) ** 2
+        h += np.where(d2 < r * r, np.sqrt(np.clip(r * r - d2, 0, None)) * 0.8, 0.0)
+    pts = u.reshape(-1, 1) * x_axis + v.reshape(-1, 1) * up + h.reshape(-1, 1) * normal
+    np.savetxt(path, pts, fmt="%.5f")
+    return path
+
+
 @pytest.fixture
 def sim(tmp_path: Path) -> Iterator[SimServer]:
-    server = SimServer(recordings_dir=tmp_path / "recordings")
+    """The real server on the emulated chain, on a flat simulated wall where grips hold.
+
+    The heartbeat timeout is 1.5 s instead of 0.5 s: this 2-core machine runs software WebGL
+    and other test suites at once, and starves the server's loop for more than 0.5 s.
+    """
+    server = SimServer(recordings_dir=tmp_path / "recordings",
+                       extra_env={"LIMBERO_FLAT_WALL": "true",
+                                  "LIMBERO_HEARTBEAT_TIMEOUT_S": "1.5"})
     server.start(timeout_s=90)
     yield server
     server.stop()
@@ -48,11 +72,14 @@ def test_click_a_foothold_step_grip_refusal_stop_then_play_it_back(  # noqa: PLR
     sim: SimServer, open_page: Any, port: int, artifacts: Path, tmp_path: Path, run_cli: Any,
     screen_of: Any, another_port: Any,
 ) -> None:
-    console = ConsoleSession(sim.ws_url, sim.token, port)
+    scan = _rocky_wall_scan(tmp_path / "wall.xyz")
+    console = ConsoleSession(sim.ws_url, sim.token, port, terrain_file=scan)
     try:
         page = open_page(console.url)
         page.wait_text("You control the robot", 30)
+        page.tab("Map")
         page.wait_text("candidates", 90)  # the scored map is on screen
+        page.tab("Step")
         _wait(lambda: console.app.latest is not None and _grip_of(console, "limb_0") == "gripped",
               30, "limb_0 gripping at start")
 
