@@ -36,6 +36,9 @@ logger = logging.getLogger(__name__)
 FloatArray = NDArray[np.float64]
 OK = CommandResult.ok()
 
+MIN_NORMAL_FACING = float(np.cos(np.radians(80.0)))
+"""Smallest base-z component of a foothold normal a palm can be put flat on."""
+
 
 @dataclass(frozen=True)
 class BaseMovePlan:
@@ -104,14 +107,26 @@ class LowLevelController:
         point_world: FloatArray,
         normal_world: FloatArray,
     ) -> tuple[CommandResult, tuple[tuple[str, JointPath], ...]]:
-        """The timed phases (lift, transfer, descend) of a swing to a foothold [m, W]."""
+        """The timed phases (lift, transfer, descend) of a swing to a foothold [m, W].
+
+        The foothold's outward normal must face the robot (within 80° of the base's z):
+        a palm cannot grip a surface that faces away from it.
+        """
         controller = self.limbs[limb]
         fk = controller.forward(q_now)
+        normal_base = unit(vector_world_to_base(T_world_base, normal_world))
+        if normal_base[2] < MIN_NORMAL_FACING:
+            return CommandResult.refuse(
+                "unreachable",
+                f"{limb} cannot grip there: the surface normal is "
+                f"{np.degrees(np.arccos(np.clip(normal_base[2], -1, 1))):.0f}° from the "
+                "base's z and faces away from the robot",
+            ), ()
         phases = swing_foot_path(
             fk.foot_in_base,
             fk.palm_normal_in_base,
             point_world_to_base(T_world_base, point_world),
-            unit(vector_world_to_base(T_world_base, normal_world)),
+            normal_base,
             clearance_m=self.settings.swing_clearance_m,
             spacing_m=self.settings.path_spacing_m,
         )

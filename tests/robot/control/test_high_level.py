@@ -256,3 +256,14 @@ def test_stop_during_a_release_closes_the_gripper_again(description, hlc):
     assert hlc.intent["limb_2"] == "close" and hlc.grippers["limb_2"].name == "grip"
     _run(hlc, positions, 0.5, 10.0)
     assert positions["limb_2_gripper"] == pytest.approx(0.0, abs=0.02)
+
+
+def test_a_foothold_facing_away_from_the_robot_is_refused(description, hlc):
+    positions = _positions(description)
+    grip = {**dict.fromkeys(LIMBS, "gripped"), "limb_0": "open"}
+    view = _view(description, positions, grip)
+    hlc.submit(cmd.SelectSwingLimb("limb_0"), view)
+    target = _foot_world(description, positions, "limb_0") + 0.02 * T_WALL[:3, 0]
+    result = hlc.submit(cmd.SetFoothold("limb_0", _v(target), _v(-T_WALL[:3, 2])), view)
+    assert result.code == "unreachable" and "faces away" in result.message
+    assert hlc.motion is None
