@@ -351,20 +351,42 @@ def _legalize(  # noqa: PLR0917  # pragma: no cover - compiled
     return ar
 
 
-def _valid(simplices: np.ndarray, xy: np.ndarray, hull: np.ndarray) -> bool:
-    """Euler count (T = 2 V - 2 - H), one orientation, and the triangles tile the hull."""
-    if simplices.shape[0] == 0 or hull.size < 3:
+@njit(cache=True, nogil=True)
+def _valid(simplices: np.ndarray, xy: np.ndarray, hull: np.ndarray) -> bool:  # pragma: no cover
+    # Euler count (T = 2 V - 2 - H), one orientation, and the triangles tile the hull
+    count = simplices.shape[0]
+    if count == 0 or hull.size < 3:
         return False
-    used = int(np.count_nonzero(np.bincount(simplices.ravel(), minlength=xy.shape[0])))
-    if simplices.shape[0] != 2 * used - 2 - hull.size:
+    used = np.zeros(xy.shape[0], dtype=np.bool_)
+    positive = 0
+    negative = 0
+    area2 = 0.0
+    for t in range(count):
+        a = simplices[t, 0]
+        b = simplices[t, 1]
+        c = simplices[t, 2]
+        used[a] = True
+        used[b] = True
+        used[c] = True
+        cross = (xy[b, 0] - xy[a, 0]) * (xy[c, 1] - xy[a, 1]) - (xy[b, 1] - xy[a, 1]) * (
+            xy[c, 0] - xy[a, 0]
+        )
+        if cross > 0.0:
+            positive += 1
+        elif cross < 0.0:
+            negative += 1
+        area2 += abs(cross)
+    if count not in (positive, negative):
         return False
-    a, b, c = xy[simplices[:, 0]], xy[simplices[:, 1]], xy[simplices[:, 2]]
-    cross = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
-    if not (np.all(cross > 0) or np.all(cross < 0)):
+    if count != 2 * int(used.sum()) - 2 - hull.size:
         return False
-    hx, hy = xy[hull, 0], xy[hull, 1]
-    hull_area = abs(float(np.sum(hx * np.roll(hy, -1) - np.roll(hx, -1) * hy)))
-    return bool(abs(float(np.abs(cross).sum()) - hull_area) <= 1e-9 * hull_area)
+    hull_area2 = 0.0
+    for k in range(hull.size):
+        p = hull[k]
+        q = hull[(k + 1) % hull.size]
+        hull_area2 += xy[p, 0] * xy[q, 1] - xy[q, 0] * xy[p, 1]
+    hull_area2 = abs(hull_area2)
+    return abs(area2 - hull_area2) <= 1e-9 * hull_area2
 
 
 def delaunay_triangles(xy: np.ndarray) -> np.ndarray:
