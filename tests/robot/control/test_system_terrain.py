@@ -68,7 +68,9 @@ def test_preview_shows_graspability_and_the_grip_holds_where_it_said(
         assert at_good.feasible and at_good.graspable
         assert at_good.min_torque_margin_nm is not None and at_good.min_torque_margin_nm > 0
         assert set(at_good.joint_positions_rad or {}) == set(description.limb(0).joint_names)
-        result = sim.submit(cmd.SetFoothold("limb_0", good, normal))
+        point = (float(good[0]), float(good[1]), float(good[2]))
+        facing = (float(normal[0]), float(normal[1]), float(normal[2]))
+        result = sim.submit(cmd.SetFoothold("limb_0", point, facing))
         assert result.accepted, result.message
         settle(sim, 15.0)
         assert sim.submit(cmd.Grip("limb_0")).accepted
