@@ -21,7 +21,7 @@ from app import protocol
 from app.server._settings import ServerSettings
 from app.server._telemetry import preview_message
 from app.server._terrain import assess_from_viewpoint
-from robot import RobotDescription, load_robot_description
+from robot import RobotDescription, RobotError, load_robot_description
 from robot.control import (
     CommandResult,
     RobotState,
@@ -30,7 +30,7 @@ from robot.control import (
     simulated_system,
 )
 from robot.control import commands as robot_commands
-from robot.sim import EmulatedChain
+from robot.sim import ClimbingModel, EmulatedChain
 
 __all__ = ["RobotLink"]
 
@@ -88,9 +88,29 @@ class RobotLink:
                 viewpoint = graspability.synthetic_scan_origin(self.settings.incline_deg)
             self.terrain_points_m = points
             self.terrain = assess_from_viewpoint(points, self.settings.gripper, viewpoint)
+        start = self.settings.start_on_wall_m
+        if start is None:
+            start = self._standable_start() if self.terrain is not None else (0.0, 0.0)
         return simulated_system(self.description, self.terrain,
                                 incline_deg=self.settings.incline_deg,
-                                baudrate=self.settings.baudrate)
+                                baudrate=self.settings.baudrate, start_on_wall_m=start)
+
+    def _standable_start(self) -> tuple[float, float]:
+        """The place nearest the wall's origin where all four feet stand on scanned terrain
+        (a robot is put on the rock by hand where it can hold; bare, unscanned wall between
+        rocks has no scored points to stand on)."""
+        offsets = [(0.02 * i, 0.02 * j) for i in range(-15, 16) for j in range(-10, 11)]
+        offsets.sort(key=lambda xy: xy[0] ** 2 + xy[1] ** 2)
+        for start in offsets:
+            try:
+                ClimbingModel(self.description, terrain=self.terrain,
+                              incline_deg=self.settings.incline_deg, start_on_wall_m=start)
+            except RobotError:
+                continue
+            logger.info("simulated robot placed at %s m on the wall", start)
+            return start
+        raise RobotError("no place within 0.3 m of the wall's origin where all four feet stand "
+                         "on the terrain; give start_on_wall_m")
 
     def stop(self) -> None:
         """Stop the control loop, the bus and (in simulation) the chain."""

@@ -40,6 +40,9 @@ class ServerSettings(BaseSettings):
     baudrate: int = 4_000_000
     terrain_path: Path | None = None
     """Scan (.pcd/.ply/...) the simulated wall is made of; ``None``: the synthetic test field."""
+    start_on_wall_m: tuple[float, float] | None = None
+    """Where the simulated robot is placed (base centre along W's x and up-slope [m]); ``None``:
+    the nearest place to the origin where all four feet stand on the terrain."""
     flat_wall: bool = False
     """Simulate a flat wall where every grip holds (no terrain, no scoring at start)."""
     incline_deg: Annotated[float, Field(gt=0.0, le=90.0)] = 60.0

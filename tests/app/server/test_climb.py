@@ -48,7 +48,10 @@ def _foothold_candidates(server: RunningServer, foot: np.ndarray) -> list[np.nda
 
 
 @pytest.mark.slow
-def test_scripted_client_climbs_one_step(server: RunningServer, client_factory: Factory) -> None:
+@pytest.mark.parametrize("wall", ["flat", "synthetic field"])
+def test_scripted_client_climbs_one_step(server_factory: Callable[..., RunningServer],
+                                         client_factory: Factory, wall: str) -> None:
+    server = server_factory(flat_wall=wall == "flat")
     client = client_factory(server, token=server.token, name="climber")
     assert client.role == "controller"
     start = client.wait_for(lambda t: all(x.grip == "gripped" for x in t.limbs), timeout_s=20)

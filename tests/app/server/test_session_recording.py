@@ -15,7 +15,7 @@ Factory = Callable[..., ScriptClient]
 
 def test_session_file_has_every_command_and_ack_in_order(
         server_factory: Callable[..., RunningServer], client_factory: Factory) -> None:
-    server = server_factory()
+    server = server_factory(flat_wall=False)  # the scored synthetic field: terrain recorded too
     try:
         client = client_factory(server, token=server.token, name="rec", heartbeat_s=None)
         sent: list[str] = []
