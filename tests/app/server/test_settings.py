@@ -28,6 +28,9 @@ def test_defaults_bind_loopback_and_generate_a_token() -> None:
         ({"sim": True, "token": "short"}, "token"),
         ({"sim": True, "terrain_path": Path("/nonexistent/scan.pcd")}, "does not exist"),
         ({"serial_port": "/dev/ttyUSB0", "sim": False, "unknown": 1}, "unknown"),
+        ({"serial_port": "/dev/ttyUSB0", "flat_wall": True}, "simulated robot"),
+        ({"sim": True, "flat_wall": True, "terrain_path": Path(__file__)}, "not both"),
+        ({"sim": True, "incline_deg": 0.0}, "incline_deg"),
     ],
 )
 def test_invalid_settings_are_refused(kwargs: dict[str, object], fragment: str) -> None:
