@@ -172,7 +172,9 @@ def assess(
     clock.end("plane_frame")
 
     clock.begin("fill")
-    filled = fill_occlusions(transformed, plane)
+    filled = fill_occlusions(
+        transformed, plane, max_spacing_m=voxel if settings.dense_fill else None
+    )
     clock.end("fill")
     if filled.points.shape[0] == 0:
         raise TerrainError(
@@ -195,7 +197,10 @@ def assess(
 
     clock.begin("threshold")
     selection = select_graspable(
-        scores, terrain, settings.graspability_threshold_percent, settings.z_threshold_m
+        scores,
+        terrain,
+        settings.graspability_threshold_percent,
+        None if settings.candidates_below_plane else settings.z_threshold_m,
     )
     clock.end("threshold")
 

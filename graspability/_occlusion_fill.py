@@ -80,7 +80,12 @@ def accumulated_axis(start: float, stop: float, step: float) -> np.ndarray:
     return np.array(values, dtype=np.float64)
 
 
-def fill_occlusions(points_plane: np.ndarray, frame: PlaneFrame | None = None) -> FilledHeightField:
+def fill_occlusions(
+    points_plane: np.ndarray,
+    frame: PlaneFrame | None = None,
+    *,
+    max_spacing_m: float | None = None,
+) -> FilledHeightField:
     """Interpolate the plane-frame cloud onto the reference's regular grid.
 
     Parameters
@@ -89,6 +94,8 @@ def fill_occlusions(points_plane: np.ndarray, frame: PlaneFrame | None = None) -
         Transformed cloud, plane frame, metres.
     frame : PlaneFrame, optional
         Carried into the result.
+    max_spacing_m : float, optional
+        Cap on the grid spacing (the dense-fill option, spec A4); None keeps the reference's.
 
     Raises
     ------
@@ -103,6 +110,10 @@ def fill_occlusions(points_plane: np.ndarray, frame: PlaneFrame | None = None) -
     hi = p.max(axis=0)
     extent = hi - lo
     g = grid_spacing(p.shape[0], float(extent[0]), float(extent[1]))
+    if max_spacing_m is not None:
+        if not max_spacing_m > 0:
+            raise ValueError(f"max_spacing_m must be > 0, got {max_spacing_m}")
+        g = min(g, float(max_spacing_m))
     xs = accumulated_axis(float(lo[0]), float(hi[0]), g)
     ys = accumulated_axis(float(lo[1]), float(hi[1]), g)
     xy = p[:, :2].astype(np.float64)

@@ -136,9 +136,12 @@ def score_terrain(
             f"extra_sheet {settings.extra_sheet} must be within 1..{mask.height} (the mask height) "
             "so that each window contains its own candidate voxel"
         )
-    start_k = lowest_candidate_layer(
-        float(terrain.origin_m[2]), terrain.voxel_size_m, settings.z_threshold_m
-    )
+    if settings.candidates_below_plane:
+        start_k = 0
+    else:
+        start_k = lowest_candidate_layer(
+            float(terrain.origin_m[2]), terrain.voxel_size_m, settings.z_threshold_m
+        )
     candidates = select_candidates(terrain, mask, start_k)
     layers_below = mask.height - settings.extra_sheet
     n_t, n_m = window_counts(

@@ -66,6 +66,12 @@ class MatchingSettings(BaseModel):
     z_threshold_m: float = Field(default=0.0, ge=0.0)
     """Candidates lie at least this far above the regression plane (reference ships 0.015)."""
     graspability_threshold_percent: float = Field(default=90.0, ge=-1e9, le=100.0)
+    dense_fill: bool = False
+    """Beyond the reference (spec A4): fill-grid spacing at most the voxel size, so the terrain
+    is a closed surface instead of the reference's sparse lattice. Off in compatibility mode."""
+    candidates_below_plane: bool = False
+    """Beyond the reference (spec A4): every solid voxel is a candidate, also below the
+    regression plane (concave regions), and the graspable rule drops its z condition."""
     cluster_min_points: int = Field(default=1, ge=1)
     cluster_max_points: int = Field(default=25_000, ge=1)
 

@@ -42,17 +42,20 @@ def select_graspable(
     scores: CandidateScores,
     terrain: TerrainVoxels,
     graspability_threshold_percent: float,
-    z_threshold_m: float,
+    z_threshold_m: float | None,
 ) -> GraspableSelection:
-    """Coordinates of every candidate and the reference's graspable filter."""
+    """Coordinates of every candidate and the reference's graspable filter.
+
+    ``z_threshold_m=None`` drops the height condition (candidates below the plane, spec A4).
+    """
     points_plane = terrain.index_to_plane(scores.ijk)
     if scores.frame is not None:
         points_input = scores.frame.to_input(points_plane)
     else:
         points_input = points_plane.copy()
-    graspable = (scores.score >= graspability_threshold_percent) & (
-        points_plane[:, 2] > np.float32(z_threshold_m)
-    )
+    graspable = scores.score >= graspability_threshold_percent
+    if z_threshold_m is not None:
+        graspable &= points_plane[:, 2] > np.float32(z_threshold_m)
     logger.debug("%d of %d candidates graspable", int(graspable.sum()), graspable.size)
     return GraspableSelection(
         points_plane=points_plane,
