@@ -36,6 +36,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="candidates at least this far above the regression plane, m (preset: 0.0)",
     )
+    parser.add_argument(
+        "--dense-fill",
+        action="store_true",
+        help="beyond the reference: fill grid at most one voxel apart (a closed surface)",
+    )
+    parser.add_argument(
+        "--below-plane",
+        action="store_true",
+        help="beyond the reference: candidates below the regression plane too (concave holds)",
+    )
     parser.add_argument("--out", default=None, help="write the result to FILE.npz or FILE.ply")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead")
 
@@ -82,11 +92,15 @@ def run(args: argparse.Namespace) -> int:
     try:
         gripper = load_gripper(args.gripper)
         preset = load_matching_settings(args.gripper)
-        overrides: dict[str, float] = {}
+        overrides: dict[str, float | bool] = {}
         if args.voxel is not None:
             overrides["voxel_size_m"] = args.voxel
         if args.z_threshold is not None:
             overrides["z_threshold_m"] = args.z_threshold
+        if args.dense_fill:
+            overrides["dense_fill"] = True
+        if args.below_plane:
+            overrides["candidates_below_plane"] = True
         settings = type(preset).model_validate({**preset.model_dump(), **overrides})
     except GripperConfigError as exc:
         return _fail(args.gripper, str(exc))

@@ -195,3 +195,11 @@ def test_progress_line_on_long_runs(capsys: pytest.CaptureFixture[str]) -> None:
     off = _Progress(enabled=False, after_s=0.0)
     off("fill", 2, 8)
     assert capsys.readouterr().err == ""
+
+
+@pytest.mark.slow
+def test_beyond_reference_flags(testfield_pcd: Path) -> None:
+    base = json.loads(_run(testfield_pcd, "--voxel", "0.004", "--json").stdout)
+    wide = _run(testfield_pcd, "--voxel", "0.004", "--below-plane", "--dense-fill", "--json")
+    assert wide.returncode == 0, wide.stderr
+    assert json.loads(wide.stdout)["candidates"] > base["candidates"]
