@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import multiprocessing as mp
+import os
 import queue
 import re
 import threading
@@ -30,6 +31,7 @@ __all__ = ["ScoredMap", "TerrainJob", "TerrainService", "assess_from_viewpoint"]
 logger = logging.getLogger(__name__)
 
 JobState = Literal["queued", "running", "done", "failed"]
+_WORKER_NICENESS = 15
 _SUFFIXES = frozenset({".pcd", ".ply", ".xyz", ".csv", ".npy"})
 _NAME = re.compile(r"^[A-Za-z0-9_.\-]{1,100}$")
 
@@ -94,8 +96,13 @@ def assess_from_viewpoint(points_m: NDArray[np.floating[Any]], gripper_name: str
 
 
 def _score_in_worker(path: str, gripper_name: str, out: Any) -> None:
-    """Worker-process entry: load, assess, send progress and the arrays back over ``out``."""
+    """Worker-process entry: load, assess, send progress and the arrays back over ``out``.
+
+    The worker lowers its own priority first: on a robot's small computer the control loop and
+    the telemetry must win the CPU, the map can wait.
+    """
     try:
+        os.nice(_WORKER_NICENESS)
         viewpoint = None
         if path.endswith(".npy"):
             points = np.load(path).astype(np.float32)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import statistics
 from collections.abc import Callable
 from typing import Any
 
@@ -20,21 +21,32 @@ def _goals(server: RunningServer) -> dict[str, float]:
     return {name: j.goal_rad for name, j in server.robot.state().joints.items()}
 
 
-def test_welcome_then_telemetry_at_the_configured_rate(shared_server: RunningServer,
-                                                       client_factory: Factory) -> None:
+def test_welcome_then_telemetry(shared_server: RunningServer, client_factory: Factory) -> None:
     client = client_factory(shared_server)
     assert client.welcome is not None
     assert client.welcome.version == p.PROTOCOL_VERSION
     assert client.welcome.role == "observer"
-    first = client.latest()
-    frames = [client.latest() for _ in range(25)]
-    span = frames[-1].time_s - first.time_s
-    assert 25 / span == pytest.approx(shared_server.settings.telemetry_rate_hz, rel=0.25)
+    assert client.welcome.telemetry_rate_hz == 50.0
+    frames = [client.latest() for _ in range(10)]
     assert [f.seq for f in frames] == sorted(f.seq for f in frames)
     last = frames[-1]
     assert {j.name for j in last.joints} == set(p.JOINT_NAMES)
     assert {limb.limb for limb in last.limbs} == set(p.LIMB_NAMES)
     assert last.T_world_base is not None and len(last.T_world_base) == 4
+    assert last.power_total_w is not None and last.power_total_w > 0
+    assert all(j.torque_margin_nm is not None for j in last.joints)
+
+
+def test_telemetry_rate_is_the_configured_one(server_factory: Callable[..., RunningServer],
+                                              client_factory: Factory) -> None:
+    """20 Hz instead of the default 50: the median spacing of the frames' server clock (robust
+    to the occasional late frame on a loaded host) is the configured period."""
+    server = server_factory(telemetry_rate_hz=20.0)
+    client = client_factory(server)
+    assert client.welcome is not None and client.welcome.telemetry_rate_hz == 20.0
+    frames = [client.latest() for _ in range(30)]
+    spacing = [b.time_s - a.time_s for a, b in zip(frames, frames[1:], strict=False)]
+    assert statistics.median(spacing) == pytest.approx(0.05, rel=0.2)
 
 
 @pytest.mark.parametrize(
