@@ -6,7 +6,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.spatial import Delaunay
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial import ConvexHull, Delaunay
 
 from graspability import TerrainError
 from graspability._delaunay import delaunay_triangles
@@ -49,3 +51,31 @@ def test_collinear_points_are_refused() -> None:
         delaunay_triangles(np.column_stack([t, 2 * t]))
     with pytest.raises(ValueError, match=r"\(N, 2\)"):
         delaunay_triangles(np.zeros((4, 3)))
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(
+        st.tuples(st.integers(0, 12), st.integers(0, 12)), min_size=3, max_size=120
+    ).filter(lambda pts: len(set(pts)) >= 3),
+    st.floats(0.001, 1000.0),
+)
+def test_degenerate_lattices_still_tile_the_hull(
+    points: list[tuple[int, int]], scale: float
+) -> None:
+    # integer lattices are full of collinear and cocircular points, the worst case for the
+    # sweep's plain double predicates: the result must still tile the convex hull exactly
+    xy = np.array(points, dtype=np.float64) * scale
+    unique = np.unique(xy, axis=0)
+    centred = unique - unique.mean(axis=0)
+    if np.linalg.matrix_rank(centred, tol=1e-9 * scale) < 2:
+        with pytest.raises(TerrainError):
+            delaunay_triangles(xy)
+        return
+    tri = delaunay_triangles(xy)
+    a, b, c = xy[tri[:, 0]], xy[tri[:, 1]], xy[tri[:, 2]]
+    cross = (b - a)[:, 0] * (c - a)[:, 1] - (b - a)[:, 1] * (c - a)[:, 0]
+    assert np.all(np.abs(cross) > 0), "no flat triangles"
+    hull_area = ConvexHull(unique).volume
+    assert 0.5 * np.abs(cross).sum() == pytest.approx(hull_area, rel=1e-9)
+    assert set(np.unique(tri).tolist()) <= set(range(len(xy)))
