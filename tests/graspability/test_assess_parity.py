@@ -54,9 +54,14 @@ def test_injected_frame_is_exact_end_to_end(
     assert np.array_equal(scored.points_plane[scored.graspable], graspable)
     assert scored.counts["clusters"] == summary["clusters"]
     centroids = np.loadtxt(parity_run.folder / "cluster_centroids.csv", delimiter=",", skiprows=1)
-    np.testing.assert_allclose(
-        np.sort(scored.clusters_plane, axis=0), np.sort(centroids[:, :3], axis=0), atol=1e-6
-    )
+    # the same clusters, largest first; PCL leaves the order of equal-sized clusters open
+    nearest = [
+        int(np.argmin(np.linalg.norm(scored.clusters_plane - c, axis=1))) for c in centroids[:, :3]
+    ]
+    assert sorted(nearest) == list(range(len(nearest)))
+    np.testing.assert_allclose(scored.clusters_plane[nearest], centroids[:, :3], atol=1e-6)
+    np.testing.assert_allclose(scored.clusters_input[nearest], centroids[:, 3:], atol=2e-6)
+    assert all(abs(a - b) <= 2 for a, b in zip(nearest, range(len(nearest)), strict=True))
 
 
 def test_fitted_frame_meets_the_agreement_thresholds(
