@@ -7,7 +7,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from graspability import MatchingSettings, PlaneFrame, assess, load_gripper, load_point_cloud
+from graspability import (
+    MatchingSettings,
+    PlaneFrame,
+    assess,
+    euclidean_clusters,
+    load_gripper,
+    load_point_cloud,
+)
 
 from .conftest import ParityRun
 
@@ -61,7 +68,8 @@ def test_injected_frame_is_exact_end_to_end(
     assert sorted(nearest) == list(range(len(nearest)))
     np.testing.assert_allclose(scored.clusters_plane[nearest], centroids[:, :3], atol=1e-6)
     np.testing.assert_allclose(scored.clusters_input[nearest], centroids[:, 3:], atol=2e-6)
-    assert all(abs(a - b) <= 2 for a, b in zip(nearest, range(len(nearest)), strict=True))
+    sizes = euclidean_clusters(scored.points_plane[scored.graspable], 0.062).sizes
+    assert np.all(np.diff(sizes[nearest]) <= 0)  # the reference's order is by size too
 
 
 def test_fitted_frame_meets_the_agreement_thresholds(
