@@ -453,6 +453,8 @@ class Telemetry(_Message):
     primitive: PrimitiveStatus | None = None
     swing_limb: LimbName | None = None
     controlled: bool = False
+    last_event: str = ""
+    """What the robot last did or refused on its own (a fault stop, a slipping grip), in words."""
 
 
 ServerMessage = Annotated[

@@ -67,7 +67,8 @@ def telemetry_from_state(state: RobotState, *, seq: int, time_s: float,
         seq=seq, time_s=time_s, joints=joints, power_total_w=_finite_or_none(state.total_power_w),
         faults=fault_reports(state), T_world_base=pose, limbs=limbs,
         stability_margin_m=_finite_or_none(state.stability_margin_m), primitive=primitive,
-        swing_limb=cast(protocol.LimbName | None, swing), controlled=controlled)
+        swing_limb=cast(protocol.LimbName | None, swing), controlled=controlled,
+        last_event=state.last_event)
 
 
 def preview_message(message_id: str, preview: FootholdPreview) -> protocol.FootholdPreview:

@@ -51,7 +51,9 @@ def _foothold_candidates(server: RunningServer, foot: np.ndarray) -> list[np.nda
 @pytest.mark.parametrize("wall", ["flat", "synthetic field"])
 def test_scripted_client_climbs_one_step(server_factory: Callable[..., RunningServer],
                                          client_factory: Factory, wall: str) -> None:
-    server = server_factory(flat_wall=wall == "flat")
+    # a long climb: a 2 s heartbeat timeout keeps a host stall from ending it (the 0.5 s
+    # default is what test_link_loss checks)
+    server = server_factory(flat_wall=wall == "flat", heartbeat_timeout_s=2.0)
     client = client_factory(server, token=server.token, name="climber")
     assert client.role == "controller"
     start = client.wait_for(lambda t: all(x.grip == "gripped" for x in t.limbs), timeout_s=20)
@@ -84,7 +86,7 @@ def test_scripted_client_climbs_one_step(server_factory: Callable[..., RunningSe
     client.wait_for(lambda t: t.primitive is not None, timeout_s=5)
     placed = client.wait_for(_idle, timeout_s=60)
     foot_now = np.asarray(_limb(placed, "limb_0").foot_world_m)
-    assert np.linalg.norm(foot_now - chosen) < 0.01, (foot_now, chosen)
+    assert np.linalg.norm(foot_now - chosen) < 0.01, (foot_now, chosen, placed.last_event)
 
     assert client.send(p.Grip(id=client.next_id(), limb="limb_0")).accepted
     client.wait_for(lambda t: _limb(t, "limb_0").grip == "gripped" and _idle(t), timeout_s=30)
@@ -95,6 +97,6 @@ def test_scripted_client_climbs_one_step(server_factory: Callable[..., RunningSe
     client.wait_for(lambda t: t.primitive is not None, timeout_s=5)
     done = client.wait_for(_idle, timeout_s=60)
     climbed = (np.asarray(done.T_world_base)[:3, 3] - base_start) @ UP_SLOPE
-    assert climbed == pytest.approx(0.02, abs=0.005)
+    assert climbed == pytest.approx(0.02, abs=0.005), (done.last_event, done.limbs)
     assert all(x.grip == "gripped" for x in done.limbs)
     assert done.stability_margin_m is not None and done.stability_margin_m > 0
