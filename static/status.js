@@ -88,6 +88,7 @@ function showTelemetry(t) {
   $("primitive").textContent = t.primitive
     ? `${t.primitive.name} ${t.primitive.limb || ""} ${(t.primitive.progress * 100).toFixed(0)} %`
     : "idle";
+  $("event").textContent = t.last_event || "–";
   const faults = $("faults");
   faults.replaceChildren();
   for (const fault of t.faults) {

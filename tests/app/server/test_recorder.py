@@ -35,7 +35,9 @@ def test_round_trip_keeps_order_and_the_standard_reader_agrees(tmp_path: Path) -
     times = [m[1] for m in messages]
     assert times == sorted(times)
     with path.open("rb") as stream:  # the mcap package's own seeking reader uses the summary
-        summary = make_reader(stream).get_summary()
+        reader = make_reader(stream, validate_crcs=True)
+        summary = reader.get_summary()
+        assert sum(1 for _ in reader.iter_messages()) == 1000  # every chunk's CRC checks
     assert summary is not None
     assert {c.topic for c in summary.channels.values()} == set(TOPICS)
     assert summary.statistics is not None and summary.statistics.message_count == 1000
