@@ -1,0 +1,33 @@
+"""Torque off is deliberate (confirm) and cuts every servo; torque on brings them back; the
+worm-geared grippers keep holding meanwhile."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from app import protocol as p
+from app.server import ScriptClient
+
+RunningServer = Any  # conftest.RunningServer
+Factory = Callable[..., ScriptClient]
+
+
+def test_torque_off_needs_confirmation_then_cuts_every_servo(server: RunningServer,
+                                                             client_factory: Factory) -> None:
+    client = client_factory(server, token=server.token, name="operator")
+    client.wait_for(lambda t: all(j.torque_enabled for j in t.joints), timeout_s=10)
+    refused = client.send_raw('{"type": "torque_off", "id": "t0", "confirm": false}',
+                              message_id="t0")
+    assert not refused.accepted and refused.code == "invalid_value"
+    assert all(j.torque_enabled for j in client.latest().joints)
+
+    assert client.send(p.TorqueOff(id="t1", confirm=True)).accepted
+    off = client.wait_for(lambda t: not any(j.torque_enabled for j in t.joints), timeout_s=5)
+    assert all(x.grip == "gripped" for x in off.limbs)  # self-locking worms hold the rock
+    moved = client.send(p.MoveBase(id="t2", displacement_world_m=(0.0, 0.01, 0.0)))
+    assert not moved.accepted and moved.code
+
+    assert client.send(p.TorqueOn(id="t3")).accepted
+    on = client.wait_for(lambda t: all(j.torque_enabled for j in t.joints), timeout_s=5)
+    assert all(x.grip == "gripped" for x in on.limbs)
