@@ -36,7 +36,6 @@ def test_jog_moves_the_foot_and_expires(server: RunningServer, client_factory: F
         time.sleep(0.2)
         assert client.send(p.JogLimb(id=client.next_id(), limb="limb_0",
                                      velocity_world_m_s=velocity)).accepted
-    last_renewal = time.monotonic()
     time.sleep(1.0)  # 0.5 s expiry + margin
     stopped = client.latest()
     time.sleep(0.5)
@@ -46,4 +45,3 @@ def test_jog_moves_the_foot_and_expires(server: RunningServer, client_factory: F
     assert 0.02 < travelled < 0.06, travelled
     assert np.linalg.norm(_foot(later) - _foot(stopped)) < 1e-3, "the jog did not expire"
     assert later.time_s - stopped.time_s > 0.4
-    assert time.monotonic() - last_renewal > 1.4
