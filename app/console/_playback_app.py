@@ -120,9 +120,12 @@ class PlaybackApp:
             {limb: arr[:, window] for limb, arr in s.torques_nm.items()},
         )
         recent = s.events_before(t, 12)
-        self.events.content = "\n".join(
-            f"- `{e.time_s:7.2f} s` {EVENT_ICONS.get(e.kind, '')} {e.text}" for e in recent
-        ) or "_no events yet_"
+        lines = [f"- `{e.time_s:7.2f} s` {EVENT_ICONS.get(e.kind, '')} {e.text}" for e in recent]
+        refusals = [e for e in s.events_before(t, len(s.events)) if e.kind == "refusal"]
+        if refusals:
+            lines.append(f"\n**{len(refusals)} REFUSED so far**; last at "
+                         f"{refusals[-1].time_s:.2f} s: {refusals[-1].text}")
+        self.events.content = "\n".join(lines) or "_no events yet_"
         steps = s.steps_before(t)
         if len(steps) != self._shown_steps:
             self.footholds.reset()

@@ -13,7 +13,7 @@ from viser.extras import ViserUrdf
 
 from app import protocol
 
-from ._support import polygon_segments, project_along, support_polygon_order
+from ._support import polygon_segments, support_polygon_order
 
 logger = logging.getLogger(__name__)
 
@@ -109,8 +109,10 @@ class RobotView:
         )
         if gripping:
             feet = np.array([limb.foot_world_m for limb in gripping], dtype=np.float64)
+            # The hull is taken along gravity (what the margin is measured on) but drawn
+            # through the feet themselves, just off the rock, where the eye expects it.
             order = support_polygon_order(feet, GRAVITY_WORLD)
-            hull = project_along(feet[order], GRAVITY_WORLD, base_pos)
+            hull = feet[order] + out * 0.01
             self._server.scene.add_line_segments(
                 "/support/polygon", polygon_segments(hull),
                 SUPPORT_RGB if stable else UNSTABLE_RGB, thickness=0.004,

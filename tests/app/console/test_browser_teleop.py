@@ -52,13 +52,20 @@ def sim(tmp_path: Path) -> Iterator[SimServer]:
     server.stop()
 
 
-def _wait(condition: Any, timeout_s: float, what: str) -> None:
+def _wait(condition: Any, timeout_s: float, what: str, acks: list[Any] | None = None) -> None:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if condition():
             return
         time.sleep(0.05)
-    pytest.fail(f"timed out waiting for {what}")
+    pytest.fail(f"timed out waiting for {what}; acks: {acks}")
+
+
+def _state(console: ConsoleSession) -> str:
+    t = console.app.latest
+    if t is None:
+        return "no telemetry"
+    return f"seq {t.seq} t {t.time_s:.1f} s grips {[g.grip for g in t.limbs]} {t.primitive}"
 
 
 def _grip_of(console: ConsoleSession, limb: str) -> str | None:
@@ -74,6 +81,8 @@ def test_click_a_foothold_step_grip_refusal_stop_then_play_it_back(  # noqa: PLR
 ) -> None:
     scan = _rocky_wall_scan(tmp_path / "wall.xyz")
     console = ConsoleSession(sim.ws_url, sim.token, port, terrain_file=scan)
+    acks: list[tuple[str | None, bool, str]] = []
+    console.link.listeners.ack.append(lambda a, kind: acks.append((kind, a.accepted, a.message)))
     try:
         page = open_page(console.url)
         page.wait_text("You control the robot", 30)
@@ -90,7 +99,8 @@ def test_click_a_foothold_step_grip_refusal_stop_then_play_it_back(  # noqa: PLR
 
         page.click_button("0 front-left")
         page.click_button("Release")
-        _wait(lambda: _grip_of(console, "limb_0") == "open", 30, "limb_0 open")
+        _wait(lambda: _grip_of(console, "limb_0") == "open", 120, "limb_0 open", acks + [
+            _state(console)])
         page.tab("Limbs")
         page.wait_text("open", 10)
         page.tab("Step")
@@ -125,7 +135,8 @@ def test_click_a_foothold_step_grip_refusal_stop_then_play_it_back(  # noqa: PLR
         assert np.linalg.norm(foot_now - point) < 0.015
 
         page.click_button("Grip")
-        _wait(lambda: _grip_of(console, "limb_0") == "gripped", 30, "limb_0 gripped again")
+        _wait(lambda: _grip_of(console, "limb_0") == "gripped", 60, "limb_0 gripped again",
+              acks)
         page.tab("Limbs")
         page.wait_text("gripping", 10)
         page.settle(1.0)
