@@ -93,7 +93,7 @@ class BusRequest:
     ``attempt`` counts the tries: a request lost to a communication error is tried again.
     """
 
-    kind: Literal["torque_off", "torque_on", "reboot"]
+    kind: Literal["torque_off", "torque_on", "reboot", "rearm"]
     servo: str | None = None
     attempt: int = 1
 

@@ -184,6 +184,20 @@ class JointController:
 
         return self.thread.request(enable)
 
+    def rearm_watchdog(self, watchdog_s: float) -> Future[None]:
+        """Clear tripped servo watchdogs, arm them again and resend every goal.
+
+        A servo that heard nothing for its watchdog period (unplugged, or the chain went
+        silent) holds still and ignores goals until its watchdog is cleared.
+        """
+        thread = self.thread
+
+        def rearm(bus: DynamixelBus) -> None:
+            bus.set_watchdog(watchdog_s)
+            thread.set_goals(thread.goals())
+
+        return self.thread.request(rearm)
+
     def torque_off(self) -> Future[None]:
         """Torque off everywhere at once (one sync write)."""
         names = list(self.thread.names)

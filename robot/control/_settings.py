@@ -31,7 +31,8 @@ class ControlSettings:
     slip_threshold_m : drift of a gripped foot's world position that marks it slipping [m].
     jog_expiry_s : a jog stops this long after its last renewal [s].
     stale_limit_s : servo readings older than this [s] (the chain stopped answering) stop all
-        motion, as a servo fault does, until fresh ones arrive.
+        motion, as a servo fault does, until fresh ones arrive. Lost replies alone make gaps
+        of up to ~0.7 s with the emulator on a loaded host, hence 2 s.
     max_goal_step_rad : the joint controller never moves a goal by more than this per tick
         [rad] (a last line of defence against jumps).
     gravity_world : gravity acceleration in W [m/s²] (the model's IMU).
@@ -50,7 +51,7 @@ class ControlSettings:
     slip_threshold_m: float = 0.01
     jog_expiry_s: float = JOG_EXPIRY_S
     max_goal_step_rad: float = 0.05
-    stale_limit_s: float = 0.25
+    stale_limit_s: float = 2.0
     gravity_world: tuple[float, float, float] = (0.0, 0.0, -9.81)
     safety: SafetyLimits = field(default_factory=SafetyLimits)
 

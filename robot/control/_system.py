@@ -26,7 +26,6 @@ from robot.bus import (
     BusThread,
     CommunicationError,
     DynamixelBus,
-    ModelMismatchError,
 )
 from robot.control._high_level import BusRequest, ControlView, HighLevelController
 from robot.control._joint_controller import (
@@ -50,7 +49,7 @@ logger = logging.getLogger(__name__)
 
 FloatArray = NDArray[np.float64]
 
-REQUEST_ATTEMPTS = 3
+REQUEST_ATTEMPTS = 5
 """Tries of a reboot or torque request whose replies get lost on the bus."""
 
 BUS_FAULT = "bus"
@@ -221,7 +220,7 @@ class RobotSystem:
                 bus_thread = BusThread(bus, self.rate_hz, watchdog_s=self.watchdog_s)
                 bus_thread.start()
                 return bus_thread
-            except (CommunicationError, ModelMismatchError) as exc:
+            except BusError as exc:  # lost replies, a missing answer, a failed first read
                 bus.disconnect()
                 if attempt == attempts - 1:
                     raise
@@ -383,6 +382,9 @@ class RobotSystem:
                     + ": motion stopped",
                     now,
                 )
+            if BUS_FAULT in self._known_faults and BUS_FAULT not in faults and self.watchdog_s:
+                # the chain answers again; servos that heard nothing meanwhile stopped
+                self.controller.bus_requests.append(BusRequest("rearm"))
             self._known_faults = faults
             limp = [name for name in faults if name in measured]
             follow = limp + (list(measured) if not self._torque_enabled else [])
@@ -418,6 +420,8 @@ class RobotSystem:
             elif request.kind == "torque_off":
                 future = self._joints.torque_off()
                 self._torque_enabled = False
+            elif request.kind == "rearm":
+                future = self._joints.rearm_watchdog(self.watchdog_s)
             else:
                 future = self._joints.torque_on()
             self._pending.append((request, future))
@@ -431,7 +435,10 @@ class RobotSystem:
                 continue
             error = future.exception()
             target = request.servo or "every servo"
-            if isinstance(error, CommunicationError) and request.attempt < REQUEST_ATTEMPTS:
+            # a lost reply, a garbled one (a late reply taken for the next: ValueError), a
+            # write that did not take: every request is idempotent, so try again
+            retry = isinstance(error, BusError | ValueError)
+            if retry and request.attempt < REQUEST_ATTEMPTS:
                 logger.info("%s of %s lost a reply (%s); trying again", request.kind, target, error)
                 self.controller.bus_requests.append(
                     BusRequest(request.kind, request.servo, request.attempt + 1)

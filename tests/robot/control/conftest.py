@@ -76,7 +76,8 @@ def settle(wait_until: WaitUntil) -> Callable[..., RobotState]:
         start = system.state().sequence
         wait_until(system, lambda s: s.sequence > start + 1, 2.0, "a new snapshot")
         wait_until(system, lambda s: s.primitive is None, timeout_s, "the primitive to end")
-        return wait_until(system, on_goal, 3.0, "the servos to reach their goals")
+        return wait_until(system, on_goal, 3.0, "the servos to reach their goals: "
+                          + off_goal(system.state()))
 
     return run
 
@@ -88,6 +89,15 @@ def on_goal(state: RobotState, tolerance_rad: float = 2e-3) -> bool:
         for name, joint in state.joints.items()
         if not name.endswith("_gripper")
     )
+
+
+def off_goal(state: RobotState) -> str:
+    """The joint farthest from its goal, for failure messages."""
+    name, joint = max(
+        ((n, j) for n, j in state.joints.items() if not n.endswith("_gripper")),
+        key=lambda item: abs(item[1].position_rad - item[1].goal_rad),
+    )
+    return f"{name} at {joint.position_rad:.4f} rad, goal {joint.goal_rad:.4f} rad"
 
 
 @pytest.fixture

@@ -177,7 +177,7 @@ def test_a_silent_chain_stops_motion_until_it_answers_again(sim, wait_until, set
     assert sim.submit(cmd.MoveBase(0.02 * up_slope, duration_s=3.0)).accepted
     wait_until(sim, lambda s: s.primitive is not None, 2.0, "the base move")
     sim.chain.unplug(34)  # limb_2_wrist stops answering: every sync read fails
-    state = wait_until(sim, lambda s: "bus" in s.faults, 2.0, "the silence to be noticed")
+    state = wait_until(sim, lambda s: "bus" in s.faults, 4.0, "the silence to be noticed")
     assert state.primitive is None and "no fresh servo readings" in state.faults["bus"][0]
     refused = sim.submit(cmd.MoveBase(0.01 * up_slope))
     assert refused.code == "fault" and "bus" in refused.message
