@@ -126,6 +126,7 @@ def assess(
     settings: MatchingSettings,
     *,
     frame: PlaneFrame | None = None,
+    viewpoint: np.ndarray | None = None,
     progress: ProgressCallback | None = None,
     mask: GripperMask | None = None,
 ) -> ScoredTerrain:
@@ -142,6 +143,10 @@ def assess(
     frame : PlaneFrame, optional
         Use this regression-plane frame instead of fitting one (e.g. the wall frame from the
         IMU, or the reference's frame for a parity check).
+    viewpoint : (3,) float, optional
+        The scanner's position in the cloud's frame [m] (a PCD's VIEWPOINT, or
+        ``synthetic_scan_origin()`` for the synthetic field): the fitted plane's normal points
+        toward it. ``None`` means the cloud's origin, as the reference assumes.
     progress : callable, optional
         ``progress(stage, index, total)`` before each stage.
     mask : GripperMask, optional
@@ -166,7 +171,7 @@ def assess(
         raise TerrainError("no finite points")
 
     clock.begin("plane_frame")
-    plane = frame if frame is not None else fit_plane_frame(down.points)
+    plane = frame if frame is not None else fit_plane_frame(down.points, viewpoint=viewpoint)
     transformed = plane.to_plane(down.points)
     transformed = transformed[np.all(np.isfinite(transformed), axis=1)]
     clock.end("plane_frame")

@@ -72,6 +72,10 @@ class _Progress:
             sys.stderr.flush()
 
 
+def _is_pcd(path: str) -> bool:
+    return path.lower().endswith(".pcd")
+
+
 def _fail(source: str, reason: str) -> int:
     print(f"{_PROG}: {source}: {reason}", file=sys.stderr)
     return 2
@@ -80,7 +84,11 @@ def _fail(source: str, reason: str) -> int:
 def run(args: argparse.Namespace) -> int:
     """Load, assess, report; exit status 2 (one-line reason) for any bad input."""
     # Cheap imports first, so bad input is reported before numba and scipy load.
-    from ._io import PointCloudError, load_point_cloud  # noqa: PLC0415 - lazy: 2 s budget
+    from ._io import (  # noqa: PLC0415 - lazy: 2 s budget
+        PointCloudError,
+        load_point_cloud,
+        read_pcd_viewpoint,
+    )
     from ._settings import GripperConfigError, load_gripper, load_matching_settings  # noqa: PLC0415 - lazy: 2 s budget
 
     source = args.file if args.file else "synthetic test field"
@@ -112,10 +120,15 @@ def run(args: argparse.Namespace) -> int:
     try:
         if args.file:
             points = load_point_cloud(args.file)
+            viewpoint = read_pcd_viewpoint(args.file) if _is_pcd(args.file) else None
         else:
-            from ._synth import synthetic_test_field  # noqa: PLC0415 - lazy: 2 s budget
+            from ._synth import (  # noqa: PLC0415 - lazy: 2 s budget
+                synthetic_scan_origin,
+                synthetic_test_field,
+            )
 
             points = synthetic_test_field()
+            viewpoint = synthetic_scan_origin()
     except PointCloudError as exc:
         return _fail(exc.path, exc.reason)
 
@@ -125,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
 
     progress = _Progress(enabled=sys.stderr.isatty())
     try:
-        scored = assess(points, gripper, settings, progress=progress)
+        scored = assess(points, gripper, settings, viewpoint=viewpoint, progress=progress)
     except TerrainError as exc:
         progress.close()
         return _fail(source, str(exc))

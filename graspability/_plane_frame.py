@@ -80,18 +80,26 @@ class PlaneFrame:
         return out.astype(_F)
 
 
-def fit_plane_frame(points_input: np.ndarray) -> PlaneFrame:
+def fit_plane_frame(
+    points_input: np.ndarray, *, viewpoint: np.ndarray | None = None
+) -> PlaneFrame:
     """Fit the reference's regression-plane frame to a cloud (spec B3).
 
     The centroid is the float32 mean of all points. The scatter leaves the last point out,
     as the reference's deviation matrix does (its last column stays zero); it is solved in
     float64, which agrees with the reference's float32 Eigen solve to about 1e-7 rad. The
-    normal is flipped to point back toward the input origin (the sensor).
+    normal is flipped to point back toward the sensor, and the frame's x axis is the
+    projection of the sensor-to-centroid direction onto the plane.
 
     Parameters
     ----------
     points_input : (N, 3) float32
         Downsampled cloud in the input frame, metres.
+    viewpoint : (3,) float, optional
+        Where the scanner stood, in the input frame [m]. The reference assumes the input
+        origin (a sensor-frame cloud); a cloud stored in another frame (the synthetic field in
+        W, a PCD with a VIEWPOINT) must say where its sensor was, or the normal would point
+        into the wall. ``None`` or the origin gives the reference's frame exactly.
 
     Raises
     ------
@@ -113,13 +121,20 @@ def fit_plane_frame(points_input: np.ndarray) -> PlaneFrame:
         raise TerrainError("points are collinear: no regression plane")
     normal = eigvecs[:, 0].astype(_F)
     normal = (normal / np.linalg.norm(normal)).astype(_F)
-    if float(np.dot(centroid, normal)) > 0:
+    toward = centroid
+    if viewpoint is not None:
+        view = np.asarray(viewpoint, dtype=np.float64).reshape(3)
+        if not np.all(np.isfinite(view)):
+            raise ValueError(f"viewpoint must be finite, got {view}")
+        if view.any():
+            toward = (centroid.astype(np.float64) - view).astype(_F)
+    if float(np.dot(toward, normal)) > 0:
         normal = -normal
-    cross = np.cross(centroid, normal)
+    cross = np.cross(toward, normal)
     norm = float(np.linalg.norm(cross.astype(np.float64)))
     if not norm > 1e-9:
         raise TerrainError(
-            "the centroid lies on the plane normal through the origin: the frame's x axis "
+            "the centroid lies on the plane normal through the viewpoint: the frame's x axis "
             "(projection of the centroid onto the plane) is undefined"
         )
     y_axis = (cross / _F(norm)).astype(_F)

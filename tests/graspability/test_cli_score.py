@@ -94,6 +94,8 @@ def test_default_synthetic_field_to_ply(tmp_path: Path) -> None:
     colours = np.asarray(cloud.colors)
     assert colours.shape == (payload["candidates"], 3)
     assert len(np.unique(colours, axis=0)) >= 2  # coloured by score, not one flat colour
+    # scored from its scanner, the field has graspable rock tops (the normal faces the scanner)
+    assert payload["graspable"] >= 100 and payload["clusters"] >= 5
 
 
 def test_missing_file(tmp_path: Path) -> None:

@@ -40,6 +40,28 @@ def test_frame_of_a_tilted_plane() -> None:
     np.testing.assert_allclose(frame.to_input(plane), pts, atol=2e-6)
 
 
+def test_viewpoint_orients_the_normal_toward_the_sensor() -> None:
+    # A wall through the origin scanned from in front of it: the reference's rule (normal toward
+    # the origin) is undefined there; with the scanner's position the normal faces the scanner.
+    pts, normal = _tilted_plane()
+    pts = (pts - np.array([0.2, 0.3, 1.0], dtype=np.float32)).astype(np.float32)
+    scanner = (1.3 * normal).astype(np.float32)
+    for side in (1.0, -1.0):
+        frame = fit_plane_frame(pts, viewpoint=side * scanner)
+        assert float(frame.normal @ (side * normal)) > 1 - 1e-6
+        assert float((frame.centroid - side * scanner) @ frame.normal) < 0
+
+
+def test_viewpoint_at_the_origin_is_the_reference_frame() -> None:
+    pts, _ = _tilted_plane()
+    plain = fit_plane_frame(pts)
+    at_origin = fit_plane_frame(pts, viewpoint=np.zeros(3))
+    np.testing.assert_array_equal(plain.rotation, at_origin.rotation)
+    np.testing.assert_array_equal(plain.centroid, at_origin.centroid)
+    with pytest.raises(ValueError, match="viewpoint"):
+        fit_plane_frame(pts, viewpoint=np.array([np.nan, 0.0, 0.0]))
+
+
 def test_fit_leaves_the_last_point_out_of_the_scatter() -> None:
     pts, _ = _tilted_plane(200)
     outlier = np.vstack([pts, [[5.0, 5.0, 9.0]]]).astype(np.float32)
