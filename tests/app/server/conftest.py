@@ -130,6 +130,17 @@ def shared_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RunningS
         running.stop()
 
 
+@pytest.fixture(scope="module")
+def patient_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RunningServer]:
+    """A module's server with a 5 s heartbeat timeout, for long runs of commands that are not
+    about the link (a loaded host may stall a client's heartbeat thread for over 0.5 s)."""
+    running = start_server(tmp_path_factory.mktemp("patient"), heartbeat_timeout_s=5.0)
+    try:
+        yield running
+    finally:
+        running.stop()
+
+
 @pytest.fixture
 def client_factory() -> Iterator[Callable[..., ScriptClient]]:
     """Connect clients (closed at the end of the test): ``client_factory(server, token=...)``."""

@@ -66,8 +66,8 @@ def _reaches_robot(frame: str | bytes) -> bool:
 
 
 @pytest.fixture(scope="module")
-def fuzz_client(shared_server: RunningServer) -> Iterator[ScriptClient]:
-    client = ScriptClient(shared_server.ws_url, token=shared_server.token, name="fuzz",
+def fuzz_client(patient_server: RunningServer) -> Iterator[ScriptClient]:
+    client = ScriptClient(patient_server.ws_url, token=patient_server.token, name="fuzz",
                           heartbeat_s=0.1)
     client.connect()
     yield client
@@ -80,10 +80,10 @@ _count: dict[str, int] = {"frames": 0, "valid": 0}
 @settings(max_examples=150, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(frames=st.lists(_frames(), min_size=20, max_size=20))
-def test_random_frames_never_reach_the_robot_invalid(shared_server: RunningServer,
+def test_random_frames_never_reach_the_robot_invalid(patient_server: RunningServer,
                                                      fuzz_client: ScriptClient,
                                                      frames: list[str | bytes]) -> None:
-    hub = shared_server.hub
+    hub = patient_server.hub
     before = sum(hub.submitted.values())
     expected = 0
     for frame in frames:
@@ -119,10 +119,10 @@ def _type_of(frame: str | bytes) -> str | None:
     return data.get("type") if isinstance(data, dict) else None
 
 
-def test_server_is_still_up_after_the_fuzzing(shared_server: RunningServer,
+def test_server_is_still_up_after_the_fuzzing(patient_server: RunningServer,
                                               fuzz_client: ScriptClient) -> None:
     assert _count["frames"] >= 3000 or _count["frames"] == 0  # 0: the fuzz test was deselected
-    status = httpx.get(f"{shared_server.http_url}/api/status", timeout=5).json()
+    status = httpx.get(f"{patient_server.http_url}/api/status", timeout=5).json()
     assert status["robot_running"] is True
     assert fuzz_client.send(p.Heartbeat(id="after-fuzz")).accepted
     frame = fuzz_client.latest()

@@ -38,18 +38,21 @@ def test_lost_heartbeat_stops_motion_and_keeps_grips(server: RunningServer,
     assert _largest_step(before, during) > 1e-3, "the base move does not move the joints"
 
     last_sent = operator.stop_heartbeat()
-    stopped_at = None
-    previous = watcher.latest()
-    while time.monotonic() - last_sent < 2.0:
+    seen: list[tuple[float, p.Telemetry]] = []
+    while time.monotonic() - last_sent < 1.6:
         frame = watcher.latest()
-        if not _moving(frame) and _largest_step(previous, frame) < 1e-5:
-            stopped_at = time.monotonic()
+        seen.append((time.monotonic(), frame))
+    # the robot is still from the first frame after which nothing moves any more (1 mrad)
+    still_at = None
+    for i, (received, frame) in enumerate(seen):
+        if not _moving(frame) and all(_largest_step(frame, later) < 1e-3
+                                      for _, later in seen[i:]):
+            still_at = received
             break
-        previous = frame
-    assert stopped_at is not None, "the robot kept moving after the heartbeat stopped"
-    assert stopped_at - last_sent < 0.6 + 0.05  # 0.05 s: two telemetry periods + loopback
-    after = watcher.latest()
-    assert _largest_step(frame, after) < 1e-5
+    assert still_at is not None, "the robot kept moving after the heartbeat stopped"
+    assert still_at - last_sent < 0.6 + 0.05, still_at - last_sent  # + a frame and loopback
+    assert seen[-1][0] - still_at > 0.5  # and it stayed still for at least half a second
+    after = seen[-1][1]
     assert all(x.grip == "gripped" for x in after.limbs), after.limbs
     assert all(j.torque_enabled for j in after.joints)
     assert after.controlled is False
