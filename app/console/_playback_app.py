@@ -6,6 +6,7 @@ import logging
 import threading
 import time
 
+import numpy as np
 import viser
 
 from ._faults_panel import FaultsPanel
@@ -22,7 +23,7 @@ logger = logging.getLogger(__name__)
 SPEEDS: tuple[str, ...] = ("0.25x", "0.5x", "1x", "2x", "4x", "8x")
 TICK_S = 0.05
 EVENT_ICONS = {"command": "→", "ack": "ok", "refusal": "REFUSED", "fault": "FAULT",
-               "lease": "lease"}
+               "lease": "·"}
 
 
 class PlaybackPanel:
@@ -65,9 +66,11 @@ class PlaybackApp:
             self.terrain = TerrainPanel(server)
         self.robot = RobotView(server, session.urdf)
         self.footholds = FootholdMarks(server)
+        self._framed = False
         if session.terrain is not None:
             self.terrain.show(session.terrain)
             self.terrain.frame_camera()
+            self._framed = True
         self._lock = threading.Lock()
         self._playing = False
         self._cursor_s = 0.0
@@ -111,6 +114,12 @@ class PlaybackApp:
         s = self.session
         telemetry = s.telemetry_at(t)
         if telemetry is not None:
+            if not self._framed and telemetry.T_world_base is not None:
+                pose = np.asarray(telemetry.T_world_base)
+                self.terrain.look_from(pose[:3, 3], pose[:3, 2], 1.0)
+                for client in self.server.get_clients().values():
+                    self.terrain.look_from(pose[:3, 3], pose[:3, 2], 1.0, client)
+                self._framed = True
             self.robot.update(telemetry)
             self.limbs.update(telemetry)
             self.faults.update(telemetry.faults)
@@ -151,9 +160,7 @@ class PlaybackApp:
     def _on_seek(self, _event: viser.GuiEvent) -> None:
         if self._setting_slider:
             return
-        with self._lock:
-            self._cursor_s = float(self.timeline.time_s.value)
-        self.render(self._cursor_s)
+        self.seek(float(self.timeline.time_s.value))  # clipped to the session
 
     def _on_limb(self, _event: viser.GuiEvent) -> None:
         self.render(self.cursor_s)

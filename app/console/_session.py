@@ -173,7 +173,7 @@ def load_session(path: str | Path) -> RecordedSession:
         elif topic == "/terrain/scores":
             scores = msg
         elif topic == "/lease":
-            events.append(SessionEvent(t, "lease", f"lease {msg.get('event', '')}"))
+            events.append(SessionEvent(t, "lease", f"control: {msg.get('event', '')}"))
     times = np.asarray(tel_t, dtype=np.float64)
     power = np.array([
         m.get("power_total_w") if m.get("power_total_w") is not None
