@@ -453,8 +453,15 @@ class RobotSystem:
             if request.kind == "torque_on":
                 self._torque_enabled = True
             self._joints.resync([request.servo] if request.servo else None)
+            if request.kind == "rearm":  # housekeeping: the operator's last event stays
+                logger.info("servo watchdogs re-armed, goals resent")
+                continue
             self.controller.last_event = f"{request.kind} of {target} done"
             logger.info(self.controller.last_event)
+            if request.kind == "reboot" and self.watchdog_s:
+                # the bus thread stood still while the servo booted: the others heard nothing
+                # and their watchdogs may have tripped
+                self.controller.bus_requests.append(BusRequest("rearm"))
         self._pending = still
 
     # ---- snapshots -----------------------------------------------------------------------

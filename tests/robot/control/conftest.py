@@ -97,7 +97,8 @@ def off_goal(state: RobotState) -> str:
         ((n, j) for n, j in state.joints.items() if not n.endswith("_gripper")),
         key=lambda item: abs(item[1].position_rad - item[1].goal_rad),
     )
-    return f"{name} at {joint.position_rad:.4f} rad, goal {joint.goal_rad:.4f} rad"
+    return (f"{name} at {joint.position_rad:.4f} rad, goal {joint.goal_rad:.4f} rad, "
+            f"{joint.torque_nm:.2f} N·m, torque {'on' if joint.torque_enabled else 'off'}")
 
 
 @pytest.fixture
