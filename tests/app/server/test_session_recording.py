@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import struct
+import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from app import protocol as p
@@ -72,3 +75,25 @@ def _client_id(messages: list[tuple[str, int, dict[str, Any]]]) -> str:
     """The recorded id of the one client that said hello as 'rec'."""
     return next(m[2]["client"] for m in messages if m[0] == "/client/command"
                 and m[2]["message"].get("type") == "hello" and m[2]["message"]["client"] == "rec")
+
+
+def test_cut_session_file_plays_up_to_the_cut(server_factory: Callable[..., RunningServer],
+                                              tmp_path: Path) -> None:
+    server = server_factory()
+    time.sleep(3.0)  # several flushed chunks of telemetry
+    server.stop()
+    data = server.session_file().read_bytes()
+    full = list(read_session(server.session_file()))
+    # MCAP footer (spec): opcode, length, summary_start u64, ... then the 8-byte magic
+    footer = len(data) - 8 - (1 + 8 + 8 + 8 + 4)
+    data_end = struct.unpack_from("<Q", data, footer + 9)[0]
+    assert 0 < data_end < len(data)
+    counts = []
+    for fraction in (0.5, 0.7, 0.9):  # what a crash mid-session leaves
+        cut = tmp_path / f"cut{fraction}.mcap"
+        cut.write_bytes(data[: int(data_end * fraction)])
+        played = list(read_session(cut))
+        assert played == full[: len(played)]
+        counts.append(len(played))
+    assert 0 < counts[0] <= counts[1] <= counts[2]
+    assert counts[0] < len(full)
