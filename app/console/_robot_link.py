@@ -76,6 +76,7 @@ class RobotLink:
         self._ws: ClientConnection | None = None
         self._stopping = False
         self._last_beat = 0.0
+        self._last_gap_log = 0.0
 
     # ------------------------------------------------------------------ any thread
     def start(self) -> None:
@@ -180,9 +181,11 @@ class RobotLink:
     async def _beat_if_due(self, ws: ClientConnection) -> None:
         now = time.monotonic()
         if self.role == "controller" and now - self._last_beat >= HEARTBEAT_PERIOD_S:
-            if self._last_beat and now - self._last_beat > 0.3:
-                logger.warning("heartbeat gap %.2f s (this machine is starved of CPU)",
-                               now - self._last_beat)
+            gap = now - self._last_beat if self._last_beat else 0.0
+            if gap > 0.3 and now - self._last_gap_log > 10.0:  # at most one line per 10 s
+                self._last_gap_log = now
+                logger.warning("heartbeat gap %.2f s (the server stops the robot at %.1f s)",
+                               gap, protocol.HEARTBEAT_TIMEOUT_S)
             self._last_beat = now
             await ws.send(protocol.encode(protocol.Heartbeat(id=f"hb{next(self._ids)}")))
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import logging
 import signal
 import threading
@@ -13,8 +15,13 @@ logger = logging.getLogger(__name__)
 
 
 def start_viser(port: int) -> viser.ViserServer:
-    """A viser server bound to 127.0.0.1 only (viser's default binds every interface)."""
-    server = viser.ViserServer(host="127.0.0.1", port=port, verbose=False)
+    """A viser server bound to 127.0.0.1 only (viser's default binds every interface).
+
+    viser prints a banner with its own URLs; our commands print the one URL to open, so the
+    banner is swallowed.
+    """
+    with contextlib.redirect_stdout(io.StringIO()):
+        server = viser.ViserServer(host="127.0.0.1", port=port, verbose=False)
     logger.info("viser on http://127.0.0.1:%d", server.get_port())
     return server
 
