@@ -63,6 +63,9 @@ class JointPathPrimitive(Primitive):
     """Runs timed joint paths back to back (a swing's lift, transfer and descent; a base move).
 
     ``segments`` are ``(phase name, path)``; every path has one column per name in ``joints``.
+    When the time is up it holds the goal (phase ``settling``) until every measured joint is
+    within ``settle_tolerance_rad`` of it, so "finished" means arrived; after
+    ``settle_timeout_s`` [s] without arriving it ends with a failure naming the worst joint.
     """
 
     def __init__(
@@ -72,6 +75,9 @@ class JointPathPrimitive(Primitive):
         joints: Sequence[str],
         segments: Sequence[tuple[str, JointPath]],
         start_s: float,
+        *,
+        settle_tolerance_rad: float = 0.01,
+        settle_timeout_s: float = 3.0,
     ) -> None:
         if not segments:
             raise ValueError("a joint-path primitive needs at least one segment")
@@ -84,6 +90,8 @@ class JointPathPrimitive(Primitive):
         self.segments = list(segments)
         self.duration_s = sum(path.duration_s for _, path in self.segments)
         self.phase = self.segments[0][0]
+        self.settle_tolerance_rad = settle_tolerance_rad
+        self.settle_timeout_s = settle_timeout_s
 
     @property
     def goal(self) -> dict[str, float]:
@@ -98,9 +106,20 @@ class JointPathPrimitive(Primitive):
                 q, _ = path.sample(max(elapsed, 0.0))
                 return dict(zip(self.servos, q.tolist(), strict=True))
             elapsed -= path.duration_s
-        self.phase = self.segments[-1][0]
-        self.finished = True
-        return self.goal
+        goal = self.goal
+        errors = {
+            name: abs(measured[name].position_rad - q) for name, q in goal.items()
+            if name in measured
+        }
+        worst = max(errors, key=errors.__getitem__) if errors else None
+        if worst is None or errors[worst] <= self.settle_tolerance_rad:
+            self.finished = True
+        elif elapsed > self.settle_timeout_s:
+            self._fail(f"{worst} is still {errors[worst]:.3f} rad from its goal "
+                       f"{self.settle_timeout_s:.1f} s after the motion's end")
+        else:
+            self.phase = "settling"
+        return goal
 
     def progress(self, now_s: float) -> float:
         if self.finished or self.duration_s <= 0:

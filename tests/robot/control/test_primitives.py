@@ -29,6 +29,21 @@ def test_joint_path_primitive_runs_segments_in_order_and_reports_progress():
     assert primitive.progress(100.0) == 1.0
 
 
+def test_joint_path_primitive_finishes_only_when_the_joints_have_arrived():
+    path = plan_joint_path([[0.0], [0.2]], 1.0, 10.0)
+    primitive = JointPathPrimitive("swing", "limb_0", ["a"], [("move", path)], start_s=0.0,
+                                   settle_timeout_s=1.0)
+    late = path.duration_s + 0.1
+    assert primitive.step(late, {"a": ServoReading(0.15)}) == {"a": pytest.approx(0.2)}
+    assert not primitive.finished and primitive.phase == "settling"
+    primitive.step(late + 0.1, {"a": ServoReading(0.195)})
+    assert primitive.finished and primitive.failure is None
+    stuck = JointPathPrimitive("swing", "limb_0", ["a"], [("move", path)], start_s=0.0,
+                               settle_timeout_s=1.0)
+    stuck.step(path.duration_s + 1.5, {"a": ServoReading(0.1)})
+    assert stuck.finished and "a is still 0.100 rad from its goal" in (stuck.failure or "")
+
+
 def test_joint_path_primitive_rejects_mismatched_segments():
     with pytest.raises(ValueError):
         JointPathPrimitive("x", None, ["a"], [("p", plan_joint_path([[0, 0], [1, 1]], 1, 1))], 0)
