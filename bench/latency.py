@@ -132,8 +132,11 @@ def main() -> int:
     sock.bind(("127.0.0.1", 0))
     port = sock.getsockname()[1]
     with tempfile.TemporaryDirectory() as folder:
+        # a 2 s heartbeat timeout: on a loaded host a stalled heartbeat thread would otherwise
+        # end the run with a (correct) stop in the middle of the release
         settings = ServerSettings(sim=True, http_port=port, token=TOKEN,
-                                  flat_wall=not args.synthetic, recordings_dir=Path(folder))
+                                  flat_wall=not args.synthetic, recordings_dir=Path(folder),
+                                  heartbeat_timeout_s=2.0)
         server, thread, app = _serve(settings, sock)
         client = ScriptClient(f"ws://127.0.0.1:{port}/ws", token=TOKEN, name="bench")
         watcher = ScriptClient(f"ws://127.0.0.1:{port}/ws", name="watcher", heartbeat_s=None)
