@@ -23,6 +23,9 @@ logger = logging.getLogger(__name__)
 
 FloatArray = NDArray[np.float64]
 
+UNSETTLED_PROGRESS = 0.999
+"""Progress shown while a path's time is up but its joints have not yet arrived."""
+
 
 @dataclass(frozen=True)
 class ServoReading:
@@ -122,9 +125,12 @@ class JointPathPrimitive(Primitive):
         return goal
 
     def progress(self, now_s: float) -> float:
-        if self.finished or self.duration_s <= 0:
+        """Fraction of the path's time elapsed; 1 only once the joints have arrived."""
+        if self.finished:
             return 1.0
-        return min(max((now_s - self.start_s) / self.duration_s, 0.0), 1.0)
+        if self.duration_s <= 0:
+            return UNSETTLED_PROGRESS
+        return min(max((now_s - self.start_s) / self.duration_s, 0.0), UNSETTLED_PROGRESS)
 
 
 class JogPrimitive(Primitive):
