@@ -187,3 +187,12 @@ def test_a_silent_chain_stops_motion_until_it_answers_again(sim, wait_until, set
     assert result.accepted, result.message
     settle(sim, 10.0)
     assert sim.world.grip_states() == dict.fromkeys(state.limbs, "gripped")
+
+
+def test_a_stopped_system_refuses_commands_and_says_it_stopped(sim):
+    sim.stop()
+    assert not sim.running
+    result = sim.submit(cmd.Stop())
+    assert result.code == "not_running" and not result.accepted
+    state = sim.state()
+    assert not state.running and state.primitive is None
