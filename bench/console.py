@@ -9,6 +9,7 @@ with headless Debian Chromium. Prints figures; goals: < 10 s to the map, < 100 m
 from __future__ import annotations
 
 import argparse
+import random
 import re
 import signal
 import socket
@@ -25,6 +26,15 @@ CHROMIUM_ARGS = [
     "--headless", "--no-sandbox", "--enable-unsafe-swiftshader", "--disable-gpu",
     "--disable-background-networking", "--disable-component-update", "--no-first-run",
 ]
+
+
+# The preview block's first 80 characters once they differ from the last preview's.
+_PREVIEW_CHANGED = """prev => { const t = document.body.innerText;
+    let i = t.indexOf('Foothold for');
+    if (i < 0) i = t.indexOf('PREVIEW REFUSED');
+    if (i < 0) return false;
+    const s = t.slice(i, i + 80);
+    return s !== prev ? s : false; }"""
 
 
 def _free_port() -> int:
@@ -44,10 +54,32 @@ def _wait_line(lines: list[str], pattern: str, timeout_s: float) -> re.Match[str
     raise SystemExit("no line matching %r; output:\n%s" % (pattern, "\n".join(lines[-40:])))
 
 
+def _pick_cost_ms() -> tuple[int, float]:
+    """The console's own work per click on the demo's map: pick along the ray + normal."""
+    import numpy as np  # noqa: PLC0415
+
+    import graspability  # noqa: PLC0415
+    from app.console._picking import pick_point_along_ray  # noqa: PLC0415
+    from app.console._terrain_map import surface_normal_at  # noqa: PLC0415
+
+    pts = graspability.synthetic_test_field()
+    centre = pts.mean(axis=0)
+    samples = []
+    for k in range(20):
+        origin = centre + np.array([0.01 * k, -0.8, 0.6])
+        t = time.perf_counter()
+        i = pick_point_along_ray(pts, origin, centre - origin, radius_m=0.004)
+        if i is not None:
+            surface_normal_at(pts, pts[i], radius_m=0.02, toward=(0, -0.87, 0.5))
+        samples.append((time.perf_counter() - t) * 1000.0)
+    return len(pts), statistics.median(samples)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--clicks", type=int, default=10)
     args = parser.parse_args()
+    n_pick, pick_ms = _pick_cost_ms()
     port = _free_port()
     workdir = tempfile.mkdtemp(prefix="bench-console-")
     t0 = time.monotonic()
@@ -78,22 +110,37 @@ def main() -> int:
                 "() => document.body.innerText.includes('You control the robot')",
                 timeout=30_000, polling=20)
             page.get_by_role("tab", name="Step").first.click()
+            # A foothold is previewed for a released swing limb: select limb_0, release it.
+            page.get_by_role("button", name="0 front-left").first.click()
+            page.get_by_role("button", name="Release").first.click()
+            page.get_by_role("tab", name="Limbs").first.click()
+            page.wait_for_function(
+                "() => /0 front-left \\(swing\\)\\s+open/.test(document.body.innerText)",
+                timeout=90_000, polling=100)
+            page.get_by_role("tab", name="Step").first.click()
             times_ms: list[float] = []
             previous = ""
-            for k in range(args.clicks):
-                fx, fy = 0.35 + 0.01 * k, 0.5 + 0.005 * k
+            refused = 0
+            misses = 0
+            rng = random.Random(0)
+            while len(times_ms) < args.clicks and misses < 4 * args.clicks:
+                # Somewhere on the map (left of the panel); gaps between rocks are misses.
+                fx, fy = rng.uniform(0.25, 0.65), rng.uniform(0.3, 0.75)
                 t_click = time.monotonic()
                 page.mouse.click(fx * 1400, fy * 900)
-                handle = page.wait_for_function(
-                    """prev => { const t = document.body.innerText;
-                                 const i = t.indexOf('Foothold for');
-                                 if (i < 0) return false;
-                                 const s = t.slice(i, i + 80);
-                                 return s !== prev ? s : false; }""",
-                    arg=previous, timeout=10_000, polling="raf")
+                try:
+                    handle = page.wait_for_function(_PREVIEW_CHANGED, arg=previous,
+                                                    timeout=4_000, polling="raf")
+                except Exception:
+                    misses += 1
+                    continue
                 times_ms.append((time.monotonic() - t_click) * 1000.0)
                 previous = str(handle.json_value())
+                refused += previous.startswith("PREVIEW REFUSED")
                 time.sleep(0.3)
+            if not times_ms:
+                page.screenshot(path=f"{workdir}/failed_click.png")
+                raise SystemExit(f"no click gave a preview; see {workdir}/failed_click.png")
             browser.close()
     finally:
         if proc.poll() is None:
@@ -102,11 +149,14 @@ def main() -> int:
                 proc.wait(timeout=30)
             except subprocess.TimeoutExpired:
                 proc.kill()
+    print(f"console share of a click (ray pick + surface normal on {n_pick:,} points): "
+          f"median {pick_ms:.1f} ms")
     print(f"demo start -> URL printed:            {t_url:6.2f} s")
     print(f"demo start -> scored terrain on screen: {t_map:6.2f} s   (goal < 10 s)")
     median = statistics.median(times_ms)
     print(f"click -> preview on screen ({len(times_ms)} clicks): median {median:.0f} ms, "
-          f"min {min(times_ms):.0f} ms, max {max(times_ms):.0f} ms   (goal < 100 ms)")
+          f"min {min(times_ms):.0f} ms, max {max(times_ms):.0f} ms   (goal < 100 ms); "
+          f"{refused} answered with a refusal, {misses} clicks missed the map")
     return 0
 
 
