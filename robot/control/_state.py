@@ -73,8 +73,10 @@ class RobotState:
 
     ``sequence`` grows by one per published snapshot; ``timestamp_s`` is ``time.time()`` at
     publication and ``bus_age_s`` how old the servo readings were then [s]. ``T_world_base``
-    (4, 4) is the estimated base pose (read-only). ``stability_margin_m`` is the tumble
-    stability margin of the feet that hold now [m] (NaN with fewer than three).
+    (4, 4) is the estimated base pose (read-only). ``stability_margin_m`` is the gripping
+    tumble stability margin of the firm grips now [m] (NaN with fewer than three; see
+    ``robot/control/_grip_stability.py``). ``faults`` maps servo names (and ``"bus"`` when the
+    chain has gone silent) to their flags.
     ``last_event`` says in words what the controller last did or refused on its own (a fault
     stop, a failed grip); empty if nothing happened.
     """
