@@ -24,9 +24,9 @@ from app.server._robot_link import RobotLink
 
 TOKEN = "test-control-token"
 SIM_WALL: dict[str, Any] = {"flat_wall": True}
-"""The simulated wall the fixtures use. Flat (every grip holds) because the climbing model
-cannot yet place the robot on the scored synthetic field (see the report); the terrain tests
-start their own server on the synthetic field."""
+"""The simulated wall the shared fixtures use: flat (every grip holds, nothing to score at
+start, so a server is up in well under a second). The climb, session-file and map tests start
+their own servers on the scored synthetic field (``flat_wall=False``)."""
 
 
 @dataclass
