@@ -34,15 +34,19 @@ def run(args: argparse.Namespace) -> int:
         knobs = ScoringKnobs(gripper=args.gripper, voxel_size_m=args.voxel,
                              z_threshold_m=args.z_threshold,
                              graspability_threshold_percent=args.threshold)
+        viewpoint = None
         if args.file is None:
             points, label = graspability.synthetic_test_field(), "synthetic test field"
+            viewpoint = graspability.synthetic_scan_origin()
         else:
             points, label = graspability.load_point_cloud(args.file), args.file.name
+            if args.file.suffix.lower() == ".pcd":
+                viewpoint = graspability.read_pcd_viewpoint(args.file)
     except ValueError as exc:
         print(f"limbero inspect: {exc}")
         return 2
     server = start_viser(args.port)
-    app = InspectApp(server, points, label=label, knobs=knobs,
+    app = InspectApp(server, points, label=label, knobs=knobs, viewpoint_m=viewpoint,
                      export_stem=Path.cwd() / f"{Path(label).stem.replace(' ', '_')}_map")
     app.rescore(knobs)
     print(f"inspect: {url_of(server)}", flush=True)

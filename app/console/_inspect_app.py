@@ -128,10 +128,12 @@ class InspectApp:
         label: str,
         knobs: ScoringKnobs | None = None,
         export_stem: Path | None = None,
+        viewpoint_m: npt.ArrayLike | None = None,
     ) -> None:
         self.server = server
         self.scan_points = np.asarray(scan_points, dtype=np.float32)
         self.label = label
+        self.viewpoint_m = None if viewpoint_m is None else np.asarray(viewpoint_m, float)
         knobs = knobs or ScoringKnobs()
         server.gui.configure_theme(control_width="large", dark_mode=False)
         server.scene.set_up_direction("+z")
@@ -160,7 +162,8 @@ class InspectApp:
 
     def _rescore(self, generation: int, knobs: ScoringKnobs) -> None:
         try:
-            terrain, scored = score_cloud(self.scan_points, knobs, label=self.label)
+            terrain, scored = score_cloud(self.scan_points, knobs, label=self.label,
+                                          viewpoint_m=self.viewpoint_m)
         except ValueError as exc:
             logger.warning("rescoring failed: %s", exc)
             self.scoring.status.content = f"**Scoring failed:** {exc}"

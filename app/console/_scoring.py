@@ -56,10 +56,15 @@ def score_cloud(
     knobs: ScoringKnobs,
     *,
     label: str = "",
+    viewpoint_m: npt.ArrayLike | None = None,
 ) -> tuple[TerrainMap, Any]:
     """Score ``scan_points`` (N, 3) m; returns the map to draw and the ``ScoredTerrain``
-    (kept for export). Raises ``ValueError`` with the scorer's reason on a bad cloud."""
+    (kept for export). ``viewpoint_m`` (3,) is the scanner's position in the cloud's frame,
+    so the plane normal faces it (rock tops score as convex). Raises ``ValueError`` with the
+    scorer's reason on a bad cloud."""
     gripper = graspability.load_gripper(knobs.gripper)
     settings = _settings_for(knobs)
-    scored = graspability.assess(np.asarray(scan_points, dtype=np.float32), gripper, settings)
+    viewpoint = None if viewpoint_m is None else np.asarray(viewpoint_m, dtype=np.float64)
+    scored = graspability.assess(np.asarray(scan_points, dtype=np.float32), gripper, settings,
+                                 viewpoint=viewpoint)
     return TerrainMap.from_scored(scan_points, scored, label=label), scored
