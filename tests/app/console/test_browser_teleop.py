@@ -20,33 +20,16 @@ from app.console._teleop_panel import wall_axes
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 
-def _rocky_wall_scan(path: Path, incline_deg: float = 60.0) -> Path:
-    """A prescanned map of the simulated wall (W): the wall plane with a few rocks on it."""
-    rng = np.random.default_rng(3)
-    a = np.deg2rad(incline_deg)
-    x_axis, up, normal = np.eye(3)[0], np.array([0, np.cos(a), np.sin(a)]), np.array(
-        [0, -np.sin(a), np.cos(a)])
-    u, v = np.meshgrid(np.arange(-0.45, 0.45, 0.003), np.arange(-0.45, 0.45, 0.003))
-    h = rng.normal(0.0, 0.0003, u.shape)
-    for cx, cy in rng.uniform(-0.4, 0.4, size=(25, 2)):
-        r = rng.uniform(0.015, 0.03)
-        d2 = (u - cx) ** 2 + (v - cy) ** 2
-        h += np.where(d2 < r * r, np.sqrt(np.clip(r * r - d2, 0, None)) * 0.8, 0.0)
-    pts = u.reshape(-1, 1) * x_axis + v.reshape(-1, 1) * up + h.reshape(-1, 1) * normal
-    np.savetxt(path, pts, fmt="%.5f")
-    return path
-
-
 @pytest.fixture
 def sim(tmp_path: Path) -> Iterator[SimServer]:
-    """The real server on the emulated chain, on a flat simulated wall where grips hold.
+    """The real server on the emulated chain and the scored synthetic test field (grips hold
+    only where the terrain is graspable).
 
     The heartbeat timeout is 1.5 s instead of 0.5 s: this 2-core machine runs software WebGL
     and other test suites at once, and starves the server's loop for more than 0.5 s.
     """
     server = SimServer(recordings_dir=tmp_path / "recordings",
-                       extra_env={"LIMBERO_FLAT_WALL": "true",
-                                  "LIMBERO_HEARTBEAT_TIMEOUT_S": "1.5"})
+                       extra_env={"LIMBERO_HEARTBEAT_TIMEOUT_S": "1.5"})
     server.start(timeout_s=90)
     yield server
     server.stop()
@@ -79,8 +62,7 @@ def test_click_a_foothold_step_grip_refusal_stop_then_play_it_back(  # noqa: PLR
     sim: SimServer, open_page: Any, port: int, artifacts: Path, tmp_path: Path, run_cli: Any,
     screen_of: Any, another_port: Any,
 ) -> None:
-    scan = _rocky_wall_scan(tmp_path / "wall.xyz")
-    console = ConsoleSession(sim.ws_url, sim.token, port, terrain_file=scan)
+    console = ConsoleSession(sim.ws_url, sim.token, port)
     acks: list[tuple[str | None, bool, str]] = []
     console.link.listeners.ack.append(lambda a, kind: acks.append((kind, a.accepted, a.message)))
     try:
@@ -105,14 +87,15 @@ def test_click_a_foothold_step_grip_refusal_stop_then_play_it_back(  # noqa: PLR
         page.wait_text("open", 10)
         page.tab("Step")
 
-        # Click the map where a point 4 cm up-slope of the foot is drawn.
+        # Click the map where the graspable point nearest 4 cm up-slope of the foot is drawn.
         telemetry = console.app.latest
         assert telemetry is not None
         foot = np.array(next(t.foot_world_m for t in telemetry.limbs if t.limb == "limb_0"))
         terrain = console.app.terrain.terrain
-        assert terrain is not None
+        assert terrain is not None and terrain.graspable.any()
         target = foot + wall_axes(np.asarray(telemetry.T_world_base))["up-slope"] * 0.04
-        point = terrain.scan_points[nearest_point(terrain.scan_points, target)]
+        graspable = terrain.points[terrain.graspable]
+        point = graspable[nearest_point(graspable, target)]
         camera = next(iter(console.server.get_clients().values())).camera
         fx, fy = screen_of(camera, point)
         t0 = time.monotonic()
@@ -120,6 +103,7 @@ def test_click_a_foothold_step_grip_refusal_stop_then_play_it_back(  # noqa: PLR
         page.wait_text("Foothold for limb_0", 10)
         click_to_preview_s = time.monotonic() - t0
         page.wait_text("reachable: yes", 5)
+        page.wait_text("(graspable)", 5)
         page.wait_text("FEASIBLE", 5)
         assert "predicted stability margin" in page.text()
         assert "smallest joint torque margin" in page.text()
