@@ -37,8 +37,13 @@ class FootholdMarks:
         """Mark the foothold under preview; ``state`` is 'pending', 'ok' or 'bad'."""
         color = {"pending": TARGET_PENDING_RGB, "ok": TARGET_OK_RGB}.get(state, TARGET_BAD_RGB)
         p = np.asarray(point, dtype=np.float64).reshape(3)
-        self._server.scene.add_icosphere("/footholds/target", radius=0.008, color=color,
-                                         position=p)
+        word = {"pending": "checking…", "ok": "foothold OK"}.get(state, "not feasible")
+        with self._server.atomic():
+            self._server.scene.add_icosphere("/footholds/target", radius=0.01, color=color,
+                                             position=p)
+            # Labels draw over geometry, so the target stays visible under a lifted foot.
+            self._server.scene.add_label("/footholds/target/label", f"target: {word}",
+                                         position=(0.0, 0.0, 0.02))
 
     def clear_target(self) -> None:
         """Remove the preview marker (after confirm or cancel)."""
