@@ -7,7 +7,6 @@ over a queue. The result is kept as arrays in memory (the map the console shows)
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import multiprocessing as mp
 import os
@@ -75,24 +74,14 @@ class TerrainJob:
 def assess_from_viewpoint(points_m: NDArray[np.floating[Any]], gripper_name: str,
                           viewpoint_m: NDArray[np.floating[Any]] | None,
                           progress: graspability.ProgressCallback | None = None) -> Any:
-    """``graspability.assess`` of a scan taken from ``viewpoint_m`` [m, scan frame].
-
-    The scorer orients the plane normal toward the frame's origin, so a scan stored in the world
-    frame (the synthetic field, a PCD with a VIEWPOINT) is scored relative to its scanner and the
-    result moved back: every ``*_input`` point and the centroid are in the scan's own frame.
-    """
+    """``graspability.assess`` of a scan taken from ``viewpoint_m`` [m, scan frame], with the
+    gripper's preset settings: the plane normal faces the scanner (a scan stored in the world
+    frame, such as the synthetic field or a PCD with a VIEWPOINT, has its sensor elsewhere than
+    the origin). Every ``*_input`` point stays in the scan's own frame."""
     gripper = graspability.load_gripper(gripper_name)
     settings = graspability.load_matching_settings(gripper_name)
-    origin = np.zeros(3, dtype=np.float32) if viewpoint_m is None \
-        else np.asarray(viewpoint_m, dtype=np.float32).reshape(3)
-    points = (np.asarray(points_m, dtype=np.float32) - origin).astype(np.float32)
-    scored = graspability.assess(points, gripper, settings, progress=progress)
-    if not origin.any():
-        return scored
-    return dataclasses.replace(
-        scored, points_input=(scored.points_input + origin).astype(np.float32),
-        clusters_input=(scored.clusters_input + origin).astype(np.float32),
-        centroid=(scored.centroid + origin).astype(np.float32))
+    return graspability.assess(np.asarray(points_m, dtype=np.float32), gripper, settings,
+                               viewpoint=viewpoint_m, progress=progress)
 
 
 def _score_in_worker(path: str, gripper_name: str, out: Any) -> None:

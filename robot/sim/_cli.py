@@ -58,9 +58,14 @@ def _climbing_chain(args: argparse.Namespace) -> EmulatedChain:
         import graspability  # noqa: PLC0415
 
         points = graspability.load_point_cloud(args.terrain)
+        viewpoint = (
+            graspability.read_pcd_viewpoint(args.terrain)
+            if str(args.terrain).lower().endswith(".pcd")
+            else None
+        )
         terrain = graspability.assess(
             points, graspability.load_gripper("limbero"),
-            graspability.load_matching_settings("limbero"),
+            graspability.load_matching_settings("limbero"), viewpoint=viewpoint,
         )
     world = ClimbingModel(description, terrain=terrain, incline_deg=args.incline)
     specs: dict[str, MotorSpec] = description.motor_specs()

@@ -77,6 +77,10 @@ def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.eye(3) + vx + vx @ vx / (1.0 + c)
 
 
+# Candidates sit on rock tops; a point with one this close [m] is inside the scan, on bare wall.
+_SCAN_COVER_M = 0.15
+
+
 class _Surface:
     """Where the rock is: the flat wall, or a scored terrain's points (W) and their scores."""
 
@@ -107,7 +111,9 @@ class _Surface:
         """Surface height [m, along n] under ``point_w``: the highest rock within ``radius_m`` in
         the wall plane. A scored terrain keeps only candidate points (above its regression
         plane), so over a hollow the lowest candidate within ``4 * radius_m`` bounds the floor
-        from above; ``-inf`` where the scan has nothing that close."""
+        from above, and between rocks (no candidate that close, but some within
+        ``_SCAN_COVER_M``) the wall plane itself (height 0) is the floor; ``-inf`` off the
+        scan."""
         if self.terrain is None:
             return 0.0
         where = [float(point_w @ self.x_axis), float(point_w @ self.up_slope)]
@@ -115,7 +121,10 @@ class _Surface:
         if idx:
             return float(self.height[idx].max())
         idx = self.tree_wall.query_ball_point(where, 4.0 * radius_m)
-        return float(self.height[idx].min()) if idx else -math.inf
+        if idx:
+            return float(self.height[idx].min())
+        on_scan = self.tree_wall.query_ball_point(where, _SCAN_COVER_M)
+        return 0.0 if on_scan else -math.inf
 
     def graspable_at(self, point_w: np.ndarray, radius_m: float) -> bool:
         """True if a terrain point within ``radius_m`` [m] of ``point_w`` scores >= threshold."""

@@ -10,7 +10,13 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from graspability import MatchingSettings, assess, load_gripper, synthetic_test_field
+from graspability import (
+    MatchingSettings,
+    assess,
+    load_gripper,
+    synthetic_scan_origin,
+    synthetic_test_field,
+)
 from robot import ConfigError, RobotDescription, load_robot_description
 from robot.bus import DynamixelBus
 from robot.kinematics import limb_forward, limb_inverse
@@ -426,7 +432,12 @@ def test_a_limp_limb_hands_its_load_to_the_others(description: RobotDescription)
 @pytest.fixture(scope="module")
 def scored_field() -> object:
     """The built-in synthetic test field scored by the real graspability engine."""
-    return assess(synthetic_test_field(seed=0), load_gripper("limbero"), MatchingSettings())
+    return assess(
+        synthetic_test_field(seed=0),
+        load_gripper("limbero"),
+        MatchingSettings(),
+        viewpoint=synthetic_scan_origin(),
+    )
 
 
 @pytest.mark.slow
@@ -434,7 +445,7 @@ def scored_field() -> object:
 def test_regrip_on_the_scored_synthetic_field_follows_the_scores(
     description: RobotDescription, scored_field: object, start: tuple[float, float]
 ) -> None:
-    threshold = 70
+    threshold = MatchingSettings().graspability_threshold_percent
     model = ClimbingModel(
         description, terrain=scored_field, grasp_threshold=threshold, start_on_wall_m=start
     )
