@@ -9,6 +9,7 @@ with headless Debian Chromium. Prints figures; goals: < 10 s to the map, < 100 m
 from __future__ import annotations
 
 import argparse
+import os
 import random
 import re
 import signal
@@ -21,6 +22,11 @@ import threading
 import time
 
 from playwright.sync_api import sync_playwright
+
+# Run as a script, bench/ is first on sys.path, and bench/graspability.py would shadow the
+# graspability package this benchmark scores with.
+_BENCH_DIR = os.path.dirname(os.path.abspath(__file__))
+sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _BENCH_DIR]
 
 CHROMIUM_ARGS = [
     "--headless", "--no-sandbox", "--enable-unsafe-swiftshader", "--disable-gpu",
@@ -102,7 +108,10 @@ def main() -> int:
                                          args=CHROMIUM_ARGS, headless=True)
             page = browser.new_page(viewport={"width": 1400, "height": 900})
             page.goto(url)
+            page.wait_for_selector("canvas", timeout=60_000)
+            t_canvas = time.monotonic() - t0
             page.get_by_role("tab", name="Map").first.click(timeout=60_000)
+            t_panel = time.monotonic() - t0
             page.wait_for_function("() => document.body.innerText.includes('candidates')",
                                    timeout=120_000, polling=20)
             t_map = time.monotonic() - t0
@@ -152,6 +161,7 @@ def main() -> int:
     print(f"console share of a click (ray pick + surface normal on {n_pick:,} points): "
           f"median {pick_ms:.1f} ms")
     print(f"demo start -> URL printed:            {t_url:6.2f} s")
+    print(f"demo start -> page loaded (canvas):   {t_canvas:6.2f} s; panel {t_panel:.2f} s")
     print(f"demo start -> scored terrain on screen: {t_map:6.2f} s   (goal < 10 s)")
     median = statistics.median(times_ms)
     print(f"click -> preview on screen ({len(times_ms)} clicks): median {median:.0f} ms, "
