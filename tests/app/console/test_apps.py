@@ -167,3 +167,28 @@ def test_jog_hold_renews_and_release_sends_zero(viser_server: viser.ViserServer)
         assert isinstance(sent[-1], protocol.Stop)
     finally:
         panel.close()
+
+
+def test_faults_panel_offers_a_reboot_that_says_what_it_does(
+    viser_server: viser.ViserServer,
+) -> None:
+    from app.console._faults_panel import FaultsPanel  # noqa: PLC0415
+
+    asked: list[str] = []
+    panel = FaultsPanel(viser_server, on_reboot=asked.append)
+    assert not panel.reboot.visible
+    overload = protocol.FaultReport(source="limb_1_pitch2", code="overload",
+                                    message="overload: the servo turned its torque off")
+    panel.update((overload, protocol.FaultReport(source="safety", code="stability",
+                                                 message="margin below 20 mm")))
+    assert panel.reboot.visible and panel.reboot.label == "Reboot limb_1_pitch2"
+    assert "limb_1's load" in panel.explain.content
+    assert "margin below 20 mm" in panel.listing.content
+    assert panel.joint.options == ("limb_1_pitch2",)  # the safety fault names no servo
+    panel._on_click(None)  # type: ignore[arg-type]
+    assert asked == ["limb_1_pitch2"]
+    panel.update(())
+    assert not panel.reboot.visible and panel.listing.content == "no faults"
+    watch_only = FaultsPanel(viser_server)  # playback: shows, never reboots
+    watch_only.update((overload,))
+    assert not watch_only.reboot.visible and "limb_1_pitch2" in watch_only.listing.content
