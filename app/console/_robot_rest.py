@@ -17,6 +17,7 @@ logger = logging.getLogger(__name__)
 
 ROBOT_URDF_ROUTE = "/api/robot/urdf"
 TERRAIN_ROUTE = "/api/terrain/map"
+JOBS_ROUTE = "/api/terrain/jobs"
 
 
 class ServerUnavailableError(RuntimeError):
@@ -87,9 +88,28 @@ class TerrainPoller:
         self._stop.set()
         self._thread.join(timeout=6.0)
 
+    def _done_jobs(self) -> tuple[str, ...] | None:
+        """Ids of finished scoring jobs (a small document, unlike the map), None if unknown."""
+        try:
+            response = httpx.get(self._base + JOBS_ROUTE, timeout=5.0)
+            response.raise_for_status()
+            return tuple(str(j.get("job_id")) for j in response.json() if j.get("state") == "done")
+        except (httpx.HTTPError, ValueError, AttributeError):
+            return None
+
     def _run(self) -> None:
+        jobs: tuple[str, ...] | None = None
         while not self._stop.is_set():
             wait = self._period_s if self._seen is None else self._recheck_s
+            if self._seen is not None:
+                # The map is large: fetch it again only when a new scoring job has finished.
+                now = self._done_jobs()
+                if now is None or now == jobs:
+                    self._stop.wait(wait)
+                    continue
+                jobs = now
+            else:
+                jobs = self._done_jobs()
             try:
                 terrain = fetch_terrain(self._base, timeout_s=2.0, token=self._token)
             except (ServerUnavailableError, httpx.HTTPError, ValueError) as exc:
