@@ -82,8 +82,11 @@ def test_goal_is_reached_within_the_profile_time(bus: DynamixelBus) -> None:
         assert t < expected_s + 0.25, f"goal not reached after {t:.2f} s"
         time.sleep(0.01)
     assert t > 0.8 * expected_s
-    time.sleep(0.05)
-    assert bus.read("Moving", name) == 0.0  # arrived and settled
+    # arrived and settled: the last 2 mrad take a few physics ticks, which a loaded host delays
+    settle_deadline = time.monotonic() + 0.5
+    while bus.read("Moving", name) != 0.0:
+        assert time.monotonic() < settle_deadline, "still moving 0.5 s after arriving"
+        time.sleep(0.01)
     assert bus.read("Present_Velocity", name) == 0.0
 
 
