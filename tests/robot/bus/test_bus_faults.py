@@ -84,10 +84,11 @@ def test_goal_is_reached_within_the_profile_time(bus: DynamixelBus) -> None:
     assert t > 0.8 * expected_s
     # arrived and settled: the last 2 mrad take a few physics ticks, which a loaded host delays
     settle_deadline = time.monotonic() + 0.5
-    while bus.read("Moving", name) != 0.0:
+    # (Moving drops below its threshold first; the velocity then settles to exactly 0)
+    while bus.read("Moving", name) != 0.0 or bus.read("Present_Velocity", name) != 0.0:
         assert time.monotonic() < settle_deadline, "still moving 0.5 s after arriving"
         time.sleep(0.01)
-    assert bus.read("Present_Velocity", name) == 0.0
+    assert abs(bus.read("Present_Position", name) - distance) < 2e-3
 
 
 def test_stall_overload_raises_decoded_fault_and_reboot_restores(
