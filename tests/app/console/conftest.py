@@ -90,9 +90,13 @@ def run_cli(tmp_path: Path) -> Iterator[type[CliProcess]]:
         process.stop()
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def chromium() -> Iterator[object]:
-    """A headless Debian Chromium driven by playwright."""
+    """A headless Debian Chromium driven by playwright.
+
+    Module-scoped: playwright's sync API runs an event loop on the main thread while it is open,
+    and a session-long one breaks every later test that calls ``asyncio.run`` (or opens its own
+    playwright)."""
     if not Path(CHROMIUM).exists():
         pytest.skip(f"{CHROMIUM} not installed")
     from playwright.sync_api import sync_playwright  # noqa: PLC0415 (browser tests only)
