@@ -19,6 +19,20 @@ logger = logging.getLogger(__name__)
 JOINT_PARTS: tuple[str, ...] = ("yaw", "pitch1", "pitch2", "wrist")
 SERIES_COLORS: tuple[str, ...] = ("#d62728", "#1f77b4", "#2ca02c", "#ff7f0e", "#9467bd")
 WINDOW_S = 30.0
+MAX_POINTS = 400
+
+
+def thin_window(
+    arrays: tuple[np.ndarray, ...], *, window_s: float = WINDOW_S, max_points: int = MAX_POINTS
+) -> tuple[np.ndarray, ...]:
+    """The last ``window_s`` of (t, y...) arrays, every k-th sample so at most ``max_points``
+    remain (the newest always kept), as float32: what a chart a few hundred pixels wide needs,
+    at a fraction of the bytes."""
+    t = arrays[0]
+    keep = np.flatnonzero(t >= t[-1] - window_s) if len(t) else np.zeros(0, dtype=np.intp)
+    step = max(1, -(-len(keep) // max_points))
+    keep = keep[::-1][::step][::-1]
+    return tuple(np.asarray(a[keep], dtype=np.float32) for a in arrays)
 
 
 class PlotsPanel:
@@ -97,10 +111,8 @@ class PlotsPanel:
             torque = self._torque[str(self.limb.value)].arrays()
         if len(power[0]) < 2:
             return False
-        keep = power[0] >= power[0][-1] - WINDOW_S
-        self.power_plot.data = tuple(a[keep] for a in power)
-        keep = torque[0] >= torque[0][-1] - WINDOW_S
-        self.torque_plot.data = tuple(a[keep] for a in torque)
+        self.power_plot.data = thin_window(power)
+        self.torque_plot.data = thin_window(torque)
         return True
 
     def show_window(

@@ -67,6 +67,7 @@ class RobotView:
             precision="float32", point_shape="circle", visible=False,
         )
         self._last_label: tuple[str, tuple[float, ...]] = ("", ())
+        self._last_support: object = None
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -78,7 +79,7 @@ class RobotView:
         by_name = {j.name: j.position_rad for j in telemetry.joints}
         base_pos = np.zeros(3)
         out = np.array([0.0, 0.0, 1.0])
-        with self._server.atomic():
+        with self._server.atomic():  # base pose and joints land in the same frame
             if telemetry.T_world_base is not None:
                 wxyz, base_pos = pose_of(telemetry.T_world_base)
                 out = np.asarray(telemetry.T_world_base, dtype=np.float64)[:3, 2]
@@ -87,6 +88,17 @@ class RobotView:
             if self._urdf is not None and self._joint_names:
                 cfg = np.array([by_name.get(n, 0.0) for n in self._joint_names])
                 self._urdf.update_cfg(cfg)
+        # Re-adding the overlays every frame floods the client (and starves its GUI
+        # updates): redraw them only when what they show has changed.
+        key = (
+            tuple(np.round(base_pos, 3)),
+            tuple((t.limb, t.grip, tuple(np.round(t.foot_world_m, 3)) if t.foot_world_m else None)
+                  for t in telemetry.limbs),
+            None if telemetry.stability_margin_m is None
+            else round(telemetry.stability_margin_m, 3),
+        )
+        if key != self._last_support:
+            self._last_support = key
             self._draw_support(telemetry, base_pos, out)
 
     def _draw_support(
