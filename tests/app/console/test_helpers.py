@@ -152,3 +152,16 @@ def test_window_before_cursor() -> None:
     t = np.arange(10.0)
     assert window_before(t, 5.0, 2.0) == slice(4, 6)
     assert window_before(t, -1.0, 2.0) == slice(0, 0)
+
+
+def test_thin_window_keeps_the_last_30_s_newest_sample_and_caps_points() -> None:
+    from app.console._plots_panel import thin_window  # noqa: PLC0415
+
+    t = np.arange(0.0, 60.0, 0.02)
+    t_out, y_out = thin_window((t, 2 * t), window_s=30.0, max_points=400)
+    assert len(t_out) <= 400 and t_out.dtype == np.float32
+    assert t_out[-1] == pytest.approx(t[-1]) and t_out[0] >= t[-1] - 30.0
+    np.testing.assert_allclose(y_out, 2 * t_out, rtol=1e-6)
+    assert np.all(np.diff(t_out) > 0)
+    short = thin_window((t[:10], t[:10]), window_s=30.0, max_points=400)
+    assert len(short[0]) == 10
