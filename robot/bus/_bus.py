@@ -248,6 +248,12 @@ class DynamixelBus:
         status = self.read_raw("Hardware_Error_Status", name, raise_on_fault=False)
         return ServoFault(name, status)
 
+    def _resync(self) -> None:
+        """After a failed exchange, let the late rest of its reply drain before the next one."""
+        dropped = self._port.drain_line()
+        if dropped:
+            logger.debug("discarded %d late bytes after a failed exchange", dropped)
+
     def ping(self, name: str, *, retries: int = 2) -> int:
         """Model number of ``name`` (CommunicationError if it never answers)."""
         self._require_connected()
@@ -259,6 +265,7 @@ class DynamixelBus:
                 return int(number)
             reason = self._packet.getTxRxResult(result)
             logger.debug("ping %s try %d: %s", name, attempt + 1, reason)
+            self._resync()
         raise CommunicationError("ping", [name], reason, retries + 1)
 
     def read_raw(
@@ -278,6 +285,7 @@ class DynamixelBus:
                 return decode_bytes(reg, data)
             reason = self._packet.getTxRxResult(result)
             logger.debug("read %s of %s try %d: %s", register, name, attempt + 1, reason)
+            self._resync()
         raise CommunicationError(f"read {register}", [name], reason, retries + 1)
 
     def read(
@@ -308,6 +316,7 @@ class DynamixelBus:
                 return
             reason = self._packet.getTxRxResult(result)
             logger.debug("write %s of %s try %d: %s", register, name, attempt + 1, reason)
+            self._resync()
         raise CommunicationError(f"write {register}", [name], reason, retries + 1)
 
     def write(self, register: str, name: str, value: float, *, retries: int = 2) -> None:
@@ -364,6 +373,7 @@ class DynamixelBus:
             logger.debug(
                 "sync read %s try %d: %s at %s", registers[0], attempt + 1, reason, failed
             )
+            self._resync()
         what = f"sync read {registers[0]}" + ("" if len(registers) == 1 else f"..{registers[-1]}")
         raise CommunicationError(what, [failed or "?"], reason, retries + 1)
 

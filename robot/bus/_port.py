@@ -45,6 +45,27 @@ class LowLatencyPortHandler(PortHandler):  # type: ignore[misc]
         return data
 
 
+    def drain_line(self, *, max_ms: float = 20.0) -> int:
+        """Discard bytes until the line has been quiet for twice the latency timer + 1 ms.
+
+        After a timed-out exchange the rest of the late reply may still be on its way; the
+        SDK clears the port only before it sends, so those bytes would land inside the next
+        exchange's reply and be read as it (a wrong position, a phantom CRC error). Waiting
+        for silence costs ~3 ms once per failure. Returns the number of bytes discarded;
+        gives up after ``max_ms`` of continuous chatter.
+        """
+        idle_s = (self.latency_timer_ms * 2.0 + 1.0) / 1000.0
+        give_up = self.getCurrentTime() + max_ms
+        dropped = 0
+        while self.getCurrentTime() < give_up:
+            ready, _, _ = select.select([self.ser.fileno()], [], [], idle_s)
+            if not ready:
+                break
+            dropped += len(self.ser.read(self.ser.in_waiting or 1))
+        self.ser.reset_input_buffer()
+        return dropped
+
+
 def usb_latency_timer_ms(port: str, sysfs_root: str = "/sys/bus/usb-serial/devices") -> int | None:
     """The FTDI/U2D2 latency timer [ms] the kernel uses for ``port`` (``/dev/ttyUSB0``), or None
     when the port is not a USB serial adapter (a pty, a missing device)."""
