@@ -151,11 +151,9 @@ def load_session(path: str | Path) -> RecordedSession:
         elif topic == "/server/ack":
             ack = msg.get("message", {})
             mid = ack.get("id")
-            sent = commands.get(mid) if isinstance(mid, str) else None
-            if sent is not None and sent[1].get("type") == "heartbeat":
-                continue
             if ack.get("command") == "heartbeat":
                 continue
+            sent = commands.get(mid) if isinstance(mid, str) else None
             if ack.get("accepted"):
                 events.append(SessionEvent(t, "ack", f"accepted {ack.get('command', '')}", mid))
                 if sent is not None and sent[1].get("type") == "set_foothold":
