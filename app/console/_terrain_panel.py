@@ -71,8 +71,9 @@ class TerrainPanel:
         """Replace what is drawn by ``terrain`` (one atomic scene update)."""
         # A map whose scan is its candidates (the server's map) is drawn once, not twice.
         has_scan = terrain.scan_points is not terrain.points
-        scan_idx = display_indices(terrain.scan_points, self._max_display_points // 2)
-        scan = terrain.scan_points[scan_idx] if has_scan else np.zeros((0, 3), np.float32)
+        scan = (terrain.scan_points[display_indices(terrain.scan_points,
+                                                    self._max_display_points // 2)]
+                if has_scan else np.zeros((0, 3), np.float32))
         cand_idx = display_indices(
             terrain.points, self._max_display_points, keep=terrain.graspable
         )
