@@ -61,8 +61,7 @@ class RecordedSession:
 
     def events_before(self, time_s: float, count: int) -> list[SessionEvent]:
         """The last ``count`` events at or before ``time_s``, oldest first."""
-        times = [e.time_s for e in self.events]
-        hi = bisect.bisect_right(times, time_s)
+        hi = bisect.bisect_right(self.events, time_s, key=lambda e: e.time_s)
         return self.events[max(0, hi - count):hi]
 
     def steps_before(self, time_s: float) -> list[tuple[float, str, tuple[float, float, float]]]:
