@@ -6,7 +6,6 @@ import logging
 import threading
 import time
 
-import numpy as np
 import viser
 
 from ._faults_panel import FaultsPanel
@@ -115,10 +114,7 @@ class PlaybackApp:
         telemetry = s.telemetry_at(t)
         if telemetry is not None:
             if not self._framed and telemetry.T_world_base is not None:
-                pose = np.asarray(telemetry.T_world_base)
-                self.terrain.look_from(pose[:3, 3], pose[:3, 2], 1.0)
-                for client in self.server.get_clients().values():
-                    self.terrain.look_from(pose[:3, 3], pose[:3, 2], 1.0, client)
+                self.terrain.look_at_base(telemetry.T_world_base)
                 self._framed = True
             self.robot.update(telemetry)
             self.limbs.update(telemetry)

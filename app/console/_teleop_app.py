@@ -336,10 +336,7 @@ class TeleopApp:
             if limb.foot_world_m is not None and limb.grip == "gripped"
         })
         if not self._framed and self.terrain.terrain is None and telemetry.T_world_base:
-            pose = np.asarray(telemetry.T_world_base)
-            self.terrain.look_from(pose[:3, 3], pose[:3, 2], 1.0)
-            for client in self.server.get_clients().values():
-                self.terrain.look_from(pose[:3, 3], pose[:3, 2], 1.0, client)
+            self.terrain.look_at_base(telemetry.T_world_base)
             self._framed = True
 
     def _show_reach(self, telemetry: protocol.Telemetry) -> None:

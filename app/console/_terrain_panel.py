@@ -144,6 +144,13 @@ class TerrainPanel:
         extent = float(np.max(pts.max(axis=0) - pts.min(axis=0)))
         self.look_from(center, view_direction(pts), max(extent * 0.85, 0.3), client)
 
+    def look_at_base(self, t_world_base: npt.ArrayLike) -> None:
+        """Every camera (the initial one and each connected client's) 1 m out along the base's
+        z axis, looking at the base (no map to frame yet)."""
+        pose = np.asarray(t_world_base)
+        for client in (None, *self._server.get_clients().values()):
+            self.look_from(pose[:3, 3], pose[:3, 2], 1.0, client)
+
     def look_from(
         self,
         center: npt.ArrayLike,
