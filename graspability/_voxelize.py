@@ -33,6 +33,14 @@ def sorted_unique(values: np.ndarray) -> np.ndarray:
     return ordered[keep]
 
 
+def _unique_scan_order(idx: np.ndarray, dims: tuple[int, int, int]) -> np.ndarray:
+    """(M, 3) int32: the distinct rows of int64 ``idx`` (all inside ``dims``), in scan order."""
+    linear = sorted_unique((idx[:, 0] * dims[1] + idx[:, 1]) * dims[2] + idx[:, 2])
+    i, rest = np.divmod(linear, dims[1] * dims[2])
+    j, k = np.divmod(rest, dims[2])
+    return np.column_stack([i, j, k]).astype(np.int32)
+
+
 @dataclass(frozen=True)
 class TerrainVoxels:
     """Solid voxels of the terrain matrix, in the regression-plane frame.
@@ -75,14 +83,11 @@ class TerrainVoxels:
         idx = idx.astype(np.int64)
         if idx.size and (idx.min() < 0 or np.any(idx.max(axis=0) >= np.asarray(dims))):
             raise ValueError(f"ijk has indices outside shape {dims}")
-        linear = sorted_unique((idx[:, 0] * dims[1] + idx[:, 1]) * dims[2] + idx[:, 2])
-        i, rest = np.divmod(linear, dims[1] * dims[2])
-        j, k = np.divmod(rest, dims[2])
-        out = np.column_stack([i, j, k]).astype(np.int32)
+        shape3 = (dims[0], dims[1], dims[2])
         origin = np.asarray(origin_m, dtype=_F).reshape(3)
         return TerrainVoxels(
-            ijk=out,
-            shape=(dims[0], dims[1], dims[2]),
+            ijk=_unique_scan_order(idx, shape3),
+            shape=shape3,
             origin_m=origin,
             voxel_size_m=float(voxel_size_m),
             frame=frame,
@@ -149,12 +154,10 @@ def voxelize(
             "bounds there); dropped", int((~inside).sum())
         )
         idx = idx[inside]
-    linear = sorted_unique((idx[:, 0] * dims[1] + idx[:, 1]) * dims[2] + idx[:, 2])
-    i, rest = np.divmod(linear, dims[1] * dims[2])
-    j, k = np.divmod(rest, dims[2])
+    shape = (int(dims[0]), int(dims[1]), int(dims[2]))
     terrain = TerrainVoxels(
-        ijk=np.column_stack([i, j, k]).astype(np.int32),
-        shape=(int(dims[0]), int(dims[1]), int(dims[2])),
+        ijk=_unique_scan_order(idx, shape),
+        shape=shape,
         origin_m=lo.astype(_F),
         voxel_size_m=v,
         frame=frame,
