@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import hmac
 from typing import Annotated
 
 from fastapi import Depends, Header, HTTPException, status
 from starlette.requests import HTTPConnection
 
 from app.server._hub import ServerHub
+from app.server._lease import token_matches
 from app.server._robot_link import RobotLink
 from app.server._settings import ServerSettings
 from app.server._terrain import TerrainService
@@ -46,8 +46,7 @@ def _authorized(settings: SettingsDep,
                 authorization: Annotated[str | None, Header()] = None) -> None:
     """Routes that change the server need ``Authorization: Bearer <control token>``."""
     scheme, _, token = (authorization or "").partition(" ")
-    if scheme.lower() != "bearer" or not hmac.compare_digest(token.encode(),
-                                                             settings.token.encode()):
+    if scheme.lower() != "bearer" or not token_matches(token, settings.token):
         raise HTTPException(status.HTTP_401_UNAUTHORIZED,
                             detail="send 'Authorization: Bearer <control token>'",
                             headers={"WWW-Authenticate": "Bearer"})

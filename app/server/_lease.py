@@ -10,9 +10,14 @@ import hmac
 import logging
 from dataclasses import dataclass
 
-__all__ = ["ControlLease", "LeaseRefused"]
+__all__ = ["ControlLease", "LeaseRefused", "token_matches"]
 
 logger = logging.getLogger(__name__)
+
+
+def token_matches(given: str | None, token: str) -> bool:
+    """Whether ``given`` is the control ``token`` (compared in constant time)."""
+    return given is not None and hmac.compare_digest(given.encode(), token.encode())
 
 
 class LeaseRefused(Exception):
@@ -52,7 +57,7 @@ class ControlLease:
 
     def token_ok(self, token: str | None) -> bool:
         """Whether ``token`` is the control token."""
-        return token is not None and hmac.compare_digest(token.encode(), self._token.encode())
+        return token_matches(token, self._token)
 
     def acquire(self, client_id: str, token: str | None, now_s: float) -> None:
         """Grant the lease to ``client_id``; raise :class:`LeaseRefused` if the token is wrong or
