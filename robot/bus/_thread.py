@@ -20,6 +20,7 @@ from collections import deque
 from collections.abc import Callable, Iterable, Mapping
 from concurrent.futures import Future
 from dataclasses import dataclass
+from itertools import islice
 from types import MappingProxyType
 from typing import Any, TypeVar
 
@@ -399,8 +400,8 @@ class BusThread:
             self._snapshot = new
 
     def _stats(self, io_start: float) -> CycleStats:
-        with self._lock:
-            starts = list(self._starts)[-self._window :]
+        with self._lock:  # only the last window: the deque holds up to 100 000 starts
+            starts = list(islice(reversed(self._starts), self._window))[::-1]
         rate = (len(starts) - 1) / (starts[-1] - starts[0]) if len(starts) > 1 else 0.0
         last_period = starts[-1] - starts[-2] if len(starts) > 1 else 0.0
         return CycleStats(
