@@ -20,7 +20,7 @@ import graspability
 from app import protocol
 from app.server._settings import ServerSettings
 from app.server._telemetry import preview_message
-from app.server._terrain import assess_from_viewpoint
+from app.server._terrain import assess_from_viewpoint, load_scan
 from robot import RobotDescription, RobotError, load_robot_description
 from robot.control import (
     CommandResult,
@@ -80,9 +80,7 @@ class RobotLink:
         if not self.settings.flat_wall:
             path = self.settings.terrain_path
             if path is not None:
-                points = graspability.load_point_cloud(path)
-                viewpoint = graspability.read_pcd_viewpoint(path) \
-                    if path.suffix.lower() == ".pcd" else None
+                points, viewpoint = load_scan(path)
             else:
                 points = graspability.synthetic_test_field(incline_deg=self.settings.incline_deg)
                 viewpoint = graspability.synthetic_scan_origin(self.settings.incline_deg)

@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 import graspability
 from app.server._recorder import SessionRecorder, point_cloud_message
 
-__all__ = ["ScoredMap", "TerrainJob", "TerrainService", "assess_from_viewpoint"]
+__all__ = ["ScoredMap", "TerrainJob", "TerrainService", "assess_from_viewpoint", "load_scan"]
 
 logger = logging.getLogger(__name__)
 
@@ -84,6 +84,15 @@ def assess_from_viewpoint(points_m: NDArray[np.floating[Any]], gripper_name: str
                                viewpoint=viewpoint_m, progress=progress)
 
 
+def load_scan(path: str | Path) -> tuple[NDArray[np.float32], NDArray[np.float64] | None]:
+    """A scan file's points and its scanner position (a PCD's ``VIEWPOINT``; ``None`` for
+    other formats)."""
+    points = graspability.load_point_cloud(path)
+    viewpoint = graspability.read_pcd_viewpoint(path) \
+        if Path(path).suffix.lower() == ".pcd" else None
+    return points, viewpoint
+
+
 def _score_in_worker(path: str, gripper_name: str, out: Any) -> None:
     """Worker-process entry: load, assess, send progress and the arrays back over ``out``.
 
@@ -92,13 +101,10 @@ def _score_in_worker(path: str, gripper_name: str, out: Any) -> None:
     """
     try:
         os.nice(_WORKER_NICENESS)
-        viewpoint = None
         if path.endswith(".npy"):
-            points = np.load(path).astype(np.float32)
+            points, viewpoint = np.load(path).astype(np.float32), None
         else:
-            points = graspability.load_point_cloud(path)
-            if path.lower().endswith(".pcd"):
-                viewpoint = graspability.read_pcd_viewpoint(path)
+            points, viewpoint = load_scan(path)
         out.put(("points", points))
         out.put(("progress", 0.05, f"{points.shape[0]} points loaded"))
 
