@@ -31,12 +31,18 @@ class RollingSeries:
     def __len__(self) -> int:
         return self._count
 
+    @property
+    def last_time_s(self) -> float | None:
+        """Time [s] of the newest sample (None when empty)."""
+        return float(self._t[(self._next - 1) % self.capacity]) if self._count else None
+
     def append(self, t_s: float, values: npt.ArrayLike) -> None:
         """Add one sample; ``values`` has one entry per series. Out-of-order times raise."""
         row = np.asarray(values, dtype=np.float64).reshape(-1)
         if row.shape != (self._y.shape[0],):
             raise ValueError(f"expected {self._y.shape[0]} values, got {row.shape[0]}")
-        if self._count and t_s < self._t[(self._next - 1) % self.capacity]:
+        last = self.last_time_s
+        if last is not None and t_s < last:
             raise ValueError("samples must arrive in time order")
         self._t[self._next] = t_s
         self._y[:, self._next] = row

@@ -79,9 +79,12 @@ class PlotsPanel:
     def clear(self) -> None:
         """Forget all samples (playback seek)."""
         with self._lock:
-            self._power.clear()
-            for series in self._torque.values():
-                series.clear()
+            self._clear_series()
+
+    def _clear_series(self) -> None:
+        self._power.clear()
+        for series in self._torque.values():
+            series.clear()
 
     def add(self, telemetry: protocol.Telemetry) -> None:
         """Buffer one snapshot; joints missing from it count as 0 N·m."""
@@ -90,10 +93,9 @@ class PlotsPanel:
         if power is None:
             power = sum(j.power_w or 0.0 for j in telemetry.joints)
         with self._lock:
-            if len(self._power) and telemetry.time_s < self._power.arrays()[0][-1]:
-                self._power.clear()
-                for series in self._torque.values():
-                    series.clear()
+            last = self._power.last_time_s
+            if last is not None and telemetry.time_s < last:  # time went back: start afresh
+                self._clear_series()
             self._power.append(telemetry.time_s, [power])
             for limb, series in self._torque.items():
                 series.append(
