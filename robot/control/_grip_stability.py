@@ -17,26 +17,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-
-def _hull_order(points_2d: np.ndarray) -> list[int]:
-    """Indices of the convex hull of (n, 2) points, counter-clockwise (monotone chain)."""
-    order = sorted(range(len(points_2d)), key=lambda i: (points_2d[i, 0], points_2d[i, 1]))
-
-    def cross(o: int, a: int, b: int) -> float:
-        oa, ob = points_2d[a] - points_2d[o], points_2d[b] - points_2d[o]
-        return float(oa[0] * ob[1] - oa[1] * ob[0])
-
-    lower: list[int] = []
-    for i in order:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], i) <= 0:
-            lower.pop()
-        lower.append(i)
-    upper: list[int] = []
-    for i in reversed(order):
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], i) <= 0:
-            upper.pop()
-        upper.append(i)
-    return lower[:-1] + upper[:-1]
+from robot.statics._stability import convex_hull_order
 
 
 def grip_stability_margin(
@@ -72,7 +53,7 @@ def grip_stability_margin(
     e1 = vt[0]
     e2 = _cross(normal, e1)
     flat = np.stack([(feet - centroid) @ e1, (feet - centroid) @ e2], axis=1)
-    hull = _hull_order(flat)
+    hull = convex_hull_order(flat)
     weight_vector = mass_kg * gravity
     margins = []
     for k, i in enumerate(hull):

@@ -16,24 +16,25 @@ from robot.errors import StaticsError
 logger = logging.getLogger(__name__)
 
 
-def _convex_hull_ccw(points_2d: np.ndarray) -> np.ndarray:
-    """Counter-clockwise convex hull (monotone chain) of ``(n,2)`` points."""
-    pts = sorted(map(tuple, points_2d.tolist()))
+def convex_hull_order(points_2d: np.ndarray) -> list[int]:
+    """Indices of the convex hull of (n, 2) points, counter-clockwise (monotone chain)."""
+    order = sorted(range(len(points_2d)), key=lambda i: (points_2d[i, 0], points_2d[i, 1]))
 
-    def cross(o: tuple[float, ...], a: tuple[float, ...], b: tuple[float, ...]) -> float:
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    def cross(o: int, a: int, b: int) -> float:
+        oa, ob = points_2d[a] - points_2d[o], points_2d[b] - points_2d[o]
+        return float(oa[0] * ob[1] - oa[1] * ob[0])
 
-    lower: list[tuple[float, ...]] = []
-    for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+    lower: list[int] = []
+    for i in order:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], i) <= 0:
             lower.pop()
-        lower.append(p)
-    upper: list[tuple[float, ...]] = []
-    for p in reversed(pts):
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+        lower.append(i)
+    upper: list[int] = []
+    for i in reversed(order):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], i) <= 0:
             upper.pop()
-        upper.append(p)
-    return np.array(lower[:-1] + upper[:-1])
+        upper.append(i)
+    return lower[:-1] + upper[:-1]
 
 
 def _segment_distance(point: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
@@ -93,7 +94,8 @@ def tumble_stability_margin(
     projected = com + (float((centroid - com) @ normal) / along) * down
     e1 = vt[0]
     e2 = np.cross(normal, e1)
-    hull = _convex_hull_ccw(np.stack([(pts - centroid) @ e1, (pts - centroid) @ e2], axis=1))
+    flat = np.stack([(pts - centroid) @ e1, (pts - centroid) @ e2], axis=1)
+    hull = flat[convex_hull_order(flat)]
     p2 = np.array([(projected - centroid) @ e1, (projected - centroid) @ e2])
     inside = True
     dists = []
