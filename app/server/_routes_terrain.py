@@ -7,7 +7,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, HTTPException, Query, Request, status
 
 from app.server._deps import AuthorizedDep, SettingsDep, TerrainDep
-from app.server._terrain import ScoredMap
+from app.server._terrain import ScoredMap, TerrainJob, TerrainService
 
 __all__ = ["router"]
 
@@ -26,6 +26,13 @@ def _map_json(scored: ScoredMap, max_points: int) -> dict[str, Any]:
         "graspable": scored.graspable[::step].tolist(),
         "seconds": scored.seconds,
     }
+
+
+def _job_or_404(terrain: TerrainService, job_id: str) -> TerrainJob:
+    try:
+        return terrain.job(job_id)
+    except KeyError as exc:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=str(exc.args[0])) from None
 
 
 @router.post("", status_code=status.HTTP_202_ACCEPTED)
@@ -53,20 +60,14 @@ def list_jobs(terrain: TerrainDep) -> list[dict[str, Any]]:
 @router.get("/jobs/{job_id}")
 def job_status(job_id: str, terrain: TerrainDep) -> dict[str, Any]:
     """One job's state and progress (0..1)."""
-    try:
-        return terrain.job(job_id).summary()
-    except KeyError as exc:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=str(exc.args[0])) from None
+    return _job_or_404(terrain, job_id).summary()
 
 
 @router.get("/jobs/{job_id}/map")
 def job_map(job_id: str, terrain: TerrainDep,
             max_points: Annotated[int, Query(ge=1, le=2_000_000)] = 200_000) -> dict[str, Any]:
     """The graspability map a finished job produced (thinned to ``max_points``)."""
-    try:
-        job = terrain.job(job_id)
-    except KeyError as exc:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=str(exc.args[0])) from None
+    job = _job_or_404(terrain, job_id)
     if job.result is None:
         raise HTTPException(status.HTTP_409_CONFLICT,
                             detail=f"job {job_id} is {job.state}: {job.message}")
