@@ -166,18 +166,6 @@ class TerrainService:
         self._start(job, path)
         return job
 
-    def submit_points(self, name: str, points_m: NDArray[np.floating[Any]]) -> TerrainJob:
-        """Score an in-memory cloud (N,3) [m] (the simulated wall's terrain)."""
-        points = np.asarray(points_m, dtype=np.float32)
-        if points.ndim != 2 or points.shape[1] != 3 or points.shape[0] == 0:
-            raise ValueError(f"points must have shape (N, 3) with N > 0, got {points.shape}")
-        job = TerrainJob(job_id=uuid.uuid4().hex[:10], name=name)
-        self._upload_dir.mkdir(parents=True, exist_ok=True)
-        path = self._upload_dir / f"{job.job_id}-{name}.npy"
-        np.save(path, points)
-        self._start(job, path)
-        return job
-
     def wait(self, job_id: str, timeout_s: float) -> TerrainJob:
         """Block until the job ends or ``timeout_s`` passes (for scripts and tests)."""
         deadline = time.monotonic() + timeout_s
