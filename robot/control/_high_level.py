@@ -133,7 +133,7 @@ class HighLevelController:
         self.bus_requests: list[BusRequest] = []
         self.last_event = ""
         gripper = description.gripper
-        self._closed_rad = gripper.closed_horn_rad / gripper.worm_reduction * gripper.sign
+        self._closed_rad = gripper.closed_joint_rad
         self.open_rad = (
             gripper.horn_for_closure(settings.release_closure) / gripper.worm_reduction
         ) * gripper.sign

@@ -72,10 +72,7 @@ def position_ranges(description: RobotDescription) -> dict[str, tuple[float, flo
     """Where each servo can be [rad]: joint limits, and the gripper's travel (worm wheel)."""
     ranges = dict(description.joint_limits())
     gripper = description.gripper
-    ends = sorted(
-        (gripper.open_horn_rad * gripper.sign / gripper.worm_reduction,
-         gripper.closed_horn_rad * gripper.sign / gripper.worm_reduction)
-    )
+    ends = sorted((gripper.open_joint_rad, gripper.closed_joint_rad))
     for limb in description.limbs:
         ranges[limb.gripper_name] = (ends[0], ends[1])
     return ranges

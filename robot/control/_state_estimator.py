@@ -83,8 +83,8 @@ class StateEstimator:
         self.pose = BasePoseEstimator(T_world_base, settings.slip_threshold_m)
         self._initial_T = np.asarray(T_world_base, dtype=float).copy()
         gripper = description.gripper
-        self.closed_rad = gripper.closed_horn_rad / gripper.worm_reduction * gripper.sign
-        self.open_rad = gripper.open_horn_rad / gripper.worm_reduction * gripper.sign
+        self.closed_rad = gripper.closed_joint_rad
+        self.open_rad = gripper.open_joint_rad
         self.open_target_rad = open_target_rad
         self.grip_current_a = grip_current_a
         self.bite_current_a = bite_current_a
