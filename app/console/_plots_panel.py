@@ -129,9 +129,3 @@ class PlotsPanel:
         self.power_plot.data = (times_s, power_w)
         limb_torques = torques_nm[str(self.limb.value)]
         self.torque_plot.data = (times_s, *(row for row in limb_torques))
-
-    def latest_power_w(self) -> float | None:
-        """The last buffered total power [W] (None before any telemetry)."""
-        with self._lock:
-            power = self._power.arrays()
-        return float(power[1][-1]) if len(power[0]) else None
