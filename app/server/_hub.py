@@ -27,7 +27,7 @@ from app.server._lease import ControlLease, LeaseRefused
 from app.server._recorder import SessionRecorder
 from app.server._robot_link import RobotLink
 from app.server._settings import ServerSettings
-from app.server._telemetry import fault_reports, telemetry_from_state
+from app.server._telemetry import telemetry_from_state
 from robot.control import commands as robot_commands
 
 __all__ = ["ServerHub"]
@@ -333,7 +333,7 @@ class ServerHub:
             self.telemetry_sent += 1
             if self.recorder is not None:
                 self.recorder.log("/telemetry", text)
-            faults = fault_reports(state)
+            faults = telemetry.faults
             if faults != self._faults:
                 self._faults = faults
                 self._record("/faults", None, {"faults": [f.model_dump() for f in faults]})
