@@ -228,8 +228,8 @@ class HighLevelController:
         self.swing_limb = command.limb
         return CommandResult.ok(f"{command.limb} is the swing limb")
 
-    def _free_limb(self, limb: str, view: ControlView, action: str) -> CommandResult:
-        """The limb must be the selected one and hold nothing, and nothing else may move."""
+    def _selected(self, limb: str, action: str) -> CommandResult:
+        """The limb must be the selected swing limb."""
         if self.swing_limb != limb:
             selected = self.swing_limb or "none"
             return CommandResult.refuse(
@@ -237,6 +237,13 @@ class HighLevelController:
                 f"{limb} is not the swing limb (selected: {selected}); "
                 f"select it before you {action}",
             )
+        return OK
+
+    def _free_limb(self, limb: str, view: ControlView, action: str) -> CommandResult:
+        """The limb must be the selected one and hold nothing, and nothing else may move."""
+        selected = self._selected(limb, action)
+        if not selected.accepted:
+            return selected
         grip = view.grip.get(limb, "open")
         if grip in HOLDING_STATES or grip == "closing":
             return CommandResult.refuse(
@@ -437,12 +444,9 @@ class HighLevelController:
         result = safety.first_refusal(self._can_move(view), self._idle())
         if not result.accepted:
             return result
-        if self.swing_limb != limb:
-            return CommandResult.refuse(
-                "limb_not_selected",
-                f"{limb} is not the swing limb (selected: {self.swing_limb or 'none'}); "
-                "select it before you release it",
-            )
+        selected = self._selected(limb, "release it")
+        if not selected.accepted:
+            return selected
         if limb in self.grippers:
             return CommandResult.refuse("busy", f"{limb}'s gripper is still moving")
         holding = set(view.gripping)
