@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 import re
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -16,6 +15,8 @@ from typing import Any
 
 import pytest
 
+from app.console._demo import free_port
+
 REPO = Path(__file__).resolve().parents[3]
 ARTIFACTS = REPO / "artifacts"
 CHROMIUM = "/usr/bin/chromium"
@@ -23,13 +24,6 @@ CHROMIUM_ARGS = [
     "--headless", "--no-sandbox", "--enable-unsafe-swiftshader", "--disable-gpu",
     "--disable-background-networking", "--disable-component-update", "--no-first-run",
 ]
-
-
-def free_port() -> int:
-    """A free TCP port on 127.0.0.1."""
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
 
 
 class CliProcess:

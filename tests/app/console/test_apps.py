@@ -3,7 +3,6 @@ protocol messages, and playback at the cursor."""
 
 from __future__ import annotations
 
-import socket
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -20,15 +19,9 @@ from app.console._teleop_app import TeleopApp
 from app.console._terrain_map import TerrainMap
 
 
-def _free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
-
-
 @pytest.fixture
-def viser_server() -> Iterator[viser.ViserServer]:
-    server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
+def viser_server(port: int) -> Iterator[viser.ViserServer]:
+    server = viser.ViserServer(host="127.0.0.1", port=port, verbose=False)
     yield server
     server.stop()
 
