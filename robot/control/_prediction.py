@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from robot._description import RobotDescription
+from robot.control import safety
 from robot.control._grip_stability import grip_stability_margin
 from robot.errors import StaticsError
 from robot.kinematics import limb_forward, limb_gravity_torques
@@ -133,4 +134,4 @@ class StancePredictor:
 
     def margins_nm(self, torques_nm: Mapping[str, float]) -> dict[str, float]:
         """``limit - |τ|`` [N·m] per joint in ``torques_nm``."""
-        return {name: self.torque_limits_nm[name] - abs(tau) for name, tau in torques_nm.items()}
+        return safety.torque_margins_nm(torques_nm, self.torque_limits_nm)
