@@ -23,11 +23,6 @@ def raw() -> dict[str, Any]:
     return tomllib.loads(DEFAULT_DESCRIPTION_PATH.read_text())
 
 
-@pytest.fixture(scope="module")
-def description() -> RobotDescription:
-    return load_robot_description()
-
-
 def test_masses_match_the_paper(description: RobotDescription) -> None:
     assert description.base.mass_kg == pytest.approx(2.8)
     for limb in description.limbs:

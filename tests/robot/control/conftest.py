@@ -1,4 +1,5 @@
-"""Fixtures for the controller tests: the description and robots on the simulated wall.
+"""Fixtures for the controller tests: robots on the simulated wall (the description comes from
+tests/robot/conftest.py).
 
 The simulation runs in real time, so the system tests keep motions short: a release opens the
 gripper to 80 % closure (below the 90 % at which the spines hold) rather than all the way.
@@ -16,11 +17,6 @@ from robot.control import ControlSettings, RobotState, SimulatedRobotSystem, sim
 from robot.control import commands as cmd
 
 FAST = ControlSettings(release_closure=0.8)
-
-
-@pytest.fixture(scope="session")
-def description() -> robot.RobotDescription:
-    return robot.load_robot_description()
 
 
 @pytest.fixture

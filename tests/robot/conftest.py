@@ -1,4 +1,4 @@
-"""Fixtures for the statics tests: the default robot description."""
+"""Fixtures for every robot test: the default robot description."""
 
 from __future__ import annotations
 
