@@ -19,7 +19,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Iterable, Mapping
 from concurrent.futures import Future
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from itertools import islice
 from types import MappingProxyType
 from typing import Any, TypeVar
@@ -391,11 +391,7 @@ class BusThread:
             old = self._snapshot
         if old is None:
             raise BusError("BusThread: the first state read failed")
-        new = JointStates(
-            old.timestamp_s, old.positions_rad, old.velocities_rad_s, old.currents_a,
-            old.torques_nm, old.temperatures_c, old.voltages_v, old.faults, True,
-            self._stats(io_start),
-        )
+        new = replace(old, stale=True, stats=self._stats(io_start))
         with self._lock:
             self._snapshot = new
 
