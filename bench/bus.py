@@ -3,8 +3,10 @@
 Runs a ``BusThread`` at 200 Hz for ``--seconds`` on 20 emulated servos (one sync write of goals +
 one sync read of the present state per cycle, a controller thread changing every goal each
 cycle), first with the chain in a separate process (``limbero sim-bus --plain``, as real servos
-are) and then in-process. Prints the measured rate, period jitter p50/p99/max, stale cycles, and
-the wire time one cycle would take at 1, 2 and 4 Mbit/s (bytes x 10 bits / baud + return delays).
+are) and then in-process. Prints the measured rate, period jitter p50/p99/max, stale cycles, the
+bus thread's CPU time per cycle, and the wire time one cycle would take at 1, 2 and 4 Mbit/s
+(bytes x 10 bits / baud + return delays). Beside each run an empty loop of the same period runs
+in a process of its own (``bench/_host.py``): the host's floor, which a VM's pauses set.
 
     .venv/bin/python bench/bus.py [--seconds 10] [--rate 200]
 """
@@ -20,6 +22,8 @@ import sys
 import threading
 import time
 from pathlib import Path
+
+from _host import HostProbe, describe, percentile
 
 from robot.bus import BusThread, DynamixelBus, MotorSpec
 from robot.sim import EmulatedChain, Exchange
@@ -37,10 +41,11 @@ def motors() -> dict[str, MotorSpec]:
     return out
 
 
-def percentile(values: list[float], q: float) -> float:
-    """The q-quantile (0..1) of ``values`` (nearest rank)."""
-    ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, max(0, math.ceil(q * len(ordered)) - 1))]
+def thread_cpu_s(native_id: int) -> float:
+    """CPU seconds (user + system) a thread of this process has used, from /proc."""
+    with open(f"/proc/self/task/{native_id}/stat", encoding="ascii") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def run_cycles(port: str, seconds: float, rate_hz: float) -> dict[str, float]:
@@ -62,10 +67,13 @@ def run_cycles(port: str, seconds: float, rate_hz: float) -> dict[str, float]:
     ctl = threading.Thread(target=controller, daemon=True)
     ctl.start()
     time.sleep(0.5)  # settle
-    first = thread.state().stats
+    assert thread._thread is not None and thread._thread.native_id is not None
+    tid = thread._thread.native_id
+    first, cpu0 = thread.state().stats, thread_cpu_s(tid)
     start = time.monotonic()
-    time.sleep(seconds)
-    last = thread.state().stats
+    with HostProbe(rate_hz) as probe:
+        time.sleep(seconds)
+    last, cpu1 = thread.state().stats, thread_cpu_s(tid)
     stop.set()
     ctl.join()
     starts = [t for t in thread.cycle_starts() if t >= start]
@@ -83,6 +91,8 @@ def run_cycles(port: str, seconds: float, rate_hz: float) -> dict[str, float]:
         "cycles": float(last.cycles - first.cycles),
         "comm_errors": float(last.comm_errors - first.comm_errors),
         "overruns": float(last.overruns - first.overruns),
+        "cpu_ms_per_cycle": (cpu1 - cpu0) / max(1, last.cycles - first.cycles) * 1e3,
+        **{f"host_{k}": v for k, v in probe.figures.items()},
     }
 
 
@@ -104,6 +114,8 @@ def print_figures(title: str, f: dict[str, float]) -> None:
           f"max {f['jitter_max_ms']:.3f} ms")
     print(f"  cycles {f['cycles']:.0f}, failed reads/writes {f['comm_errors']:.0f}, "
           f"overruns {f['overruns']:.0f}")
+    print(f"  bus thread CPU  {f['cpu_ms_per_cycle']:.3f} ms per cycle")
+    print("  " + describe({k[5:]: v for k, v in f.items() if k.startswith("host_")}))
 
 
 def main() -> int:

@@ -10,6 +10,8 @@ The server runs in this process (uvicorn in a thread, as in the tests) on 127.0.
 client, the emulated chain and the server share one interpreter lock: the figures are an upper
 bound on what the server alone costs. (With the server in a process of its own and the chain in
 the benchmark's, the benchmark's client threads starved the chain on this loaded 2-core machine.)
+An empty 200 Hz loop in a process of its own (``bench/_host.py``) runs beside each phase and is
+printed with it: the host's pauses, which no code in it can hide, set a floor under every p99.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 import uvicorn
+from _host import HostProbe, describe
 from fastapi import FastAPI
 
 from app import protocol as p
@@ -144,7 +147,9 @@ def main() -> int:
             client.connect()
             watcher.connect()
             print(f"load average at start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
-            telemetry_hz, loop_hz = rates(watcher, app, args.seconds)
+            with HostProbe() as probe:
+                telemetry_hz, loop_hz = rates(watcher, app, args.seconds)
+            print(describe(probe.figures))
             robot_rate = app.state.robot.control_rate_hz
             print(f"telemetry at a client: {telemetry_hz:.1f} Hz "
                   f"(set {settings.telemetry_rate_hz:g}), control loop meanwhile: "
@@ -153,7 +158,9 @@ def main() -> int:
             print(f"command -> ack (select_swing_limb, n={len(acks)}): "
                   f"p50 {1e3 * statistics.median(acks):.2f} ms, "
                   f"p99 {1e3 * _percentile(acks, 99):.2f} ms")
-            bus = command_to_bus(client, app, args.samples)
+            with HostProbe() as probe:
+                bus = command_to_bus(client, app, args.samples)
+            print(describe(probe.figures))
             print(f"command -> bus (jog_limb to Goal Position written, n={len(bus)}): "
                   f"p50 {1e3 * statistics.median(bus):.2f} ms, "
                   f"p99 {1e3 * _percentile(bus, 99):.2f} ms, max {1e3 * max(bus):.2f} ms")
