@@ -38,7 +38,7 @@ pytest: setup
 test: lint typecheck pytest
 
 bench: setup
-	$(PY) bench/graspability.py
+	$(PY) bench/scoring.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

@@ -9,7 +9,6 @@ with headless Debian Chromium. Prints figures; goals: < 10 s to the map, < 100 m
 from __future__ import annotations
 
 import argparse
-import os
 import random
 import re
 import signal
@@ -22,11 +21,6 @@ import threading
 import time
 
 from playwright.sync_api import sync_playwright
-
-# Run as a script, bench/ is first on sys.path, and bench/graspability.py would shadow the
-# graspability package this benchmark scores with.
-_BENCH_DIR = os.path.dirname(os.path.abspath(__file__))
-sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _BENCH_DIR]
 
 CHROMIUM_ARGS = [
     "--headless", "--no-sandbox", "--enable-unsafe-swiftshader", "--disable-gpu",

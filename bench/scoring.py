@@ -6,7 +6,7 @@ runs (median per stage), and reports the peak traced by ``tracemalloc`` (numpy b
 process's ``ru_maxrss`` before and after. Finally the whole ``limbero score`` process is timed,
 interpreter start and imports included. Figures are printed as a table; nothing is asserted.
 
-    .venv/bin/python bench/graspability.py [--repeat 3] [--quick]
+    .venv/bin/python bench/scoring.py [--repeat 3] [--quick]
 """
 
 from __future__ import annotations
@@ -42,8 +42,7 @@ STAGE_COLUMNS = ("downsample", "plane_frame", "fill", "voxelize", "score", "clus
 
 def _child(scan: str, voxel: float, repeat: int) -> dict[str, object]:
     """Measure one configuration in this (fresh) process."""
-    # Imported here so the parent never loads the engine; by importlib because this script's
-    # own name is ``graspability`` too (the repository root is put first on sys.path).
+    # Imported here so the parent never loads the engine.
     engine = importlib.import_module("graspability")
     assess = engine.assess
     load_point_cloud = engine.load_point_cloud
@@ -236,5 +235,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.path[0:1] = [str(REPO)]  # the package, not this script, is ``graspability``
     raise SystemExit(main())
