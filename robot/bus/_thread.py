@@ -2,11 +2,14 @@
 
 Each cycle: one sync write of the goals that changed (Goal_Position, or Profile_Velocity +
 Goal_Position when a profile changed), then one sync read of the present state of every motor
-(126..146), published as an immutable ``JointStates`` snapshot under a lock. Everything else
-(reboot, torque, register writes) goes through a queue of requests with futures, run between
-cycles, so asyncio code can ``await asyncio.wrap_future(thread.reboot(name))`` without ever
-touching the SDK. Servo faults and communication errors are reported in the snapshot, never
-raised out of the loop.
+(126..146), published as an immutable ``JointStates`` snapshot under a lock. Goals given between
+cycles do not wait for the next one: ``set_goals`` wakes the thread, which sends them at once
+(a sync write has no reply, ~0.3 ms of wire at 4 Mbit/s) and keeps its read schedule; the cycle
+then has nothing left to write, so the bus carries no more writes than before, only sooner.
+Everything else (reboot, torque, register writes) goes through a queue of requests with
+futures, run between cycles, so asyncio code can ``await asyncio.wrap_future(thread.reboot(name))``
+without ever touching the SDK. Servo faults and communication errors are reported in the
+snapshot, never raised out of the loop.
 """
 
 from __future__ import annotations
@@ -115,6 +118,7 @@ class BusThread:
         self._snapshot: JointStates | None = None
         self._faults: dict[str, int] = dict.fromkeys(self.names, 0)
         self._stop = threading.Event()
+        self._wake = threading.Event()  # set by set_goals and stop: something to do now
         self._thread: threading.Thread | None = None
         self._starts: deque[float] = deque(maxlen=100_000)
         self._cycles = 0
@@ -151,6 +155,7 @@ class BusThread:
         if self._thread is None:
             return
         self._stop.set()
+        self._wake.set()
         self._thread.join(timeout=2.0)
         self._thread = None
         self._fail_pending(BusError("BusThread stopped"))
@@ -204,6 +209,8 @@ class BusThread:
                     self._profile_rad_s[n] = float(v)
                     self._profile_dirty = True
                 self._dirty.add(n)
+        if positions_rad or velocities:
+            self._wake.set()
 
     def _check_goal(self, name: str, q: float) -> None:
         motor = self.bus.motor(name)
@@ -298,7 +305,25 @@ class BusThread:
                     self._overruns += 1
                     deadline = now
                 continue
-            self._stop.wait(deadline - now)
+            self._wait_sending_goals(deadline)
+
+    def _wait_sending_goals(self, deadline: float) -> None:
+        """Sleep until ``deadline``; goals given meanwhile are written the moment they come."""
+        while not self._stop.is_set():
+            left = deadline - time.monotonic()
+            if left <= 0 or not self._wake.wait(left):
+                return
+            self._wake.clear()
+            if self._stop.is_set():
+                return
+            self._send_goals()
+
+    def _send_goals(self) -> None:
+        try:
+            self._write_goals()
+        except BusError as exc:
+            self._comm_errors += 1
+            logger.warning("goal write failed (resent next cycle): %s", exc)
 
     def _rearm_watchdog(self, gap_s: float) -> None:
         """After a gap near the watchdog period the servos may have stopped (and now refuse
@@ -316,11 +341,7 @@ class BusThread:
 
     def _cycle(self) -> None:
         io_start = time.monotonic()
-        try:
-            self._write_goals()
-        except BusError as exc:
-            self._comm_errors += 1
-            logger.warning("goal write failed (resent next cycle): %s", exc)
+        self._send_goals()
         self._cycles += 1
         self._read_state(io_start)
 

@@ -4,8 +4,10 @@ The control loop reads the bus thread's latest servo snapshot, updates the state
 (base pose, grip states, faults), runs the high-level controller one tick and hands the goals to
 the joint controller; then it publishes an immutable :class:`RobotState`. ``submit`` checks a
 command synchronously against the latest estimate under the same lock and returns at once; it
-never waits on the bus. Requests only the bus can do (torque, reboot) go to the bus thread's
-queue and finish there.
+never waits on the bus. An accepted command wakes the loop for a tick at once (and the tick's
+goals wake the bus thread), so a command's first goals reach the servos within about a
+millisecond instead of waiting out two free-running 5 ms periods. Requests only the bus can do
+(torque, reboot) go to the bus thread's queue and finish there.
 """
 
 from __future__ import annotations
@@ -150,6 +152,7 @@ class RobotSystem:
         self._ranges = position_ranges(description)
         self._lock = threading.RLock()
         self._stop = threading.Event()
+        self._wake = threading.Event()  # an accepted command, or stop: tick now
         self._thread: threading.Thread | None = None
         self._bus: DynamixelBus | None = None
         self._bus_thread: BusThread | None = None
@@ -235,6 +238,7 @@ class RobotSystem:
         """Stop the control loop and the bus thread; torque stays as it is (the robot holds)."""
         if self._thread is not None:
             self._stop.set()
+            self._wake.set()
             self._thread.join(timeout=2.0)
             self._thread = None
         if self._bus_thread is not None:
@@ -270,7 +274,10 @@ class RobotSystem:
             return CommandResult.refuse("not_running", "the robot system is not running")
         with self._lock:
             view = self._latest_view()
-            return self.controller.submit(command, view)  # type: ignore[arg-type]
+            result = self.controller.submit(command, view)  # type: ignore[arg-type]
+        if result.accepted:
+            self._wake.set()
+        return result
 
     def preview_foothold(
         self, limb: str, point_world: ArrayLike, normal_world: ArrayLike
@@ -330,8 +337,10 @@ class RobotSystem:
     # ---- the loop ------------------------------------------------------------------------
     def _run(self) -> None:
         period = 1.0 / self.rate_hz
+        min_gap = period / 4  # a flood of accepted commands must not run the loop flat out
         deadline = time.monotonic()
         while not self._stop.is_set():
+            started = time.monotonic()
             try:
                 self._tick()
             except Exception as exc:  # the loop must keep holding; report and go on
@@ -344,7 +353,11 @@ class RobotSystem:
             if now > deadline:
                 deadline = now
                 continue
-            self._stop.wait(deadline - now)
+            if self._wake.wait(deadline - now):
+                # a command came: tick now, and count the period from here on
+                self._wake.clear()
+                self._stop.wait(max(0.0, started + min_gap - time.monotonic()))
+                deadline = time.monotonic()
 
     def _tick(self, *, first: bool = False) -> None:
         assert self._joints is not None

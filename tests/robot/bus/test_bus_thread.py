@@ -56,6 +56,32 @@ def test_goals_move_the_joints_and_watchdog_does_not_trip_while_running(
     assert chain.register(12, "Profile_Velocity") == round(0.5 * 3.5 / (0.229 * 0.10472))
 
 
+def test_goals_go_out_at_once_not_at_the_next_cycle(
+    bus: DynamixelBus, chain: EmulatedChain
+) -> None:
+    # At 1 Hz, goals given just after a cycle would wait ~1 s for the next one; set_goals
+    # wakes the thread to write them at once, and the read schedule stays as it was.
+    t = BusThread(bus, rate_hz=1.0, watchdog_s=0.0)
+    t.start()
+    try:
+        t.torque_enable().result(timeout=3)
+        before = chain.register(12, "Goal_Position")
+        cycles = t.state().stats.cycles
+        while t.state().stats.cycles == cycles:  # just after a cycle: the next is ~1 s away
+            time.sleep(0.001)
+        cycles = t.state().stats.cycles
+        sent = time.monotonic()
+        t.set_goals({"limb_0_pitch1": 0.2})
+        while chain.register(12, "Goal_Position") == before:
+            assert time.monotonic() - sent < 3.0, "the goal never reached the servo"
+            time.sleep(0.001)
+        waited = time.monotonic() - sent
+        assert t.state().stats.cycles == cycles, "the goal waited for the next cycle"
+        assert waited < 0.5
+    finally:
+        t.stop()
+
+
 class ConstantLoad:
     """A LoadModel: a constant external torque [N·m] on one horn while its torque is on."""
 
