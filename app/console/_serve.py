@@ -15,13 +15,22 @@ logger = logging.getLogger(__name__)
 
 
 def start_viser(port: int) -> viser.ViserServer:
-    """A viser server bound to 127.0.0.1 only (viser's default binds every interface).
+    """A viser server bound to 127.0.0.1 only (viser's default binds every interface), lit
+    plainly.
 
     viser prints a banner with its own URLs; our commands print the one URL to open, so the
-    banner is swallowed.
+    banner is swallowed. viser's default lighting is an HDR environment map plus shadow-casting
+    lights: on a field laptop without a usable GPU (software WebGL) the environment map's
+    prefiltering alone blocks the page for ~4.5 s before the first click can land, and shadows
+    double every frame. Primitive robot links and a point cloud need neither, so the console
+    uses the default lights without shadows and a hemisphere fill light instead.
     """
     with contextlib.redirect_stdout(io.StringIO()):
         server = viser.ViserServer(host="127.0.0.1", port=port, verbose=False)
+    server.scene.configure_environment_map(None)
+    server.scene.configure_default_lights(enabled=True, cast_shadow=False)
+    server.scene.add_light_hemisphere("/lights/fill", sky_color=(255, 255, 255),
+                                      ground_color=(120, 110, 100), intensity=1.2)
     logger.info("viser on http://127.0.0.1:%d", server.get_port())
     return server
 
