@@ -2,6 +2,9 @@
 
 Runs the real ``limbero demo`` (simulated server child + console) on free ports and drives it
 with headless Debian Chromium. Prints figures; goals: < 10 s to the map, < 100 ms per preview.
+The click is timed in the page, as the operator sees it: from the pointer going down to the
+animation frame after the preview's text entered the DOM. The same click timed from this
+process (playwright's click and a poll every animation frame) adds the CDP round trips.
 
     .venv/bin/python bench/console.py [--clicks 10]
 """
@@ -35,6 +38,28 @@ _PREVIEW_CHANGED = """prev => { const t = document.body.innerText;
     if (i < 0) return false;
     const s = t.slice(i, i + 80);
     return s !== prev ? s : false; }"""
+
+
+# In the page: when the pointer went down, when a new preview text entered the DOM, and the
+# first animation frame after it (the frame that paints it), on the page's clock [ms].
+_CLICK_TIMER = """
+window.__clicks = [];
+addEventListener('pointerdown', () => window.__clicks.push({down: performance.now()}), true);
+let lastPreview = '';
+new MutationObserver(() => {
+  const c = window.__clicks[window.__clicks.length - 1];
+  if (!c || c.text) return;
+  const t = document.body.innerText;
+  let i = t.indexOf('Foothold for');
+  if (i < 0) i = t.indexOf('PREVIEW REFUSED');
+  if (i < 0) return;
+  const s = t.slice(i, i + 80);
+  if (s === lastPreview) return;
+  lastPreview = s;
+  c.text = performance.now();
+  requestAnimationFrame(() => { c.painted = performance.now(); });
+}).observe(document, {subtree: true, childList: true, characterData: true});
+"""
 
 
 def _free_port() -> int:
@@ -101,6 +126,7 @@ def main() -> int:
             browser = pw.chromium.launch(executable_path="/usr/bin/chromium",
                                          args=CHROMIUM_ARGS, headless=True)
             page = browser.new_page(viewport={"width": 1400, "height": 900})
+            page.add_init_script(_CLICK_TIMER)
             page.goto(url)
             page.wait_for_selector("canvas", timeout=60_000)
             t_canvas = time.monotonic() - t0
@@ -122,6 +148,7 @@ def main() -> int:
                 timeout=90_000, polling=100)
             page.get_by_role("tab", name="Step").first.click()
             times_ms: list[float] = []
+            in_page_ms: list[tuple[float, float]] = []  # (pointer down -> text, -> painted)
             previous = ""
             refused = 0
             misses = 0
@@ -138,6 +165,9 @@ def main() -> int:
                     misses += 1
                     continue
                 times_ms.append((time.monotonic() - t_click) * 1000.0)
+                page.wait_for_function("() => window.__clicks.at(-1).painted", timeout=4_000)
+                c = page.evaluate("window.__clicks.at(-1)")
+                in_page_ms.append((c["text"] - c["down"], c["painted"] - c["down"]))
                 previous = str(handle.json_value())
                 refused += previous.startswith("PREVIEW REFUSED")
                 time.sleep(0.3)
@@ -157,9 +187,14 @@ def main() -> int:
     print(f"demo start -> URL printed:            {t_url:6.2f} s")
     print(f"demo start -> page loaded (canvas):   {t_canvas:6.2f} s; panel {t_panel:.2f} s")
     print(f"demo start -> scored terrain on screen: {t_map:6.2f} s   (goal < 10 s)")
+    painted = [b for _, b in in_page_ms]
+    print(f"click -> preview painted, in the page ({len(painted)} clicks): median "
+          f"{statistics.median(painted):.0f} ms, min {min(painted):.0f} ms, max "
+          f"{max(painted):.0f} ms   (goal < 100 ms); text in the DOM at median "
+          f"{statistics.median(a for a, _ in in_page_ms):.0f} ms")
     median = statistics.median(times_ms)
-    print(f"click -> preview on screen ({len(times_ms)} clicks): median {median:.0f} ms, "
-          f"min {min(times_ms):.0f} ms, max {max(times_ms):.0f} ms   (goal < 100 ms); "
+    print(f"click -> preview seen from the benchmark (playwright click + rAF poll): median "
+          f"{median:.0f} ms, min {min(times_ms):.0f} ms, max {max(times_ms):.0f} ms; "
           f"{refused} answered with a refusal, {misses} clicks missed the map")
     return 0
 
