@@ -15,8 +15,6 @@ from typing import Any
 
 import httpx
 
-from ._cli_console import ConsoleSession
-
 logger = logging.getLogger(__name__)
 
 
@@ -59,6 +57,11 @@ class SimServer:
 
     def start(self, *, timeout_s: float = 30.0) -> None:
         """Start the child and wait until its robot route answers; raises with its log tail."""
+        self.launch()
+        self.wait_ready(timeout_s=timeout_s)
+
+    def launch(self) -> None:
+        """Start the child process and return at once (it boots for a few seconds)."""
         # A file, not a pipe: a pipe nobody reads would block the server once it fills.
         self._log = tempfile.NamedTemporaryFile(prefix="limbero-server-", suffix=".log",
                                                 delete=False)
@@ -67,6 +70,11 @@ class SimServer:
              "--host", "127.0.0.1", "--port", str(self.http_port), "--log-level", "warning"],
             env=self._env, stdout=self._log, stderr=subprocess.STDOUT,
         )
+
+    def wait_ready(self, *, timeout_s: float = 30.0) -> None:
+        """Wait until the launched child's robot route answers; raises with its log tail."""
+        if self.process is None:
+            raise RuntimeError("the robot server was not launched")
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             if self.process.poll() is not None:
@@ -78,7 +86,7 @@ class SimServer:
                     return
             except httpx.TransportError:
                 pass
-            time.sleep(0.2)
+            time.sleep(0.1)
         self.stop()
         raise RuntimeError(f"robot server did not answer on {self.http_url} in {timeout_s:g} s")
 
@@ -108,10 +116,14 @@ class Demo:
 
     def __init__(self, console_port: int, *, recordings_dir: Path | None = None) -> None:
         self.sim = SimServer(recordings_dir=recordings_dir)
-        self.sim.start()
+        self.sim.launch()
         try:
+            # imported while the server boots in its own process (viser, open3d: ~1 s)
+            from ._cli_console import ConsoleSession  # noqa: PLC0415
+
+            self.sim.wait_ready()
             self.console = ConsoleSession(self.sim.ws_url, self.sim.token, console_port)
-        except Exception:
+        except BaseException:
             self.sim.stop()
             raise
 
