@@ -103,6 +103,10 @@ class DynamixelBus:
         self._packet = PacketHandler(2.0)
         self._readers: dict[tuple[int, int, tuple[int, ...]], Any] = {}
         self._writers: dict[tuple[int, int], Any] = {}
+        # The control tables never change after construction, so a block's span and each
+        # motor's decode plan are worked out once, not 20 times per 5 ms cycle.
+        self._spans: dict[tuple[RegisterBlock, tuple[str, ...]], tuple[int, int, list[str]]] = {}
+        self._decoders: dict[tuple[str, int, tuple[str, ...]], list[tuple[str, Register, int]]] = {}
         self._connected = False
 
     # ---- lifecycle -----------------------------------------------------------------------
@@ -233,11 +237,16 @@ class DynamixelBus:
     def _span(self, item: str | RegisterBlock, names: list[str]) -> tuple[int, int, list[str]]:
         """(address, length, register names) shared by every model in ``names``."""
         block = item if isinstance(item, RegisterBlock) else RegisterBlock(item, (item,))
+        key = (block, tuple(names))
+        known = self._spans.get(key)
+        if known is not None:
+            return known
         spans = {block_span(self._tables[n], block) for n in names}
         if len(spans) != 1:
             raise BusError(f"{block.name} sits at different addresses across these models: {spans}")
         address, length = spans.pop()
-        return address, length, list(block.registers)
+        self._spans[key] = (address, length, list(block.registers))
+        return self._spans[key]
 
     # ---- single-motor exchanges ----------------------------------------------------------
     def _check_status(self, name: str, what: str, error: int) -> None:
@@ -401,13 +410,19 @@ class DynamixelBus:
     def _decode_span(
         self, name: str, address: int, registers: list[str], data: list[int]
     ) -> dict[str, float]:
-        table, motor = self._tables[name], self.motors[name]
-        out: dict[str, float] = {}
-        for r in registers:
-            reg = table.register(r)
-            offset = reg.address - address
-            out[r] = raw_to_si(reg, decode_bytes(reg, data[offset : offset + reg.size]), motor)
-        return out
+        key = (name, address, tuple(registers))
+        plan = self._decoders.get(key)
+        if plan is None:
+            table = self._tables[name]
+            plan = [(r, table.register(r), table.register(r).address - address) for r in registers]
+            self._decoders[key] = plan
+        motor = self.motors[name]
+        raw = bytes(data)
+        return {
+            r: raw_to_si(reg, int.from_bytes(raw[o : o + reg.size], "little", signed=reg.signed),
+                         motor)
+            for r, reg, o in plan
+        }
 
     @overload
     def sync_write(
