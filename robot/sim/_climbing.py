@@ -7,10 +7,14 @@ the gripping feet) plus the squeeze from any misfit of the closed chain (a sprin
 ``grip_stiffness_n_m`` per foot) load the joints; the servo horns feel that load through their
 reducers. A gripper that closes (past ``grip_closed_fraction`` of its travel) while its palm
 touches the surface holds only where the terrain is graspable; otherwise it closes on nothing and
-is ``"slipped"``. A held foot whose force or moment exceeds the grip's capacity slips too. With no
-grip left the robot has fallen (it hangs on its safety rope: no more loads). A limb with any joint
-whose torque is off (cut, or an overloaded servo) is limp: its grip still anchors the foot but it
-carries no load, so the other stance limbs take its share (the paper's cascading overloads).
+is ``"slipped"``. The spines resist a gripper only while it closes further into the bite (that
+current rise is how the controller knows it bit); a gripper standing still carries nothing: its
+worm self-locks against the cable tension, so the motor needs no holding current (the paper's
+reason for the worm). A held foot whose force or moment exceeds the grip's capacity slips too.
+With no grip left the robot has fallen (it hangs on its safety rope: no more loads). A limb with
+any joint whose torque is off (cut, or an overloaded servo) is limp: its grip still anchors the
+foot but it carries no load, so the other stance limbs take its share (the paper's cascading
+overloads).
 The robot starts placed by hand: until every joint servo has had torque on, the hand holds it
 (no limb is limp, no grip slips), so switching the servos on one by one cannot drop it.
 
@@ -150,7 +154,7 @@ class ClimbingModel:
     statics_period_s : the statics are re-solved at most this often [s] while nothing changes
         but the joint angles (quasi-static; a grip event re-solves at once).
     bite_torque_nm : horn torque [N·m] the spines resist with when the gripper closes on rock
-        (the current rise that tells the estimator it bit).
+        (the current rise that tells the estimator it bit); only while it is closing.
     """
 
     def __init__(
@@ -297,16 +301,22 @@ class ClimbingModel:
             enabled = dict(torque_enabled)
             moved = horns != self._last_horns or enabled != self._last_enabled
             self._last_horns, self._last_enabled = horns, enabled
+            before = dict(self._closure)
             if moved:
                 self._read_servos(horns)
             changed = self._update_grips()
             if self._fallen:
                 return {}
-            if not changed and (not moved or self._since_solve_s < self.statics_period_s):
-                return dict(self._loads)
-            self._since_solve_s = 0.0
-            self._loads = self._solve(enabled)
-            return dict(self._loads)
+            if changed or (moved and self._since_solve_s >= self.statics_period_s):
+                self._since_solve_s = 0.0
+                self._loads = self._solve(enabled)
+                if self._fallen:
+                    return {}
+            loads = dict(self._loads)
+            for limb in self._limbs:  # the worm holds a gripper that is not closing
+                if self._closure[limb.name] <= before[limb.name] + 1e-9:
+                    loads[limb.gripper_id] = 0.0
+            return loads
 
     def _read_servos(self, horns: Mapping[int, float]) -> None:
         for limb in self._limbs:

@@ -52,6 +52,12 @@ def test_swing_reaches_the_foothold_and_grips_there(sim, release, settle, wait_u
     assert sim.world.grip_states()["limb_0"] == "gripped"
     assert state.gripping == ("limb_0", "limb_1", "limb_2", "limb_3")
     assert np.allclose(state.T_world_base, sim.world.base_pose_world(), atol=2e-3)
+    # the close stopped where the spines bit; standing there, the worm holds and the motor
+    # draws (almost) nothing: a gripper kept stalled would heat for as long as the robot hangs
+    held = wait_until(sim, lambda s: s.primitive is None, 5.0, "the grip to finish")
+    time.sleep(0.2)
+    assert abs(sim.state().joints["limb_0_gripper"].current_a) < 0.05, held.joints
+    assert sim.state().limbs["limb_0"].grip == "gripped"
 
 
 def test_move_base_keeps_the_stance_feet_on_the_rock(sim, settle):

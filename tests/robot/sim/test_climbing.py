@@ -272,16 +272,30 @@ def test_two_diagonal_grips_hold(description: RobotDescription) -> None:
     assert set(model.foot_forces_world()) == {"limb_0", "limb_2"}
 
 
-def test_gripper_feels_the_bite_only_on_rock(description: RobotDescription) -> None:
+def test_gripper_feels_the_bite_only_while_closing_on_rock(description: RobotDescription) -> None:
     model = ClimbingModel(description)
     horns = _horns(model)
     gid = description.limb(2).gripper_id
-    assert model.horn_torques(horns, _enabled(), _DT)[gid] != 0.0
-    # the worm self-locks: with torque off the horn feels nothing
+    grip = description.gripper
+    closing = 1.0 if grip.closed_horn_rad > grip.open_horn_rad else -1.0
+    # a gripper standing still needs no current: its worm self-locks against the cables
+    _set_gripper(horns, "limb_2", 0.95)
+    model.horn_torques(horns, _enabled(), _DT)
+    assert model.horn_torques(horns, _enabled(), _DT)[gid] == 0.0
+    # closing further into the rock, the spines resist (against the closing direction)
+    _set_gripper(horns, "limb_2", 0.97)
+    load = model.horn_torques(horns, _enabled(), _DT)[gid]
+    assert load * closing < 0.0
+    # and nothing once it stops again, or opens
+    assert model.horn_torques(horns, _enabled(), _DT)[gid] == 0.0
+    _set_gripper(horns, "limb_2", 0.96)
+    assert model.horn_torques(horns, _enabled(), _DT)[gid] == 0.0
+    # with torque off the horn feels nothing even while it moves
     off = _enabled()
     off[gid] = False
-    horns[description.limb(2).joints[0].id] += 1e-6  # move something so it re-solves
+    _set_gripper(horns, "limb_2", 0.99)
     assert model.horn_torques(horns, off, _DT)[gid] == 0.0
+    assert model.grip_states()["limb_2"] == "gripped"
 
 
 def test_switching_torque_on_servo_by_servo_does_not_drop_it(
