@@ -28,7 +28,7 @@ from robot.control._prediction import StancePredictor
 from robot.control._primitives import ServoReading
 from robot.control._settings import ControlSettings
 from robot.control.commands import LIMB_NAMES
-from robot.kinematics import limb_forward
+from robot.kinematics import LimbChain, limb_chain
 
 logger = logging.getLogger(__name__)
 
@@ -91,12 +91,15 @@ class StateEstimator:
         self.grip: dict[str, GripState] = {}
         self._bitten: dict[str, bool] = dict.fromkeys(LIMB_NAMES, True)
 
+    def _chains(self, measured: Mapping[str, ServoReading]) -> dict[str, LimbChain]:
+        """Every limb's FK at the measured angles, once per update (feet, margin and CoM)."""
+        return {
+            limb.name: limb_chain(limb, [measured[j].position_rad for j in limb.joint_names])
+            for limb in self.description.limbs
+        }
+
     def _feet_base(self, measured: Mapping[str, ServoReading]) -> dict[str, FloatArray]:
-        feet = {}
-        for limb in self.description.limbs:
-            q = [measured[j].position_rad for j in limb.joint_names]
-            feet[limb.name] = limb_forward(limb, q).foot_in_base
-        return feet
+        return {limb: chain.foot_in_base for limb, chain in self._chains(measured).items()}
 
     def start(self, measured: Mapping[str, ServoReading]) -> Estimate:
         """First estimate: grips from the gripper positions; closed ones anchored at the start."""
@@ -118,7 +121,8 @@ class StateEstimator:
         self, measured: Mapping[str, ServoReading], intents: Mapping[str, GripIntent]
     ) -> Estimate:
         """Fit the base to the anchored feet, then step every limb's grip state."""
-        feet_base = self._feet_base(measured)
+        chains = self._chains(measured)
+        feet_base = {limb: chain.foot_in_base for limb, chain in chains.items()}
         fit = self.pose.update(feet_base)
         events: list[str] = []
         for limb in LIMB_NAMES:
@@ -157,7 +161,8 @@ class StateEstimator:
             for limb in self.description.limbs
         }
         gripping = [limb for limb in LIMB_NAMES if self.grip[limb] == "gripped"]
-        margin = self.predictor.margin_m(self.pose.T_world_base, q_by_limb, gripping)
+        margin = self.predictor.margin_m(self.pose.T_world_base, q_by_limb, gripping,
+                                         chains=chains)
         return Estimate(
             T_world_base=self.pose.T_world_base,
             feet_world=fit.feet_world,
