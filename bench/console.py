@@ -12,6 +12,7 @@ process (playwright's click and a poll every animation frame) adds the CDP round
 from __future__ import annotations
 
 import argparse
+import os
 import random
 import re
 import signal
@@ -103,14 +104,21 @@ def _pick_cost_ms() -> tuple[int, float]:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--clicks", type=int, default=10)
+    parser.add_argument("--cold", action="store_true",
+                        help="start the demo with an empty field cache (a first run on a new "
+                             "machine builds the synthetic field: ~1.7 s more)")
     args = parser.parse_args()
-    n_pick, pick_ms = _pick_cost_ms()
+    n_pick, pick_ms = _pick_cost_ms()  # builds the field, so a warm cache unless --cold
     port = _free_port()
     workdir = tempfile.mkdtemp(prefix="bench-console-")
+    env = dict(os.environ)
+    if args.cold:
+        env["LIMBERO_CACHE_DIR"] = tempfile.mkdtemp(prefix="bench-console-cache-")
+    print(f"field cache: {'cold (empty)' if args.cold else 'warm'}")
     t0 = time.monotonic()
     proc = subprocess.Popen([sys.executable, "-m", "app.cli", "demo", "--port", str(port)],
                             cwd=workdir, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True)
+                            text=True, env=env)
     lines: list[str] = []
 
     def read() -> None:

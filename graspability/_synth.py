@@ -16,10 +16,13 @@ from __future__ import annotations
 
 import logging
 import math
+import sys
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+
+from ._field_cache import cache_key, cached_points
 
 logger = logging.getLogger(__name__)
 
@@ -99,8 +102,10 @@ def synthetic_test_field(
     height_m: float = 1.0,
     sensor_distance_m: float = 1.35,
     range_noise_m: float = 0.002,
+    use_cache: bool = True,
 ) -> np.ndarray:
-    """Generate the rocky test field as a LiDAR would see it.
+    """Generate the rocky test field as a LiDAR would see it (or read it from the disk cache of
+    ``_field_cache``, which holds the same bytes: ``use_cache=False`` always builds).
 
     Parameters
     ----------
@@ -124,6 +129,17 @@ def synthetic_test_field(
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     _check_arguments(incline_deg, width_m, height_m, sensor_distance_m, range_noise_m)
+    arguments = (int(seed), float(incline_deg), float(width_m), float(height_m),
+                 float(sensor_distance_m), float(range_noise_m))
+    if not use_cache:
+        return _build_test_field(arguments)
+    key = cache_key(sys.modules[__name__], "synthetic_test_field", arguments)
+    return cached_points(key, lambda: _build_test_field(arguments))
+
+
+def _build_test_field(arguments: tuple[int, float, float, float, float, float]) -> np.ndarray:
+    """The field for (seed, incline, width, height, sensor distance, range noise), built."""
+    seed, incline_deg, width_m, height_m, sensor_distance_m, range_noise_m = arguments
     rng = np.random.default_rng(seed)
     rocks = _scatter_rocks(rng, width_m, height_m)
     vertices, triangles = _field_mesh(rng, rocks, width_m, height_m)

@@ -18,3 +18,12 @@ def shared_data() -> Path:
             pytest.fail(f"shared data missing under CI: {SHARED_DATA}")
         pytest.skip(f"shared data not present at {SHARED_DATA}")
     return SHARED_DATA
+
+
+@pytest.fixture(scope="session", autouse=True)
+def field_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Generated clouds are cached for this session only (the servers the tests start inherit
+    it): tests never read a stale cache from an earlier checkout, nor fill the user's."""
+    folder = tmp_path_factory.mktemp("limbero-cache")
+    os.environ["LIMBERO_CACHE_DIR"] = str(folder)
+    return folder

@@ -39,8 +39,10 @@ def test_shape_dtype_and_size(field: np.ndarray) -> None:
 
 
 def test_same_seed_gives_identical_bytes(field: np.ndarray) -> None:
-    again = synthetic_test_field(seed=0, incline_deg=60.0)
-    assert again.tobytes() == field.tobytes()
+    # both built afresh (the disk cache would hand back the first build's bytes)
+    built = synthetic_test_field(seed=0, incline_deg=60.0, use_cache=False)
+    again = synthetic_test_field(seed=0, incline_deg=60.0, use_cache=False)
+    assert again.tobytes() == built.tobytes() == field.tobytes()
 
 
 def test_different_seeds_differ(field: np.ndarray) -> None:
