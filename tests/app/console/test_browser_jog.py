@@ -1,0 +1,96 @@
+"""Hold-to-move in headless Chromium against a real server on the emulated chain: the swing
+foot moves while a jog button is held and stops when it is let go (nothing keeps it moving)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from app.console._cli_console import ConsoleSession
+from app.console._demo import SimServer
+from app.console._teleop_panel import wall_axes
+
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
+
+
+@pytest.fixture
+def sim(tmp_path: Path) -> Iterator[SimServer]:
+    """The real server on the emulated chain, on a flat wall (heartbeat timeout 1.5 s: see
+    test_browser_teleop.py)."""
+    server = SimServer(recordings_dir=tmp_path / "recordings",
+                       extra_env={"LIMBERO_HEARTBEAT_TIMEOUT_S": "1.5",
+                                  "LIMBERO_FLAT_WALL": "true"})
+    server.start(timeout_s=90)
+    yield server
+    server.stop()
+
+
+def _wait(condition: Any, timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if condition():
+            return
+        time.sleep(0.05)
+    pytest.fail(f"timed out waiting for {what}")
+
+
+def _foot_and_away(console: ConsoleSession) -> tuple[np.ndarray, np.ndarray]:
+    telemetry = console.app.latest
+    assert telemetry is not None
+    foot = np.array(next(t.foot_world_m for t in telemetry.limbs if t.limb == "limb_0"))
+    return foot, wall_axes(np.asarray(telemetry.T_world_base))["away"]
+
+
+def _grip_of(console: ConsoleSession, limb: str) -> str | None:
+    telemetry = console.app.latest
+    if telemetry is None:
+        return None
+    return next((t.grip for t in telemetry.limbs if t.limb == limb), None)
+
+
+def test_a_held_jog_button_moves_the_foot_and_letting_go_stops_it(
+    sim: SimServer, open_page: Any, port: int, artifacts: Path
+) -> None:
+    console = ConsoleSession(sim.ws_url, sim.token, port)
+    acks: list[tuple[str | None, bool, str]] = []
+    console.link.listeners.ack.append(lambda a, kind: acks.append((kind, a.accepted, a.message)))
+    try:
+        page = open_page(console.url)
+        page.wait_text("You control the robot", 30)
+        _wait(lambda: _grip_of(console, "limb_0") == "gripped", 30, "limb_0 gripping at start")
+        page.click_button("0 front-left")
+        page.click_button("Release")
+        _wait(lambda: _grip_of(console, "limb_0") == "open", 120, "limb_0 open")
+        time.sleep(1.0)  # the release primitive has finished; the foot rests
+        page.tab("Jog")
+        start, away = _foot_and_away(console)
+
+        button = page.page.get_by_role("button", name="Jog away from the wall").first
+        button.hover()
+        page.page.mouse.down()
+        time.sleep(2.0)
+        held, _ = _foot_and_away(console)
+        page.page.mouse.up()
+        released_at = time.monotonic()
+
+        lifted_mm = 1000 * float((held - start) @ away)
+        jogs = [a for a in acks if a[0] == "jog_limb"]
+        assert jogs and all(ok for _, ok, _ in jogs), jogs
+        assert len(jogs) >= 3, f"a held button renews the jog: {jogs}"
+        # 10 mm/s for about 2 s (less the time the first renewals take to arrive)
+        assert 5.0 < lifted_mm < 30.0, (lifted_mm, jogs)
+
+        time.sleep(max(0.0, released_at + 0.8 - time.monotonic()))
+        stopped, _ = _foot_and_away(console)
+        time.sleep(1.0)
+        later, _ = _foot_and_away(console)
+        assert np.linalg.norm(later - stopped) < 0.001, "the foot kept moving after letting go"
+        assert float((stopped - start) @ away) * 1000 >= lifted_mm - 0.5
+        page.screenshot(artifacts / "teleop_jog.png")
+    finally:
+        console.close()
