@@ -7,9 +7,9 @@ cycles do not wait for the next one: ``set_goals`` wakes the thread, which sends
 (a sync write has no reply, ~0.3 ms of wire at 4 Mbit/s) and keeps its read schedule; the cycle
 then has nothing left to write, so the bus carries no more writes than before, only sooner.
 Everything else (reboot, torque, register writes) goes through a queue of requests with
-futures, run between cycles, so asyncio code can ``await asyncio.wrap_future(thread.reboot(name))``
-without ever touching the SDK. Servo faults and communication errors are reported in the
-snapshot, never raised out of the loop.
+futures, run between cycles (at once when the thread is idle), so asyncio code can
+``await asyncio.wrap_future(thread.reboot(name))`` without ever touching the SDK. Servo faults
+and communication errors are reported in the snapshot, never raised out of the loop.
 """
 
 from __future__ import annotations
@@ -118,7 +118,7 @@ class BusThread:
         self._snapshot: JointStates | None = None
         self._faults: dict[str, int] = dict.fromkeys(self.names, 0)
         self._stop = threading.Event()
-        self._wake = threading.Event()  # set by set_goals and stop: something to do now
+        self._wake = threading.Event()  # set by set_goals, request and stop: work to do now
         self._thread: threading.Thread | None = None
         self._starts: deque[float] = deque(maxlen=100_000)
         self._cycles = 0
@@ -233,6 +233,7 @@ class BusThread:
             future.set_exception(BusError("BusThread is not running"))
             return future
         self._requests.put((fn, future))
+        self._wake.set()  # served now, between cycles, not after the next one
         return future
 
     def reboot(self, name: str, *, torque_on: bool = True) -> Future[None]:
@@ -308,7 +309,8 @@ class BusThread:
             self._wait_sending_goals(deadline)
 
     def _wait_sending_goals(self, deadline: float) -> None:
-        """Sleep until ``deadline``; goals given meanwhile are written the moment they come."""
+        """Sleep until ``deadline``; goals and requests given meanwhile are handled the moment
+        they come (a torque-off waits for no cycle)."""
         while not self._stop.is_set():
             left = deadline - time.monotonic()
             if left <= 0 or not self._wake.wait(left):
@@ -317,6 +319,7 @@ class BusThread:
             if self._stop.is_set():
                 return
             self._send_goals()
+            self._serve_requests()
 
     def _send_goals(self) -> None:
         try:

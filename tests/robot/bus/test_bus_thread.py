@@ -82,6 +82,28 @@ def test_goals_go_out_at_once_not_at_the_next_cycle(
         t.stop()
 
 
+def test_a_request_is_served_between_cycles_without_waiting_for_the_next(
+    bus: DynamixelBus, chain: EmulatedChain
+) -> None:
+    # a torque-off (an operator's deliberate cut) must not wait out a whole period
+    t = BusThread(bus, rate_hz=1.0, watchdog_s=0.0)
+    t.start()
+    try:
+        t.torque_enable().result(timeout=3)
+        cycles = t.state().stats.cycles
+        while t.state().stats.cycles == cycles:  # just after a cycle: the next is ~1 s away
+            time.sleep(0.001)
+        cycles = t.state().stats.cycles
+        sent = time.monotonic()
+        t.torque_disable(["limb_0_pitch1"]).result(timeout=3)
+        waited = time.monotonic() - sent
+        assert chain.register(12, "Torque_Enable") == 0
+        assert t.state().stats.cycles == cycles, "the request waited for the next cycle"
+        assert waited < 0.5
+    finally:
+        t.stop()
+
+
 class ConstantLoad:
     """A LoadModel: a constant external torque [N·m] on one horn while its torque is on."""
 
