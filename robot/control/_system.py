@@ -350,8 +350,9 @@ class RobotSystem:
                     self.controller.freeze(f"control error: {exc}", time.monotonic())
             deadline += period
             now = time.monotonic()
-            if now > deadline:
-                deadline = now
+            if now > deadline:  # late: tick again now, and keep the phase unless a whole
+                if now - deadline > period:  # period behind (then start the count afresh)
+                    deadline = now
                 continue
             if self._wake.wait(deadline - now):
                 # a command came: tick now, and count the period from here on
