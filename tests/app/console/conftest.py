@@ -15,7 +15,7 @@ from typing import Any
 
 import pytest
 
-from app.console._demo import free_port
+from app.console._demo import SimServer, free_port
 
 REPO = Path(__file__).resolve().parents[3]
 ARTIFACTS = REPO / "artifacts"
@@ -208,3 +208,50 @@ def screen_of() -> Any:
 def another_port() -> Any:
     """A function returning further free ports."""
     return free_port
+
+
+@pytest.fixture
+def start_sim(tmp_path: Path) -> Iterator[Any]:
+    """``start_sim(**env) -> SimServer``: the real server on the emulated chain (the scored
+    synthetic field unless ``LIMBERO_FLAT_WALL="true"``), recording under ``tmp_path``; stopped
+    at teardown.
+
+    The heartbeat timeout is 1.5 s instead of 0.5 s: this 2-core machine runs software WebGL
+    and other test suites at once, and starves the server's loop for more than 0.5 s.
+    """
+    servers: list[SimServer] = []
+
+    def _start(**env: str) -> SimServer:
+        server = SimServer(recordings_dir=tmp_path / "recordings",
+                           extra_env={"LIMBERO_HEARTBEAT_TIMEOUT_S": "1.5", **env})
+        server.start(timeout_s=90)
+        servers.append(server)
+        return server
+
+    yield _start
+    for server in servers:
+        server.stop()
+
+
+def wait_until(condition: Any, timeout_s: float, what: str, context: Any = None) -> None:
+    """Poll ``condition()`` until true; fail naming ``what`` (and ``context``) on timeout."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if condition():
+            return
+        time.sleep(0.05)
+    pytest.fail(f"timed out waiting for {what}; {context}")
+
+
+def grip_of(console: Any, limb: str) -> str | None:
+    """``limb``'s grip state in the console's latest telemetry (None before any)."""
+    telemetry = console.app.latest
+    if telemetry is None:
+        return None
+    return next((t.grip for t in telemetry.limbs if t.limb == limb), None)
+
+
+@pytest.fixture
+def waits() -> Any:
+    """``(wait_until, grip_of)`` for the browser tests."""
+    return wait_until, grip_of

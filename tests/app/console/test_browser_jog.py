@@ -4,7 +4,6 @@ foot moves while a jog button is held and stops when it is let go (nothing keeps
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -18,27 +17,6 @@ from app.console._teleop_panel import wall_axes
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 
-@pytest.fixture
-def sim(tmp_path: Path) -> Iterator[SimServer]:
-    """The real server on the emulated chain, on a flat wall (heartbeat timeout 1.5 s: see
-    test_browser_teleop.py)."""
-    server = SimServer(recordings_dir=tmp_path / "recordings",
-                       extra_env={"LIMBERO_HEARTBEAT_TIMEOUT_S": "1.5",
-                                  "LIMBERO_FLAT_WALL": "true"})
-    server.start(timeout_s=90)
-    yield server
-    server.stop()
-
-
-def _wait(condition: Any, timeout_s: float, what: str) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if condition():
-            return
-        time.sleep(0.05)
-    pytest.fail(f"timed out waiting for {what}")
-
-
 def _foot_and_away(console: ConsoleSession) -> tuple[np.ndarray, np.ndarray]:
     telemetry = console.app.latest
     assert telemetry is not None
@@ -46,16 +24,11 @@ def _foot_and_away(console: ConsoleSession) -> tuple[np.ndarray, np.ndarray]:
     return foot, wall_axes(np.asarray(telemetry.T_world_base))["away"]
 
 
-def _grip_of(console: ConsoleSession, limb: str) -> str | None:
-    telemetry = console.app.latest
-    if telemetry is None:
-        return None
-    return next((t.grip for t in telemetry.limbs if t.limb == limb), None)
-
-
 def test_a_held_jog_button_moves_the_foot_and_letting_go_stops_it(
-    sim: SimServer, open_page: Any, port: int, artifacts: Path
+    start_sim: Any, waits: Any, open_page: Any, port: int, artifacts: Path
 ) -> None:
+    sim: SimServer = start_sim(LIMBERO_FLAT_WALL="true")
+    _wait, _grip_of = waits
     console = ConsoleSession(sim.ws_url, sim.token, port)
     acks: list[tuple[str | None, bool, str]] = []
     console.link.listeners.ack.append(lambda a, kind: acks.append((kind, a.accepted, a.message)))

@@ -5,7 +5,6 @@ reach it, grip; a refusal as a notification; stop. Then the recorded session pla
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -20,30 +19,6 @@ from app.console._teleop_panel import wall_axes
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 
-@pytest.fixture
-def sim(tmp_path: Path) -> Iterator[SimServer]:
-    """The real server on the emulated chain and the scored synthetic test field (grips hold
-    only where the terrain is graspable).
-
-    The heartbeat timeout is 1.5 s instead of 0.5 s: this 2-core machine runs software WebGL
-    and other test suites at once, and starves the server's loop for more than 0.5 s.
-    """
-    server = SimServer(recordings_dir=tmp_path / "recordings",
-                       extra_env={"LIMBERO_HEARTBEAT_TIMEOUT_S": "1.5"})
-    server.start(timeout_s=90)
-    yield server
-    server.stop()
-
-
-def _wait(condition: Any, timeout_s: float, what: str, acks: list[Any] | None = None) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if condition():
-            return
-        time.sleep(0.05)
-    pytest.fail(f"timed out waiting for {what}; acks: {acks}")
-
-
 def _state(console: ConsoleSession) -> str:
     t = console.app.latest
     if t is None:
@@ -51,17 +26,12 @@ def _state(console: ConsoleSession) -> str:
     return f"seq {t.seq} t {t.time_s:.1f} s grips {[g.grip for g in t.limbs]} {t.primitive}"
 
 
-def _grip_of(console: ConsoleSession, limb: str) -> str | None:
-    telemetry = console.app.latest
-    if telemetry is None:
-        return None
-    return next((t.grip for t in telemetry.limbs if t.limb == limb), None)
-
-
 def test_click_a_foothold_step_grip_refusal_stop_then_play_it_back(  # noqa: PLR0917
-    sim: SimServer, open_page: Any, port: int, artifacts: Path, tmp_path: Path, run_cli: Any,
-    screen_of: Any, another_port: Any,
+    start_sim: Any, waits: Any, open_page: Any, port: int, artifacts: Path, tmp_path: Path,
+    run_cli: Any, screen_of: Any, another_port: Any,
 ) -> None:
+    sim: SimServer = start_sim()
+    _wait, _grip_of = waits
     console = ConsoleSession(sim.ws_url, sim.token, port)
     acks: list[tuple[str | None, bool, str]] = []
     console.link.listeners.ack.append(lambda a, kind: acks.append((kind, a.accepted, a.message)))
