@@ -16,7 +16,6 @@ import os
 import random
 import re
 import signal
-import socket
 import statistics
 import subprocess
 import sys
@@ -25,6 +24,8 @@ import threading
 import time
 
 from playwright.sync_api import sync_playwright
+
+from app.console._demo import free_port
 
 CHROMIUM_ARGS = [
     "--headless", "--no-sandbox", "--enable-unsafe-swiftshader", "--disable-gpu",
@@ -61,12 +62,6 @@ new MutationObserver(() => {
   requestAnimationFrame(() => { c.painted = performance.now(); });
 }).observe(document, {subtree: true, childList: true, characterData: true});
 """
-
-
-def _free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
 
 
 def _wait_line(lines: list[str], pattern: str, timeout_s: float) -> re.Match[str]:
@@ -109,7 +104,7 @@ def main() -> int:
                              "machine builds the synthetic field: ~1.7 s more)")
     args = parser.parse_args()
     n_pick, pick_ms = _pick_cost_ms()  # builds the field, so a warm cache unless --cold
-    port = _free_port()
+    port = free_port()
     workdir = tempfile.mkdtemp(prefix="bench-console-")
     env = dict(os.environ)
     if args.cold:
