@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import threading
 from pathlib import Path
 
 import graspability
@@ -32,21 +33,39 @@ class ConsoleSession:
     """A running teleoperation console: viser, the app, the link and the terrain poller."""
 
     def __init__(self, robot_url: str, token: str | None, port: int,
-                 *, timeout_s: float = 20.0, terrain_file: Path | None = None) -> None:
+                 *, timeout_s: float = 20.0, terrain_file: Path | None = None,
+                 wait_for_server: bool = True) -> None:
+        """``wait_for_server`` (the CLI): fail with ``ServerUnavailableError`` unless the server
+        answers within ``timeout_s``. Without it (the demo, which starts its own server) the
+        console is up at once, showing "connecting…", and draws the robot when the server
+        answers: the browser loads the page while the server boots."""
         base = http_base_of(robot_url)
         local = None
         if terrain_file is not None:  # the operator's prescanned map (the paper's workflow)
             points = graspability.load_point_cloud(terrain_file)
             local, _ = score_cloud(points, ScoringKnobs(), label=terrain_file.name)
-        urdf = fetch_urdf(base, timeout_s=timeout_s, token=token)
+        urdf = fetch_urdf(base, timeout_s=timeout_s, token=token) if wait_for_server else None
         self.server = start_viser(port)
         self.link = RobotLink(robot_url, token)
         self.app = TeleopApp(self.server, self.link, urdf_text=urdf, terrain=local)
+        self._closing = threading.Event()
+        if urdf is None:
+            threading.Thread(target=self._draw_robot_when_up, args=(base, token, timeout_s),
+                             name="urdf-fetch", daemon=True).start()
         self.poller: TerrainPoller | None = None
         if local is None:
             self.poller = TerrainPoller(base, self.app.set_terrain, token=token)
             self.poller.start()
         self.link.start()
+
+    def _draw_robot_when_up(self, base: str, token: str | None, timeout_s: float) -> None:
+        try:
+            urdf = fetch_urdf(base, timeout_s=max(timeout_s, 120.0), token=token)
+        except ServerUnavailableError as exc:
+            logger.warning("robot model not drawn: %s", exc)
+            return
+        if not self._closing.is_set():
+            self.app.robot.load_urdf(urdf)
 
     @property
     def url(self) -> str:
@@ -55,6 +74,7 @@ class ConsoleSession:
 
     def close(self) -> None:
         """Stop everything this session started."""
+        self._closing.set()
         if self.poller is not None:
             self.poller.stop()
         self.app.close()

@@ -24,9 +24,16 @@ def run(args: argparse.Namespace) -> int:
     except (RuntimeError, ValueError, OSError) as exc:
         print(f"limbero demo: {exc}")
         return 1
+    # The URL first: the page loads while the robot server boots (the console shows
+    # "connecting…" until it answers).
     print(f"LIMBERO demo: open {demo.url}  (control token {demo.sim.token}; Ctrl+C ends)",
           flush=True)
     try:
+        try:
+            demo.wait_ready()
+        except RuntimeError as exc:
+            print(f"limbero demo: {exc}", flush=True)
+            return 1
         wait_until_interrupted()
     finally:
         demo.close()

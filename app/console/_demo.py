@@ -121,11 +121,16 @@ class Demo:
             # imported while the server boots in its own process (viser, open3d: ~1 s)
             from ._cli_console import ConsoleSession  # noqa: PLC0415
 
-            self.sim.wait_ready()
-            self.console = ConsoleSession(self.sim.ws_url, self.sim.token, console_port)
+            # up at once, not after the server: the browser loads while the server boots
+            self.console = ConsoleSession(self.sim.ws_url, self.sim.token, console_port,
+                                          wait_for_server=False)
         except BaseException:
             self.sim.stop()
             raise
+
+    def wait_ready(self, *, timeout_s: float = 30.0) -> None:
+        """Wait for the server child (raises with its log tail if it fails)."""
+        self.sim.wait_ready(timeout_s=timeout_s)
 
     @property
     def url(self) -> str:

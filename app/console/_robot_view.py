@@ -56,18 +56,27 @@ class RobotView:
         self._urdf: ViserUrdf | None = None
         self._joint_names: tuple[str, ...] = ()
         if urdf_text:
-            try:
-                urdf = load_urdf(urdf_text)
-                self._urdf = ViserUrdf(server, urdf, root_node_name="/robot")  # type: ignore[arg-type]
-                self._joint_names = self._urdf.get_actuated_joint_names()
-            except Exception as exc:  # a bad URDF costs the model, not the console
-                logger.warning("robot URDF not drawn: %s", exc)
+            self.load_urdf(urdf_text)
         self._feet = server.scene.add_point_cloud(
             "/support/feet", np.zeros((1, 3), np.float32), (0, 0, 0), point_size=0.02,
             precision="float32", point_shape="circle", visible=False,
         )
         self._last_label: tuple[str, tuple[float, ...]] = ("", ())
         self._last_support: object = None
+
+    def load_urdf(self, urdf_text: str) -> None:
+        """Draw the robot from its URDF (once; also later, when the server answers after the
+        console is up). A bad URDF costs the model, not the console."""
+        if self._urdf is not None:
+            return
+        try:
+            drawn = ViserUrdf(self._server, load_urdf(urdf_text),  # type: ignore[arg-type]
+                              root_node_name="/robot")
+        except Exception as exc:
+            logger.warning("robot URDF not drawn: %s", exc)
+            return
+        self._joint_names = drawn.get_actuated_joint_names()
+        self._urdf = drawn  # last: the telemetry thread poses it only once it is whole
 
     @property
     def joint_names(self) -> tuple[str, ...]:
