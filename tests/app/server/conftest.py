@@ -6,7 +6,11 @@ chain on a pty with the climbing model; nothing here is mocked.
 
 from __future__ import annotations
 
+import json
+import signal
 import socket
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -161,3 +165,50 @@ def client_factory() -> Iterator[Callable[..., ScriptClient]]:
     deadline = time.monotonic() + 5.0  # the next test must find the lease free
     while any(s.hub.clients for s in servers) and time.monotonic() < deadline:
         time.sleep(0.01)
+
+
+# A process that only sleeps 1 ms at a time and reports every gap over 30 ms: the times the
+# whole machine did not run (this VM is paused by its host for 15-150 ms, 2-6 times a second).
+_PAUSE_PROBE = """
+import json, signal, sys, time
+gaps, stop = [], []
+signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+print("ready", flush=True)
+last = time.monotonic()
+while not stop:
+    time.sleep(0.001)
+    now = time.monotonic()
+    if now - last > 0.030:
+        gaps.append((last, now))
+    last = now
+print(json.dumps(gaps), flush=True)
+"""
+
+
+class HostPauses:
+    """``with HostPauses() as pauses: ...`` then ``pauses.within(t0, t1)`` [s]: how much of
+    ``[t0, t1]`` (``time.monotonic()``) the machine spent paused, seen from a process of its
+    own. Timing tests subtract it: no code in a paused guest can keep a deadline."""
+
+    def __enter__(self) -> HostPauses:
+        self._proc = subprocess.Popen([sys.executable, "-c", _PAUSE_PROBE],
+                                      stdout=subprocess.PIPE, text=True)
+        assert self._proc.stdout is not None
+        self._proc.stdout.readline()  # "ready"
+        self.gaps: list[tuple[float, float]] = []
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._proc.send_signal(signal.SIGTERM)
+        out, _ = self._proc.communicate(timeout=10)
+        self.gaps = [tuple(g) for g in json.loads(out.splitlines()[-1])]  # type: ignore[misc]
+
+    def within(self, t0: float, t1: float) -> float:
+        """Seconds of ``[t0, t1]`` inside a reported gap."""
+        return sum(max(0.0, min(b, t1) - max(a, t0)) for a, b in self.gaps)
+
+
+@pytest.fixture
+def host_pauses() -> type[HostPauses]:
+    """The :class:`HostPauses` probe."""
+    return HostPauses

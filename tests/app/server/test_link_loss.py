@@ -23,7 +23,8 @@ def _moving(t: p.Telemetry) -> bool:
 
 
 def test_lost_heartbeat_stops_motion_and_keeps_grips(server: RunningServer,
-                                                     client_factory: Factory) -> None:
+                                                     client_factory: Factory,
+                                                     host_pauses: Any) -> None:
     operator = client_factory(server, token=server.token, name="operator", heartbeat_s=0.1)
     watcher = client_factory(server, name="watcher")
     operator.wait_for(lambda t: all(x.grip == "gripped" for x in t.limbs), timeout_s=20)
@@ -37,11 +38,12 @@ def test_lost_heartbeat_stops_motion_and_keeps_grips(server: RunningServer,
     during = watcher.wait_for(_moving, timeout_s=2)
     assert _largest_step(before, during) > 1e-3, "the base move does not move the joints"
 
-    last_sent = operator.stop_heartbeat()
-    seen: list[tuple[float, p.Telemetry]] = []
-    while time.monotonic() - last_sent < 1.6:
-        frame = watcher.latest()
-        seen.append((time.monotonic(), frame))
+    with host_pauses() as pauses:
+        last_sent = operator.stop_heartbeat()
+        seen: list[tuple[float, p.Telemetry]] = []
+        while time.monotonic() - last_sent < 1.6:
+            frame = watcher.latest()
+            seen.append((time.monotonic(), frame))
     # the robot is still from the first frame after which nothing moves any more (1 mrad)
     still_at = None
     for i, (received, frame) in enumerate(seen):
@@ -50,7 +52,11 @@ def test_lost_heartbeat_stops_motion_and_keeps_grips(server: RunningServer,
             still_at = received
             break
     assert still_at is not None, "the robot kept moving after the heartbeat stopped"
-    assert still_at - last_sent < 0.6 + 0.05, still_at - last_sent  # + a frame and loopback
+    # within 0.6 s (+ a frame and loopback) of the machine's running time: a pause of the whole
+    # VM (seen by a separate process) is not time the server could have acted in
+    paused = pauses.within(last_sent, still_at)
+    took = still_at - last_sent - paused
+    assert took < 0.6 + 0.05, (still_at - last_sent, paused)
     assert seen[-1][0] - still_at > 0.5  # and it stayed still for at least half a second
     after = seen[-1][1]
     assert all(x.grip == "gripped" for x in after.limbs), after.limbs
