@@ -199,9 +199,11 @@ def test_request_errors_reach_the_caller(thread: BusThread) -> None:
 
 
 def test_stop_switches_the_watchdog_off(bus: DynamixelBus, chain: EmulatedChain) -> None:
-    t = BusThread(bus, watchdog_s=0.1)
+    # 1 s, not 0.1 s: this VM pauses for up to 150 ms, which trips a 100 ms watchdog (-1)
+    # between start() and the read; arming and disarming are what is tested here
+    t = BusThread(bus, watchdog_s=1.0)
     t.start()
-    assert chain.register(11, "Bus_Watchdog") == 5
+    assert chain.register(11, "Bus_Watchdog") == 50
     t.stop()
     assert not t.running
     assert chain.register(11, "Bus_Watchdog") == 0
