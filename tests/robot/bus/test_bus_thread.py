@@ -56,52 +56,52 @@ def test_goals_move_the_joints_and_watchdog_does_not_trip_while_running(
     assert chain.register(12, "Profile_Velocity") == round(0.5 * 3.5 / (0.229 * 0.10472))
 
 
-def test_goals_go_out_at_once_not_at_the_next_cycle(
-    bus: DynamixelBus, chain: EmulatedChain
-) -> None:
-    # At 1 Hz, goals given just after a cycle would wait ~1 s for the next one; set_goals
-    # wakes the thread to write them at once, and the read schedule stays as it was.
+@pytest.fixture
+def slow_thread(bus: DynamixelBus) -> Iterator[BusThread]:
+    """A 1 Hz bus thread with torque on: the next cycle is up to a second away."""
     t = BusThread(bus, rate_hz=1.0, watchdog_s=0.0)
     t.start()
-    try:
-        t.torque_enable().result(timeout=3)
-        before = chain.register(12, "Goal_Position")
-        cycles = t.state().stats.cycles
-        while t.state().stats.cycles == cycles:  # just after a cycle: the next is ~1 s away
-            time.sleep(0.001)
-        cycles = t.state().stats.cycles
-        sent = time.monotonic()
-        t.set_goals({"limb_0_pitch1": 0.2})
-        while chain.register(12, "Goal_Position") == before:
-            assert time.monotonic() - sent < 3.0, "the goal never reached the servo"
-            time.sleep(0.001)
-        waited = time.monotonic() - sent
-        assert t.state().stats.cycles == cycles, "the goal waited for the next cycle"
-        assert waited < 0.5
-    finally:
-        t.stop()
+    t.torque_enable().result(timeout=3)
+    yield t
+    t.stop()
+
+
+def _just_after_a_cycle(thread: BusThread) -> int:
+    """Wait for a cycle to finish (so the next is ~1 s away at 1 Hz); its count."""
+    cycles = thread.state().stats.cycles
+    while thread.state().stats.cycles == cycles:
+        time.sleep(0.001)
+    return thread.state().stats.cycles
+
+
+def test_goals_go_out_at_once_not_at_the_next_cycle(
+    slow_thread: BusThread, chain: EmulatedChain
+) -> None:
+    # goals given just after a cycle would wait ~1 s for the next one; set_goals wakes the
+    # thread to write them at once, and the read schedule stays as it was
+    before = chain.register(12, "Goal_Position")
+    cycles = _just_after_a_cycle(slow_thread)
+    sent = time.monotonic()
+    slow_thread.set_goals({"limb_0_pitch1": 0.2})
+    while chain.register(12, "Goal_Position") == before:
+        assert time.monotonic() - sent < 3.0, "the goal never reached the servo"
+        time.sleep(0.001)
+    waited = time.monotonic() - sent
+    assert slow_thread.state().stats.cycles == cycles, "the goal waited for the next cycle"
+    assert waited < 0.5
 
 
 def test_a_request_is_served_between_cycles_without_waiting_for_the_next(
-    bus: DynamixelBus, chain: EmulatedChain
+    slow_thread: BusThread, chain: EmulatedChain
 ) -> None:
     # a torque-off (an operator's deliberate cut) must not wait out a whole period
-    t = BusThread(bus, rate_hz=1.0, watchdog_s=0.0)
-    t.start()
-    try:
-        t.torque_enable().result(timeout=3)
-        cycles = t.state().stats.cycles
-        while t.state().stats.cycles == cycles:  # just after a cycle: the next is ~1 s away
-            time.sleep(0.001)
-        cycles = t.state().stats.cycles
-        sent = time.monotonic()
-        t.torque_disable(["limb_0_pitch1"]).result(timeout=3)
-        waited = time.monotonic() - sent
-        assert chain.register(12, "Torque_Enable") == 0
-        assert t.state().stats.cycles == cycles, "the request waited for the next cycle"
-        assert waited < 0.5
-    finally:
-        t.stop()
+    cycles = _just_after_a_cycle(slow_thread)
+    sent = time.monotonic()
+    slow_thread.torque_disable(["limb_0_pitch1"]).result(timeout=3)
+    waited = time.monotonic() - sent
+    assert chain.register(12, "Torque_Enable") == 0
+    assert slow_thread.state().stats.cycles == cycles, "the request waited for the next cycle"
+    assert waited < 0.5
 
 
 class ConstantLoad:
