@@ -251,7 +251,20 @@ def grip_of(console: Any, limb: str) -> str | None:
     return next((t.grip for t in telemetry.limbs if t.limb == limb), None)
 
 
+
+
+def console_with_acks(sim: SimServer, port: int) -> tuple[Any, list[tuple[str | None, bool, str]]]:
+    """A controlling console on ``sim`` and the list its acknowledgements land in, as
+    ``(command kind, accepted, message)``; the caller closes the console."""
+    from app.console._cli_console import ConsoleSession  # noqa: PLC0415
+
+    console = ConsoleSession(sim.ws_url, sim.token, port)
+    acks: list[tuple[str | None, bool, str]] = []
+    console.link.listeners.ack.append(lambda a, kind: acks.append((kind, a.accepted, a.message)))
+    return console, acks
+
+
 @pytest.fixture
-def waits() -> Any:
-    """``(wait_until, grip_of)`` for the browser tests."""
-    return wait_until, grip_of
+def helpers() -> Any:
+    """``(wait_until, grip_of, console_with_acks)`` for the browser tests."""
+    return wait_until, grip_of, console_with_acks

@@ -25,13 +25,11 @@ def _foot_and_away(console: ConsoleSession) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_a_held_jog_button_moves_the_foot_and_letting_go_stops_it(
-    start_sim: Any, waits: Any, open_page: Any, port: int, artifacts: Path
+    start_sim: Any, helpers: Any, open_page: Any, port: int, artifacts: Path
 ) -> None:
     sim: SimServer = start_sim(LIMBERO_FLAT_WALL="true")
-    _wait, _grip_of = waits
-    console = ConsoleSession(sim.ws_url, sim.token, port)
-    acks: list[tuple[str | None, bool, str]] = []
-    console.link.listeners.ack.append(lambda a, kind: acks.append((kind, a.accepted, a.message)))
+    _wait, _grip_of, console_with_acks = helpers
+    console, acks = console_with_acks(sim, port)
     try:
         page = open_page(console.url)
         page.wait_text("You control the robot", 30)

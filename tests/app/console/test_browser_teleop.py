@@ -27,14 +27,12 @@ def _state(console: ConsoleSession) -> str:
 
 
 def test_click_a_foothold_step_grip_refusal_stop_then_play_it_back(  # noqa: PLR0917
-    start_sim: Any, waits: Any, open_page: Any, port: int, artifacts: Path, tmp_path: Path,
+    start_sim: Any, helpers: Any, open_page: Any, port: int, artifacts: Path, tmp_path: Path,
     run_cli: Any, screen_of: Any, another_port: Any,
 ) -> None:
     sim: SimServer = start_sim()
-    _wait, _grip_of = waits
-    console = ConsoleSession(sim.ws_url, sim.token, port)
-    acks: list[tuple[str | None, bool, str]] = []
-    console.link.listeners.ack.append(lambda a, kind: acks.append((kind, a.accepted, a.message)))
+    _wait, _grip_of, console_with_acks = helpers
+    console, acks = console_with_acks(sim, port)
     try:
         page = open_page(console.url)
         page.wait_text("You control the robot", 30)
