@@ -18,7 +18,7 @@ from robot._description import RobotDescription
 from robot.control import safety
 from robot.control._grip_stability import grip_stability_margin
 from robot.errors import StaticsError
-from robot.kinematics import LimbChain, limb_forward, limb_gravity_torques
+from robot.kinematics import LimbChain, limb_chain, limb_forward, limb_gravity_torques
 from robot.statics import robot_com_world, solve_stance, tumble_stability_margin
 
 logger = logging.getLogger(__name__)
@@ -74,15 +74,16 @@ class StancePredictor:
         """Gripping tumble stability margin [m] of the ``stance`` feet (see ``_grip_stability``).
 
         NaN with fewer than three feet. ``chains`` (limb -> FK at ``q_by_limb``) may pass what
-        the caller already computed: the estimator does, 200 times a second.
+        the caller already computed: the estimator does, 200 times a second. Either way each
+        limb's FK is computed once, for its foot and for the centre of mass.
         """
         if len(stance) < 3:
             return math.nan
         if chains is None:
-            feet = self.feet_world(T_world_base, q_by_limb, sorted(stance))
-        else:
-            rotation, origin = T_world_base[:3, :3], T_world_base[:3, 3]
-            feet = {limb: rotation @ chains[limb].foot_in_base + origin for limb in sorted(stance)}
+            chains = {limb.name: limb_chain(limb, q_by_limb[limb.name])
+                      for limb in self.description.limbs}
+        rotation, origin = T_world_base[:3, :3], T_world_base[:3, 3]
+        feet = {limb: rotation @ chains[limb].foot_in_base + origin for limb in sorted(stance)}
         com, mass = robot_com_world(self.description, T_world_base, q_by_limb, chains=chains)
         return grip_stability_margin(
             np.array(list(feet.values())),

@@ -91,15 +91,21 @@ class StateEstimator:
         self.grip: dict[str, GripState] = {}
         self._bitten: dict[str, bool] = dict.fromkeys(LIMB_NAMES, True)
 
-    def _chains(self, measured: Mapping[str, ServoReading]) -> dict[str, LimbChain]:
-        """Every limb's FK at the measured angles, once per update (feet, margin and CoM)."""
+    def _joint_angles(self, measured: Mapping[str, ServoReading]) -> dict[str, FloatArray]:
+        """Each limb's (4,) measured joint angles [rad]."""
         return {
-            limb.name: limb_chain(limb, [measured[j].position_rad for j in limb.joint_names])
+            limb.name: np.array([measured[j].position_rad for j in limb.joint_names])
             for limb in self.description.limbs
         }
 
+    def _chains(self, q_by_limb: Mapping[str, FloatArray]) -> dict[str, LimbChain]:
+        """Every limb's FK, once per update (feet, margin and CoM)."""
+        return {limb.name: limb_chain(limb, q_by_limb[limb.name])
+                for limb in self.description.limbs}
+
     def _feet_base(self, measured: Mapping[str, ServoReading]) -> dict[str, FloatArray]:
-        return {limb: chain.foot_in_base for limb, chain in self._chains(measured).items()}
+        chains = self._chains(self._joint_angles(measured))
+        return {limb: chain.foot_in_base for limb, chain in chains.items()}
 
     def start(self, measured: Mapping[str, ServoReading]) -> Estimate:
         """First estimate: grips from the gripper positions; closed ones anchored at the start."""
@@ -121,7 +127,8 @@ class StateEstimator:
         self, measured: Mapping[str, ServoReading], intents: Mapping[str, GripIntent]
     ) -> Estimate:
         """Fit the base to the anchored feet, then step every limb's grip state."""
-        chains = self._chains(measured)
+        q_by_limb = self._joint_angles(measured)
+        chains = self._chains(q_by_limb)
         feet_base = {limb: chain.foot_in_base for limb, chain in chains.items()}
         fit = self.pose.update(feet_base)
         events: list[str] = []
@@ -156,10 +163,6 @@ class StateEstimator:
                     logger.warning(events[-1])
             self.grip[limb] = state
         anchors = self.pose.anchors
-        q_by_limb = {
-            limb.name: np.array([measured[j].position_rad for j in limb.joint_names])
-            for limb in self.description.limbs
-        }
         gripping = [limb for limb in LIMB_NAMES if self.grip[limb] == "gripped"]
         margin = self.predictor.margin_m(self.pose.T_world_base, q_by_limb, gripping,
                                          chains=chains)
