@@ -306,9 +306,9 @@ class BusThread:
                     self._overruns += 1
                     deadline = now
                 continue
-            self._wait_sending_goals(deadline)
+            self._idle_until(deadline)
 
-    def _wait_sending_goals(self, deadline: float) -> None:
+    def _idle_until(self, deadline: float) -> None:
         """Sleep until ``deadline``; goals and requests given meanwhile are handled the moment
         they come (a torque-off waits for no cycle)."""
         while not self._stop.is_set():
