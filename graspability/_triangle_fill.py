@@ -44,7 +44,7 @@ def _fma(typingctx, a, b, c):  # type: ignore[no-untyped-def]  # pragma: no cove
 def _barycentric_transforms(
     simplices: np.ndarray, points: np.ndarray, rcond_limit: float
 ) -> np.ndarray:  # pragma: no cover - compiled
-    # Qhull's ``Delaunay.transform`` for 2-D, bit for bit: scipy solves T X = I with LAPACK
+    # Qhull's ``Delaunay.transform`` for 2-D: scipy solves T X = I with LAPACK
     # getrf/getrs (partial pivoting, reciprocal pivots, a fused multiply-add in the back
     # substitution, as OpenBLAS does), and stores NaN for ill-conditioned simplices.
     count = simplices.shape[0]
@@ -176,7 +176,12 @@ def _rasterize(  # noqa: PLR0917 - a compiled kernel takes flat arrays
 
 
 def barycentric_transforms(simplices: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """scipy's ``Delaunay.transform`` for a 2-D triangulation, bit for bit, ~100x faster.
+    """scipy's ``Delaunay.transform`` for a 2-D triangulation, ~100x faster.
+
+    Every step is rounded once (the multiply-add is fused by ``llvm.fma``, correctly rounded
+    with or without FMA hardware), so the result is the same on every CPU. It equals scipy's
+    bit for bit where OpenBLAS picks a kernel that fuses too (AVX-512), and within a relative
+    1e-13 where it does not (the Haswell kernel, chosen on AMD CPUs).
 
     Parameters
     ----------

@@ -1,7 +1,11 @@
-"""Occlusion fill (spec B4): the reference's grid, Qhull's triangles, scipy's exact values."""
+"""Occlusion fill (spec B4): the reference's grid, Qhull's triangles, scipy's values.
+
+Exact where no CPU can change the result; within a stated bound where scipy's BLAS can.
+"""
 
 from __future__ import annotations
 
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
@@ -27,14 +31,60 @@ def test_axis_accumulates_in_double_and_stops_strictly_below() -> None:
     assert accumulated_axis(0.0, 0.31, 0.1).size == 4
 
 
-def test_transforms_equal_scipy_bit_for_bit() -> None:
+def _exact_fma(a: float, b: float, c: float) -> float:
+    """``a * b + c`` rounded once, as IEEE fma does: exact in rationals, then one rounding."""
+    return float(Fraction(a) * Fraction(b) + Fraction(c))
+
+
+def _transform_by_the_formula(p0: np.ndarray, p1: np.ndarray, p2: np.ndarray) -> np.ndarray:
+    """One triangle's transform by the kernel's LU steps in plain Python floats (no BLAS)."""
+    a00, a01 = float(p0[0] - p2[0]), float(p0[1] - p2[1])
+    a10, a11 = float(p1[0] - p2[0]), float(p1[1] - p2[1])
+    swap = abs(a10) > abs(a00)
+    if swap:
+        a00, a01, a10, a11 = a10, a11, a00, a01
+    inv0 = 1.0 / a00
+    lower = a10 * inv0
+    inv1 = 1.0 / (a11 - lower * a01)
+    out = np.empty((3, 2))
+    for k in range(2):
+        b0, b1 = (1.0, 0.0) if k == 0 else (0.0, 1.0)
+        if swap:
+            b0, b1 = b1, b0
+        x1 = (b1 - b0 * lower) * inv1
+        out[k] = (_exact_fma(-x1, a01, b0) * inv0, x1)
+    out[2] = p2
+    return out
+
+
+def test_transforms_are_the_same_on_every_cpu() -> None:
+    # Exact, and so portable: the kernel rounds each step once (its fused multiply-add is
+    # llvm.fma, correctly rounded with or without FMA hardware), so it equals the same steps
+    # done in exact rationals with one rounding each, whatever the CPU.
+    rng = np.random.default_rng(3)
+    pts = rng.random((3000, 2))
+    tri = Delaunay(pts)
+    ours = barycentric_transforms(tri.simplices, tri.points)
+    for t in range(0, len(tri.simplices), 17):
+        p0, p1, p2 = tri.points[tri.simplices[t]]
+        assert np.array_equal(ours[t], _transform_by_the_formula(p0, p1, p2)), t
+
+
+def test_transforms_match_scipy_to_the_last_bits() -> None:
+    # Within a bound, not exact: scipy's Delaunay.transform goes through whichever OpenBLAS
+    # kernel the CPU selects; the AVX-512 (SkylakeX) kernels fuse the multiply-add as our
+    # kernel does and agree bit for bit, the Haswell kernel (used on AMD) rounds twice and
+    # differs in the last bits of about 3 % of the values (relative 1e-13). The degenerate
+    # (NaN) triangles are the same on every kernel. The end-to-end parity with the
+    # reference's saved outputs (below and in test_assess_parity.py) stays exact.
     rng = np.random.default_rng(3)
     pts = rng.random((3000, 2))
     tri = Delaunay(pts)
     ours = barycentric_transforms(tri.simplices, tri.points)
     ref = tri.transform
-    same = (ours == ref) | (np.isnan(ours) & np.isnan(ref))
-    assert same.all()
+    assert np.array_equal(np.isnan(ours), np.isnan(ref))
+    finite = ~np.isnan(ref)
+    np.testing.assert_allclose(ours[finite], ref[finite], rtol=1e-12, atol=0.0)
 
 
 def test_grid_values_equal_linear_nd_interpolator() -> None:
