@@ -1,6 +1,7 @@
 """``limbero terrain``: make terrain files, for now the synthetic rocky test field.
 
-``limbero terrain synth [--seed N] [--incline 60] --out F.pcd`` writes the field that the demo
+``limbero terrain synth [--seed N] [--incline 60] [--width 1.5] [--height 1.0] --out F.pcd``
+writes the field that the demo
 and ``limbero score`` use by default as a binary PCD (x y z float32, world frame W), so other
 tools (open3d, CloudCompare, PCL) can open it; its VIEWPOINT is the virtual scanner's position
 in W (see ``synthetic_scan_origin``). Bad arguments get one line on stderr and exit 2.
@@ -31,6 +32,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="DEG",
         help="wall incline from horizontal in degrees, 0..90 (default 60)",
     )
+    synth.add_argument(
+        "--width", type=float, default=1.5, metavar="M",
+        help="field width along the wall's horizontal in metres, 0.2..20 (default 1.5)",
+    )
+    synth.add_argument(
+        "--height", type=float, default=1.0, metavar="M",
+        help="field height along the slope in metres, 0.2..20 (default 1.0; 3 for a 2 m climb)",
+    )
     synth.add_argument("--out", type=Path, required=True, metavar="F.pcd", help="output file")
 
 
@@ -49,10 +58,13 @@ def run(args: argparse.Namespace) -> int:
 
     started = time.perf_counter()
     try:
-        points = synthetic_test_field(seed=args.seed, incline_deg=args.incline)
+        points = synthetic_test_field(
+            seed=args.seed, incline_deg=args.incline, width_m=args.width, height_m=args.height
+        )
     except ValueError as exc:
-        return _fail(str(exc).replace("incline_deg", "--incline"))
-    viewpoint = synthetic_scan_origin(args.incline)
+        message = str(exc).replace("incline_deg", "--incline")
+        return _fail(message.replace("width_m", "--width").replace("height_m", "--height"))
+    viewpoint = synthetic_scan_origin(args.incline, width_m=args.width, height_m=args.height)
     try:
         write_pcd(points, out, viewpoint_m=viewpoint)
     except OSError as exc:
@@ -60,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     seconds = time.perf_counter() - started
     print(
         f"wrote {len(points)} points to {out} (seed {args.seed}, incline {args.incline:g} deg, "
-        f"{seconds:.2f} s)"
+        f"{args.width:g} m x {args.height:g} m, {seconds:.2f} s)"
     )
     return 0
 

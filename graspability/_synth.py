@@ -2,10 +2,21 @@
 
 The shared scans have no licence, so the demo, ``limbero score`` without a file and the tests
 need terrain of our own. This one imitates the paper's field: rough, irregular rocks of a few
-centimetres to about 15 cm, some half-buried, some convex enough for a 62 mm palm, scattered on a
-1.5 m × 1 m wall. It is "scanned" by casting rays (open3d ``RaycastingScene``) from one viewpoint
+centimetres to about 15 cm, some half-buried, some convex enough for a 62 mm palm, spread on a
+1.5 m × 1 m wall (any size from 0.2 m to 20 m a side: a 3 m tall one for a 2 m climb). It is
+"scanned" by casting rays (open3d ``RaycastingScene``) from one viewpoint
 out along the wall normal, so it has the shadows behind rocks, the falling density with range
 and the range noise of a real scan.
+
+Hold density (seeds 0-2, 60°, the LIMBERO gripper at the reference threshold): about 115 rocks
+per m² covering 30 % of the wall (as many as fit at that spacing), three quarters of them
+hand-sized (6-11 cm); 8-10 % of the scored candidates are graspable, and a point of the wall
+lies a median 2.2-2.5 cm (90th
+percentile 4.5-5.6 cm) from the nearest graspable point, so every foot of the nominal start
+stance (0.55 m square, centred on the origin) has a graspable hold within a few centimetres and
+each step finds several within reach. (The first version packed rocks at 40 % cover: 17-26
+graspable clusters per m², a median 6-8 cm to the nearest hold and 14-23 cm holes, one under
+limb_3's start foot.)
 
 Frames: the rocks are built in the wall frame (s along world x, t up-slope along
 ``u = (0, cos a, sin a)``, h out of the wall along ``n = (0, -sin a, cos a)``, metres) and the
@@ -28,20 +39,35 @@ logger = logging.getLogger(__name__)
 
 # Share of the wall's area under rocks (plan view), how close neighbours may sit (fraction of
 # the sum of their mean radii) and their in-plane diameters (m) by share of the population.
-_ROCK_COVER = 0.40
-_TOUCH = 0.85
-_PLACEMENT_ATTEMPTS = 20_000
+# Stones spread apart on a board, as on the paper's field, not packed: a rock standing free
+# leaves room for the spines around its top, so most hand-sized ones are graspable, whereas
+# packed rocks (the first version: 40 % cover, neighbours nestling) hid each other's flanks
+# and left 26 graspable clusters per m² with holes of 14-18 cm between them.
+_ROCK_COVER = 0.32
+_TOUCH = 1.42
+_PLACEMENT_ATTEMPTS = 20_000  # per 1.5 m² of wall
 _SQUARENESS = (2.0, 3.2)
 _DIAMETER_CLASSES_M: tuple[tuple[float, float, float], ...] = (
-    (0.25, 0.030, 0.060),  # pebbles and knobs
-    (0.45, 0.060, 0.110),  # hand-sized, the graspable kind for the 62 mm palm
-    (0.30, 0.110, 0.155),  # big boulders
+    (0.12, 0.030, 0.060),  # pebbles and knobs
+    (0.76, 0.060, 0.110),  # hand-sized, the graspable kind for the 62 mm palm
+    (0.12, 0.110, 0.155),  # big boulders
 )
 _GROUND_SPACING_M = 0.01
 _GROUND_ROUGHNESS_M = 0.0008
 _ICOSPHERE_SUBDIVISIONS = 4
-# Angular step of the scan grid (rad); 0.13° gives ~130 k points over the default field.
+# Angular step of the scan grid (rad) from the default distance; 0.13° gives ~130 k points over
+# the default field. A farther scanner (a bigger field) steps finer, so the density on the wall
+# stays about the same.
 _SCAN_STEP_RAD = math.radians(0.13)
+_DEFAULT_WIDTH_M, _DEFAULT_HEIGHT_M, _DEFAULT_SENSOR_M = 1.5, 1.0, 1.35
+
+
+def default_sensor_distance(width_m: float, height_m: float) -> float:
+    """Scanner distance [m] from the wall for a field of this size: 1.35 m for the default
+    1.5 m x 1 m, farther in proportion for a bigger field, so it sees the whole field at
+    about the same angles (a 3 m tall wall: 4.05 m)."""
+    scale = max(1.0, width_m / _DEFAULT_WIDTH_M, height_m / _DEFAULT_HEIGHT_M)
+    return _DEFAULT_SENSOR_M * scale
 
 
 @dataclass(frozen=True)
@@ -81,15 +107,19 @@ def synthetic_scan_origin(
     *,
     width_m: float = 1.5,
     height_m: float = 1.0,
-    sensor_distance_m: float = 1.35,
+    sensor_distance_m: float | None = None,
 ) -> np.ndarray:
     """(3,) float64 position of the field's virtual scanner in the world frame W, metres.
 
     The field's points are in W, where the reference's rule "the plane normal points back to
     the origin (the sensor)" does not hold: the wall passes through W's origin. Scoring the
     cloud relative to this point (``points - origin``, a sensor-frame scan) restores it;
-    ``limbero terrain synth`` also writes it as the PCD ``VIEWPOINT``.
+    ``limbero terrain synth`` also writes it as the PCD ``VIEWPOINT``. ``sensor_distance_m``
+    None is :func:`default_sensor_distance`.
     """
+    if sensor_distance_m is None:
+        _check_arguments(incline_deg, width_m, height_m, 1.0, 0.0)
+        sensor_distance_m = default_sensor_distance(width_m, height_m)
     _check_arguments(incline_deg, width_m, height_m, sensor_distance_m, 0.0)
     return wall_rotation(incline_deg) @ scan_origin_wall(width_m, height_m, sensor_distance_m)
 
@@ -100,7 +130,7 @@ def synthetic_test_field(
     *,
     width_m: float = 1.5,
     height_m: float = 1.0,
-    sensor_distance_m: float = 1.35,
+    sensor_distance_m: float | None = None,
     range_noise_m: float = 0.002,
     use_cache: bool = True,
 ) -> np.ndarray:
@@ -114,9 +144,11 @@ def synthetic_test_field(
     incline_deg
         Wall incline in degrees from horizontal, 0 (floor) to 90 (vertical wall).
     width_m, height_m
-        Field extent in metres along world x and up-slope; the field is centred on the origin.
+        Field extent in metres along world x and up-slope (0.2..20 m); the field is centred
+        on the origin. A 3 m tall wall (``height_m=3``) is what a 2 m climb needs.
     sensor_distance_m
-        Distance of the viewpoint from the wall plane along its normal (m).
+        Distance of the viewpoint from the wall plane along its normal (m); None is
+        :func:`default_sensor_distance` (1.35 m for the default size).
     range_noise_m
         Standard deviation of the Gaussian range noise along each ray (m).
 
@@ -124,10 +156,13 @@ def synthetic_test_field(
     -------
     numpy.ndarray
         (N, 3) float32 points in the world frame W, in scan order; N is about 80-150 k for
-        the defaults.
+        the defaults, about 90 k per m² of field.
     """
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    if sensor_distance_m is None:
+        _check_arguments(incline_deg, width_m, height_m, 1.0, range_noise_m)
+        sensor_distance_m = default_sensor_distance(width_m, height_m)
     _check_arguments(incline_deg, width_m, height_m, sensor_distance_m, range_noise_m)
     arguments = (int(seed), float(incline_deg), float(width_m), float(height_m),
                  float(sensor_distance_m), float(range_noise_m))
@@ -191,11 +226,14 @@ def _scatter_rocks(rng: np.random.Generator, width_m: float, height_m: float) ->
     nestle a little, never sit inside each other.
     """
     target_area = _ROCK_COVER * width_m * height_m
+    # With the spacing the cover saturates near 30 % before the target: the attempts, in
+    # proportion to the area, set the density (the same per m² on a bigger wall).
+    attempts = int(_PLACEMENT_ATTEMPTS * max(1.0, width_m * height_m / 1.5))
     shares = np.array([c[0] for c in _DIAMETER_CLASSES_M])
     rocks: list[_Rock] = []
     placed = np.empty((0, 3))  # s, t, mean in-plane radius
     covered = 0.0
-    for _ in range(_PLACEMENT_ATTEMPTS):
+    for _ in range(attempts):
         if covered >= target_area:
             break
         _, low, high = _DIAMETER_CLASSES_M[int(rng.choice(len(shares), p=shares))]
@@ -335,11 +373,12 @@ def _lidar_scan(
     rel = np.column_stack([outline, np.zeros(len(outline))]) - origin_wall
     azimuth = np.arctan2(rel[:, 0], -rel[:, 2])
     elevation = np.arctan2(rel[:, 1], np.hypot(rel[:, 0], rel[:, 2]))
-    az = np.arange(azimuth.min(), azimuth.max() + _SCAN_STEP_RAD, _SCAN_STEP_RAD)
-    el = np.arange(elevation.min(), elevation.max() + _SCAN_STEP_RAD, _SCAN_STEP_RAD)
+    step = _SCAN_STEP_RAD * min(1.0, _DEFAULT_SENSOR_M / float(origin_wall[2]))
+    az = np.arange(azimuth.min(), azimuth.max() + step, step)
+    el = np.arange(elevation.min(), elevation.max() + step, step)
     grid_az, grid_el = np.meshgrid(az, el, indexing="ij")
-    grid_az = grid_az.ravel() + rng.uniform(-0.5, 0.5, grid_az.size) * _SCAN_STEP_RAD
-    grid_el = grid_el.ravel() + rng.uniform(-0.5, 0.5, grid_el.size) * _SCAN_STEP_RAD
+    grid_az = grid_az.ravel() + rng.uniform(-0.5, 0.5, grid_az.size) * step
+    grid_el = grid_el.ravel() + rng.uniform(-0.5, 0.5, grid_el.size) * step
     directions = np.column_stack(
         [
             np.sin(grid_az) * np.cos(grid_el),

@@ -11,7 +11,7 @@ import open3d as o3d
 import pytest
 
 from graspability._io import load_point_cloud, read_pcd_viewpoint
-from graspability._synth import synthetic_scan_origin, synthetic_test_field
+from graspability._synth import synthetic_scan_origin, synthetic_test_field, wall_rotation
 
 LIMBERO = Path(sys.executable).with_name("limbero")
 
@@ -43,9 +43,27 @@ def test_defaults_are_seed_0_at_60_degrees(tmp_path: Path) -> None:
     assert np.array_equal(load_point_cloud(out), synthetic_test_field())
 
 
+def test_width_and_height_make_a_taller_wall_byte_for_byte(tmp_path: Path) -> None:
+    first, second = tmp_path / "a.pcd", tmp_path / "b.pcd"
+    for out in (first, second):
+        done = _limbero("terrain", "synth", "--width", "0.8", "--height", "2.5", "--out", out)
+        assert done.returncode == 0, done.stderr
+    assert first.read_bytes() == second.read_bytes()
+    points = load_point_cloud(first).astype(np.float64)
+    wall = points @ wall_rotation(60.0)
+    assert np.abs(wall[:, 0]).max() <= 0.4 and np.abs(wall[:, 1]).max() <= 1.25
+    assert wall[:, 1].max() - wall[:, 1].min() > 2.4  # the whole height is scanned
+    np.testing.assert_allclose(
+        read_pcd_viewpoint(first), synthetic_scan_origin(width_m=0.8, height_m=2.5), atol=1e-12
+    )
+
+
 @pytest.mark.parametrize(
     ("args", "needle"),
     [
+        (["--width", "0.1"], "--width must be within 0.2..20.0 m"),
+        (["--height", "25"], "--height must be within 0.2..20.0 m"),
+        (["--height", "nan"], "--height must be within 0.2..20.0 m"),
         (["--incline", "120"], "--incline must be within 0..90"),
         (["--incline", "nan"], "--incline must be within 0..90"),
         (["--seed", "-4"], "seed must be a non-negative integer"),

@@ -210,6 +210,29 @@ def test_scan_origin_in_world_is_the_wall_frame_origin_rotated() -> None:
     assert np.isclose(origin @ wall_rotation(75.0)[:, 2], SENSOR_M)
 
 
+def test_graspable_holds_are_dense_enough_to_climb(field: np.ndarray) -> None:
+    """Stones spread on the board: a graspable hold within a few cm of most of the wall, and
+    near each foot of the nominal start stance (0.55 m square about the origin).
+
+    The first field (rocks packed at 40 % cover) fails this: a median 6.2 cm to the nearest
+    graspable point, 11 cm at the 90th percentile, and 12.5 cm under limb_3's start foot.
+    """
+    from scipy.spatial import cKDTree  # noqa: PLC0415
+
+    origin = synthetic_scan_origin()
+    scored = assess(
+        (field - origin).astype(np.float32), load_gripper("limbero"), MatchingSettings()
+    )
+    holds = ((scored.points_input[scored.graspable] + origin) @ wall_rotation(60.0))[:, :2]
+    tree = cKDTree(holds)
+    s, t = np.meshgrid(np.linspace(-0.7, 0.7, 57), np.linspace(-0.45, 0.45, 37))
+    distance, _ = tree.query(np.column_stack([s.ravel(), t.ravel()]))
+    assert np.median(distance) < 0.035
+    assert np.percentile(distance, 90) < 0.07
+    feet = np.array([[-0.276, 0.276], [-0.276, -0.276], [0.276, -0.276], [0.276, 0.276]])
+    assert tree.query(feet)[0].max() < 0.05
+
+
 def test_field_scores_sensibly_for_the_limbero_gripper(field: np.ndarray) -> None:
     """Some, not most, candidates graspable; a few dozen clusters, on the rocks' tops.
 
