@@ -1,0 +1,101 @@
+"""``limbero climb --fast``: plan and climb in virtual time, replanning after every step.
+
+The loop an unattended "run" would do: plan the next step from the robot's estimate, carry
+it out through the robot's own checks (:class:`~app.climb._runner.StepRunner`), and stop at
+the goal or at the first thing that would pause a supervised run (a refusal, a fault, a slip,
+a fall) or when the planner says no step is possible (its words become ``stopped_because``).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from typing import Any
+
+from app.climb._fast import FastRobot
+from app.climb._report import ClimbReport
+from app.climb._runner import StepRunner, min_joint_torque_margin_nm
+from robot._description import RobotDescription
+from robot.planner import ClimbGoal, ClimbPlanner, state_from_robot, up_slope
+from robot.sim import ClimbingModel
+
+logger = logging.getLogger(__name__)
+
+POLL_S = 0.02
+"""Simulated time [s] between two looks at the robot while a step runs."""
+
+
+def climb_fast(
+    description: RobotDescription,
+    terrain: Any,
+    *,
+    up_m: float,
+    start_on_wall_m: tuple[float, float] = (0.0, 0.0),
+    incline_deg: float = 60.0,
+    max_steps: int = 2000,
+    max_sim_s: float = 36_000.0,
+    planner: ClimbPlanner | None = None,
+) -> ClimbReport:
+    """Climb ``up_m`` [m] up the slope on ``terrain`` from ``start_on_wall_m`` (see module)."""
+    started = time.perf_counter()
+    world = ClimbingModel(description, terrain=terrain, incline_deg=incline_deg,
+                          start_on_wall_m=start_on_wall_m)
+    robot = FastRobot(description, world)
+    robot.advance(0.2)  # the loop settles and the hand lets go
+    planner = planner or ClimbPlanner(description, terrain)
+    start_true = world.base_pose_world()
+    up_true = up_slope(start_true)
+    goal = ClimbGoal.up_by(robot.state().T_world_base, up_m)
+    report = ClimbReport(goal_m=float(up_m))
+
+    def climbed() -> float:
+        return float((world.base_pose_world()[:3, 3] - start_true[:3, 3]) @ up_true)
+
+    while True:
+        state = robot.state()
+        report.see_margins(state.stability_margin_m, min_joint_torque_margin_nm(state))
+        if world.fallen:
+            report.falls += 1
+            report.stopped_because = "the robot fell"
+            break
+        if report.steps + report.base_moves >= max_steps or robot.now_s > max_sim_s:
+            report.stopped_because = "step or time limit reached"
+            break
+        decision = planner.next_step(state_from_robot(state), goal)
+        if decision.reached:
+            report.reached = True
+            report.stopped_because = "goal reached"
+            break
+        if decision.step is None:
+            report.stopped_because = decision.reason
+            break
+        runner = StepRunner(decision.step)
+        while True:
+            status = runner.poll(robot.state(), robot.submit, robot.now_s)
+            if status.outcome != "running":
+                break
+            robot.advance(POLL_S)
+            state = robot.state()
+            report.see_margins(state.stability_margin_m, min_joint_torque_margin_nm(state))
+            if world.fallen:
+                break
+        if world.fallen:
+            continue
+        if status.outcome == "done":
+            if decision.step.kind == "swing":
+                report.steps += 1
+            else:
+                report.base_moves += 1
+            continue
+        report.refusals += status.outcome == "refused"
+        report.faults += status.outcome == "fault"
+        report.slips += status.outcome == "slip"
+        report.stopped_because = status.reason
+        break
+    report.climbed_m = climbed()
+    report.sim_seconds = robot.now_s
+    report.wall_seconds = time.perf_counter() - started
+    logger.info("climb ended: %s", report.stopped_because)
+    return report
+
+

@@ -1,0 +1,270 @@
+"""The free gait: which limb next, which foothold, when the base moves, and a whole plan.
+
+Each step is chosen from the (estimated or predicted) state alone, so the same function
+replans after every executed step. The rule, in order:
+
+1. nothing moves with a fault or the torque off;
+2. a limb that is not gripping (a grip that missed) steps first, to its best foothold;
+3. the limb furthest behind its target (its nominal place under the base, ``lead_m`` ahead
+   towards the goal) steps, if it is behind by at least ``min_step_m`` and a foothold passes
+   the checks; the next furthest if not;
+4. otherwise the base moves towards the goal, as far as the checks allow (down from
+   ``max_base_step_m``) without leaving any foot more than ``max_lag_m`` behind;
+5. otherwise no step is possible, and the reason says, for every limb and the base, why.
+
+A plan is this rule applied to the predicted state after each step (the swing's joint goal
+with the limb gripping; the base move's end pose and joint angles) until the goal, a step
+limit or a dead end. Every step of it has passed the same checks as the operator's commands.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from robot._description import RobotDescription
+from robot.control._settings import ControlSettings
+from robot.control.commands import LIMB_NAMES
+from robot.planner._checks import StepChecks
+from robot.planner._footholds import (
+    PlannerParams,
+    Suggestions,
+    foot_world,
+    limb_target,
+    nominal_feet_base,
+    suggest_footholds,
+)
+from robot.planner._goal import ClimbGoal
+from robot.planner._holds import HoldMap, hold_map
+from robot.planner._state import PlannerState
+
+FloatArray = NDArray[np.float64]
+
+MAX_PLAN_STEPS = 200
+"""The longest plan computed at once (a bound on the work)."""
+
+
+@dataclass(frozen=True)
+class PlanStep:
+    """One step: a swing of ``limb`` to ``point_world`` or a base move by ``displacement``.
+
+    Margins are what the checks predict: ``stability_margin_m`` the least stability margin
+    during the step [m], ``stability_after_m`` once it is done, ``min_torque_margin_nm`` the
+    smallest joint torque margin [N·m]; ``why`` says in words why this step.
+    """
+
+    kind: Literal["swing", "base"]
+    limb: str | None
+    point_world: tuple[float, float, float] | None
+    normal_world: tuple[float, float, float] | None
+    displacement_world: tuple[float, float, float] | None
+    stability_margin_m: float
+    stability_after_m: float
+    min_torque_margin_nm: float
+    graspability: float | None
+    duration_s: float
+    why: str
+    q_goal: tuple[float, ...] | None = None
+
+
+@dataclass(frozen=True)
+class StepDecision:
+    """The next step, or ``None`` with the reason; ``reached`` once at the goal."""
+
+    step: PlanStep | None
+    reached: bool = False
+    reason: str = ""
+    remaining_m: float = math.nan
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Steps in order, whether they reach the goal, and why the plan ends where it does."""
+
+    steps: tuple[PlanStep, ...]
+    reached: bool
+    stopped_because: str
+    remaining_m: float
+    predicted_states: tuple[PlannerState, ...] = field(default=(), repr=False)
+
+
+class ClimbPlanner:
+    """Foothold suggestions, the next step and whole plans on one scored terrain.
+
+    Parameters
+    ----------
+    description : the robot.
+    terrain : the scored terrain (``graspability.ScoredTerrain``, points in W), or a prepared
+        :class:`HoldMap`.
+    settings : the controller's settings: the checks use its safety limits.
+    params : how the planner walks (:class:`PlannerParams`).
+
+    Pure: it keeps read-only data (the holds, a private checking controller) and never talks
+    to a robot; every method takes the state to plan from.
+    """
+
+    def __init__(
+        self,
+        description: RobotDescription,
+        terrain: Any,
+        settings: ControlSettings | None = None,
+        params: PlannerParams | None = None,
+    ) -> None:
+        self.description = description
+        self.params = params or PlannerParams()
+        self.checks = StepChecks(description, settings)
+        self.holds: HoldMap = terrain if isinstance(terrain, HoldMap) else hold_map(terrain)
+        self._nominal = nominal_feet_base(description)
+
+    # ---- suggestions ----------------------------------------------------------------------
+    def suggest(
+        self, state: PlannerState, limb: str, goal: ClimbGoal, count: int = 3
+    ) -> Suggestions:
+        """The ``count`` best footholds for ``limb`` now (best first), or why there is none."""
+        if limb not in LIMB_NAMES:
+            raise ValueError(f"unknown limb {limb!r}; valid limbs: {', '.join(LIMB_NAMES)}")
+        if not 1 <= count <= 10:
+            raise ValueError(f"count must be 1..10, got {count!r}")
+        return suggest_footholds(
+            self.description, self.checks, self.holds, state=state, limb=limb,
+            direction=goal.direction(state.T_world_base), params=self.params, count=count,
+        )
+
+    def lags_m(self, state: PlannerState, direction: FloatArray) -> dict[str, float]:
+        """How far [m] each foot is behind its target, along ``direction``."""
+        return {
+            limb: float((limb_target(self.description, self._nominal[limb], state, direction,
+                                     self.params.lead_m)
+                         - foot_world(self.description, state, limb)) @ direction)
+            for limb in LIMB_NAMES
+        }
+
+    # ---- the next step --------------------------------------------------------------------
+    def next_step(self, state: PlannerState, goal: ClimbGoal) -> StepDecision:
+        """The next step from ``state`` towards ``goal`` (the rule in the module docstring)."""
+        T = state.T_world_base
+        remaining = goal.remaining_m(T)
+        if not state.torque_enabled:
+            return StepDecision(None, reason="torque is off", remaining_m=remaining)
+        if state.faults:
+            names = ", ".join(sorted(state.faults))
+            return StepDecision(None, reason=f"fault on {names}: recover it first",
+                                remaining_m=remaining)
+        holding = state.holding
+        loose = [limb for limb in LIMB_NAMES if limb not in holding]
+        direction = goal.direction(T)
+        if loose:
+            if len(loose) > 1:
+                return StepDecision(
+                    None, reason=f"{', '.join(loose)} not gripping: only {len(holding)} grips "
+                    "to stand on", remaining_m=remaining)
+            limb = loose[0]
+            found = suggest_footholds(self.description, self.checks, self.holds, state=state,
+                                      limb=limb, direction=direction, params=self.params,
+                                      count=1)
+            if not found.options:
+                return StepDecision(None, reason=found.reason, remaining_m=remaining)
+            return StepDecision(self._swing_step(found, f"{limb} is not gripping: re-grip"),
+                                remaining_m=remaining)
+        if goal.reached(T):
+            return StepDecision(None, reached=True, reason="goal reached", remaining_m=remaining)
+        lags = self.lags_m(state, direction)
+        reasons: list[str] = []
+        behind = sorted((limb for limb in LIMB_NAMES if lags[limb] >= self.params.min_step_m),
+                        key=lambda limb: -lags[limb])
+        for limb in behind:
+            found = suggest_footholds(
+                self.description, self.checks, self.holds, state=state, limb=limb,
+                direction=direction, params=self.params, count=1,
+                require_progress_m=0.5 * self.params.min_step_m,
+            )
+            if found.options:
+                why = f"{limb} is {100 * lags[limb]:.1f} cm behind its place"
+                return StepDecision(self._swing_step(found, why), remaining_m=remaining)
+            reasons.append(found.reason)
+        base = self._base_step(state, direction, remaining, lags)
+        if isinstance(base, PlanStep):
+            return StepDecision(base, remaining_m=remaining)
+        reasons.append(base)
+        return StepDecision(None, reason="no step possible: " + "; ".join(reasons),
+                            remaining_m=remaining)
+
+    def _swing_step(self, found: Suggestions, why: str) -> PlanStep:
+        option = found.options[0]
+        return PlanStep(
+            kind="swing", limb=option.limb, point_world=option.point_world,
+            normal_world=option.normal_world, displacement_world=None,
+            stability_margin_m=option.stability_margin_m,
+            stability_after_m=option.stability_after_m,
+            min_torque_margin_nm=option.min_torque_margin_nm,
+            graspability=option.graspability, duration_s=option.duration_s, why=why,
+            q_goal=option.q_goal,
+        )
+
+    def _base_step(
+        self, state: PlannerState, direction: FloatArray, remaining_m: float,
+        lags: dict[str, float],
+    ) -> PlanStep | str:
+        params = self.params
+        room = params.max_lag_m - max(lags.values())
+        longest = min(params.max_base_step_m, remaining_m, room)
+        if longest < params.min_base_step_m:
+            if remaining_m < params.min_base_step_m:
+                return f"the base is {100 * remaining_m:.1f} cm from the goal (too short a move)"
+            return (f"the base cannot move: a foot is already {100 * max(lags.values()):.1f} cm "
+                    "behind its place and no limb can step")
+        tries = np.linspace(longest, params.min_base_step_m, 4)
+        last = ""
+        for distance in tries.tolist():
+            displacement = distance * direction
+            check = self.checks.base_move(state, displacement)
+            if check.result.accepted:
+                return PlanStep(
+                    kind="base", limb=None, point_world=None, normal_world=None,
+                    displacement_world=tuple(float(v) for v in displacement),  # type: ignore[arg-type]
+                    stability_margin_m=check.stability_margin_m,
+                    stability_after_m=check.stability_margin_m,
+                    min_torque_margin_nm=check.min_torque_margin_nm, graspability=None,
+                    duration_s=check.duration_s,
+                    why=f"all four feet placed: the base moves {100 * distance:.1f} cm",
+                    q_goal=None,
+                )
+            last = check.result.message
+        return f"the base cannot move even {100 * params.min_base_step_m:.1f} cm: {last}"
+
+    # ---- whole plans ----------------------------------------------------------------------
+    def apply(self, state: PlannerState, step: PlanStep) -> PlannerState:
+        """The state predicted after ``step`` (a swing grips at its goal; a base move ends)."""
+        if step.kind == "swing":
+            assert step.limb is not None and step.q_goal is not None
+            return state.with_limb(self.description, step.limb, np.array(step.q_goal),
+                                   "gripped")
+        assert step.displacement_world is not None
+        check = self.checks.base_move(state, np.array(step.displacement_world))
+        if not check.result.accepted or check.T_world_base is None:
+            raise ValueError(f"the base move no longer passes the checks: {check.result.message}")
+        return state.with_base(self.description, check.T_world_base, check.q_by_limb)
+
+    def plan(self, state: PlannerState, goal: ClimbGoal, max_steps: int = 10) -> Plan:
+        """Up to ``max_steps`` steps from ``state`` towards ``goal`` (module docstring)."""
+        if not 1 <= max_steps <= MAX_PLAN_STEPS:
+            raise ValueError(f"max_steps must be 1..{MAX_PLAN_STEPS}, got {max_steps!r}")
+        steps: list[PlanStep] = []
+        states: list[PlannerState] = []
+        current = state
+        for _ in range(max_steps):
+            decision = self.next_step(current, goal)
+            if decision.step is None:
+                return Plan(tuple(steps), decision.reached, decision.reason,
+                            goal.remaining_m(current.T_world_base), tuple(states))
+            steps.append(decision.step)
+            current = self.apply(current, decision.step)
+            states.append(current)
+        reached = goal.reached(current.T_world_base)
+        return Plan(tuple(steps), reached,
+                    "goal reached" if reached else f"step limit ({max_steps}) reached",
+                    goal.remaining_m(current.T_world_base), tuple(states))

@@ -1,0 +1,98 @@
+"""What the planner reads of the robot: the estimated state, and which grips it counts on.
+
+The planner plans from the estimate only (never the simulator's truth): the base pose, the
+joint angles and each limb's grip state, as a :class:`robot.control.RobotState` or the
+controller's own view carries them. :func:`counted_grips` is the one place that says which
+grips a plan may stand on: today the firm ``gripped`` ones; once grips are verified by a pull
+test, the verified ones (change it here, nowhere else).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from robot._description import RobotDescription
+from robot.control import RobotState
+from robot.control.commands import LIMB_NAMES
+
+FloatArray = NDArray[np.float64]
+
+COUNTED_GRIP_STATES: frozenset[str] = frozenset({"gripped", "verified"})
+"""Grip states a plan stands on (``verified`` once the grip-truth work names it so)."""
+
+
+def counted_grips(grip: Mapping[str, str]) -> tuple[str, ...]:
+    """The limbs whose grips a plan may count on, in limb order."""
+    return tuple(limb for limb in LIMB_NAMES if grip.get(limb) in COUNTED_GRIP_STATES)
+
+
+@dataclass(frozen=True)
+class PlannerState:
+    """The estimated robot a plan starts from (or predicts).
+
+    Attributes
+    ----------
+    T_world_base : (4, 4) estimated base pose in W.
+    positions_rad : every servo's position [rad] by name (joints and grippers).
+    grip : each limb's grip state (``open|closing|gripped|opening|slipping``...).
+    faults : servos with latched hardware errors and their flags.
+    torque_enabled : whether the servos hold.
+    """
+
+    T_world_base: FloatArray
+    positions_rad: Mapping[str, float]
+    grip: Mapping[str, str]
+    faults: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    torque_enabled: bool = True
+
+    @property
+    def holding(self) -> tuple[str, ...]:
+        """The grips a plan counts on (:func:`counted_grips`)."""
+        return counted_grips(self.grip)
+
+    def limb_q(self, description: RobotDescription, limb: str) -> FloatArray:
+        """(4,) joint angles [rad] of one limb."""
+        return np.array([self.positions_rad[j] for j in description.limb(limb).joint_names])
+
+    def q_by_limb(self, description: RobotDescription) -> dict[str, FloatArray]:
+        """(4,) joint angles [rad] of every limb."""
+        return {limb: self.limb_q(description, limb) for limb in LIMB_NAMES}
+
+    def with_limb(
+        self, description: RobotDescription, limb: str, q: FloatArray, grip: str
+    ) -> PlannerState:
+        """The state with ``limb`` at joint angles ``q`` (4,) [rad] and grip state ``grip``."""
+        positions = dict(self.positions_rad)
+        positions.update(zip(description.limb(limb).joint_names, np.asarray(q).tolist(),
+                             strict=True))
+        grips = dict(self.grip)
+        grips[limb] = grip
+        return replace(self, positions_rad=positions, grip=grips)
+
+    def with_base(
+        self, description: RobotDescription, T_world_base: FloatArray,
+        q_by_limb: Mapping[str, FloatArray],
+    ) -> PlannerState:
+        """The state after a base move: the new pose and every limb's new joint angles."""
+        positions = dict(self.positions_rad)
+        for limb, q in q_by_limb.items():
+            positions.update(zip(description.limb(limb).joint_names, np.asarray(q).tolist(),
+                                 strict=True))
+        return replace(self, T_world_base=np.asarray(T_world_base, float).copy(),
+                       positions_rad=positions)
+
+
+def state_from_robot(robot_state: RobotState) -> PlannerState:
+    """A :class:`PlannerState` from a published :class:`robot.control.RobotState`."""
+    limbs = robot_state.limbs
+    return PlannerState(
+        T_world_base=np.asarray(robot_state.T_world_base, dtype=float).copy(),
+        positions_rad=robot_state.joint_positions(),
+        grip={limb: limbs[limb].grip for limb in LIMB_NAMES if limb in limbs},
+        faults=dict(robot_state.faults),
+        torque_enabled=bool(robot_state.torque_enabled),
+    )
