@@ -22,6 +22,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "inspect": ("app.console._cli_inspect", "inspect a terrain scan offline in the console"),
     "play": ("app.console._cli_play", "replay a recorded session in the console"),
     "demo": ("app.console._cli_demo", "simulated robot + console on the synthetic test field"),
+    "climb": ("app.climb._cli", "climb a simulated wall headless with the planner (JSON)"),
 }
 
 

@@ -1,4 +1,4 @@
-"""``limbero climb --fast``: plan and climb in virtual time, replanning after every step.
+"""A headless climb: plan and climb, replanning after every step (``--fast`` and ``--sim``).
 
 The loop an unattended "run" would do: plan the next step from the robot's estimate, carry
 it out through the robot's own checks (:class:`~app.climb._runner.StepRunner`), and stop at
@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import logging
 import time
-from typing import Any
+from typing import Any, Protocol
 
 from app.climb._fast import FastRobot
 from app.climb._report import ClimbReport
 from app.climb._runner import StepRunner, min_joint_torque_margin_nm
 from robot._description import RobotDescription
+from robot.control import CommandResult, RobotState
 from robot.planner import ClimbGoal, ClimbPlanner, state_from_robot, up_slope
 from robot.sim import ClimbingModel
 
@@ -23,6 +24,23 @@ logger = logging.getLogger(__name__)
 
 POLL_S = 0.02
 """Simulated time [s] between two looks at the robot while a step runs."""
+
+
+class ClimbingRobot(Protocol):
+    """What the climb loop drives: ``FastRobot`` (virtual time) or a real-time adapter."""
+
+    @property
+    def now_s(self) -> float:
+        """Seconds of (simulated or real) time so far."""
+
+    def submit(self, command: object) -> CommandResult:
+        """Check and start a command (the robot's own checks)."""
+
+    def state(self) -> RobotState:
+        """The latest estimate."""
+
+    def advance(self, seconds: float) -> None:
+        """Let ``seconds`` of (simulated or real) time pass."""
 
 
 def climb_fast(
@@ -36,13 +54,31 @@ def climb_fast(
     max_sim_s: float = 36_000.0,
     planner: ClimbPlanner | None = None,
 ) -> ClimbReport:
-    """Climb ``up_m`` [m] up the slope on ``terrain`` from ``start_on_wall_m`` (see module)."""
+    """Climb ``up_m`` [m] up the slope on ``terrain`` from ``start_on_wall_m``, in virtual
+    time (see the module docstring)."""
     started = time.perf_counter()
     world = ClimbingModel(description, terrain=terrain, incline_deg=incline_deg,
                           start_on_wall_m=start_on_wall_m)
     robot = FastRobot(description, world)
     robot.advance(0.2)  # the loop settles and the hand lets go
-    planner = planner or ClimbPlanner(description, terrain)
+    return climb(robot, world, planner or ClimbPlanner(description, terrain), up_m=up_m,
+                 max_steps=max_steps, max_sim_s=max_sim_s, started=started)
+
+
+def climb(
+    robot: ClimbingRobot,
+    world: ClimbingModel,
+    planner: ClimbPlanner,
+    *,
+    up_m: float,
+    max_steps: int = 2000,
+    max_sim_s: float = 36_000.0,
+    started: float | None = None,
+) -> ClimbReport:
+    """The climb loop on any :class:`ClimbingRobot`; ``world`` is read for the truth only
+    (how far the base really rose, whether it fell), never by the planner."""
+    started = time.perf_counter() if started is None else started
+    sim_start = robot.now_s
     start_true = world.base_pose_world()
     up_true = up_slope(start_true)
     goal = ClimbGoal.up_by(robot.state().T_world_base, up_m)
@@ -58,7 +94,7 @@ def climb_fast(
             report.falls += 1
             report.stopped_because = "the robot fell"
             break
-        if report.steps + report.base_moves >= max_steps or robot.now_s > max_sim_s:
+        if report.steps + report.base_moves >= max_steps or robot.now_s - sim_start > max_sim_s:
             report.stopped_because = "step or time limit reached"
             break
         decision = planner.next_step(state_from_robot(state), goal)
@@ -93,9 +129,7 @@ def climb_fast(
         report.stopped_because = status.reason
         break
     report.climbed_m = climbed()
-    report.sim_seconds = robot.now_s
+    report.sim_seconds = robot.now_s - sim_start
     report.wall_seconds = time.perf_counter() - started
     logger.info("climb ended: %s", report.stopped_because)
     return report
-
-
