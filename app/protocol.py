@@ -42,6 +42,18 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, TypeAdapter, 
 
 __all__ = [
     "CLIENT_TYPES",
+    "MAX_CLIMB_GOAL_M",
+    "MAX_PLAN_STEPS",
+    "ClimbPhase",
+    "ClimbPlan",
+    "ClimbProgress",
+    "ExecutePlan",
+    "FootholdSuggestions",
+    "PlanClimb",
+    "PlanControl",
+    "PlannedStep",
+    "SuggestFootholds",
+    "SuggestedFoothold",
     "CLOSE_REFUSED",
     "HEARTBEAT_TIMEOUT_S",
     "JOG_EXPIRY_S",
@@ -317,16 +329,65 @@ class Heartbeat(_Command):
     type: Literal["heartbeat"] = "heartbeat"
 
 
+# ---------------------------------------------------------------- planner (branch planner, #12)
+MAX_CLIMB_GOAL_M = 10.0
+"""The farthest climb goal [m] a plan request may ask for."""
+MAX_PLAN_STEPS = 50
+"""The most steps one :class:`PlanClimb` answer carries."""
+
+
+class SuggestFootholds(_Command):
+    """Ask for the best footholds for ``limb`` towards a goal: ``goal_world_m`` [m, W] or
+    ``up_m`` up the slope (default 0.3 m). Answered by an :class:`Ack`, then
+    :class:`FootholdSuggestions` with the same ``id``."""
+
+    type: Literal["suggest_footholds"] = "suggest_footholds"
+    limb: LimbName
+    goal_world_m: PointM | None = None
+    up_m: Annotated[float, Field(allow_inf_nan=False, gt=0.0, le=MAX_CLIMB_GOAL_M)] | None = None
+    count: Annotated[int, Field(ge=1, le=5)] = 3
+
+
+class PlanClimb(_Command):
+    """Ask for a plan towards ``goal_world_m`` [m, W] or ``up_m`` up the slope (one of them;
+    default 0.3 m up). Answered by an :class:`Ack`, then :class:`ClimbPlan`. The plan becomes
+    the one :class:`ExecutePlan` runs (replanned from the estimate after every step)."""
+
+    type: Literal["plan_climb"] = "plan_climb"
+    goal_world_m: PointM | None = None
+    up_m: Annotated[float, Field(allow_inf_nan=False, gt=0.0, le=MAX_CLIMB_GOAL_M)] | None = None
+    max_steps: Annotated[int, Field(ge=1, le=MAX_PLAN_STEPS)] = 10
+
+
+class ExecutePlan(_Command):
+    """Carry out the last plan's goal, supervised. ``step``: each step waits for one
+    :class:`PlanControl` ``confirm``. ``run``: continuous; it pauses on any refusal, fault,
+    slip, failed grip, lost heartbeat or STOP and resumes only on ``resume``."""
+
+    type: Literal["execute_plan"] = "execute_plan"
+    mode: Literal["step", "run"]
+
+
+class PlanControl(_Command):
+    """Steer the execution: ``confirm`` the next step (step mode), ``pause``, ``resume``
+    (after a pause; the mode stays), ``abort`` (the robot stops and holds)."""
+
+    type: Literal["plan_control"] = "plan_control"
+    action: Literal["confirm", "pause", "resume", "abort"]
+
+
 Command = Annotated[
     TakeControl | SelectSwingLimb | SetFoothold | PreviewFoothold | JogLimb | MoveBase | Grip
-    | Release | Stop | TorqueOff | TorqueOn | RebootJoint | Heartbeat,
+    | Release | Stop | TorqueOff | TorqueOn | RebootJoint | Heartbeat
+    | SuggestFootholds | PlanClimb | ExecutePlan | PlanControl,  # planner (#12)
     Field(discriminator="type"),
 ]
 """Every client message that carries an ``id`` and gets an :class:`Ack`."""
 
 ClientMessage = Annotated[
     Hello | TakeControl | SelectSwingLimb | SetFoothold | PreviewFoothold | JogLimb | MoveBase
-    | Grip | Release | Stop | TorqueOff | TorqueOn | RebootJoint | Heartbeat,
+    | Grip | Release | Stop | TorqueOff | TorqueOn | RebootJoint | Heartbeat
+    | SuggestFootholds | PlanClimb | ExecutePlan | PlanControl,  # planner (#12)
     Field(discriminator="type"),
 ]
 """Anything a client may send."""
@@ -436,6 +497,76 @@ class PrimitiveStatus(_Message):
     progress: Annotated[float, Field(ge=0.0, le=1.0)]
 
 
+# ---------------------------------------------------------------- planner replies (#12)
+class SuggestedFoothold(_Message):
+    """One proposed foothold and what the checks predict for it (``rank``: higher is better)."""
+
+    point_world_m: tuple[float, float, float]
+    normal_world: tuple[float, float, float]
+    graspability_score: float
+    progress_m: float
+    stability_margin_m: float
+    stability_after_m: float
+    min_torque_margin_nm: float
+    rank: float
+
+
+class FootholdSuggestions(_Message):
+    """The best footholds for a limb (best first), or why there is none (``reason``)."""
+
+    type: Literal["foothold_suggestions"] = "foothold_suggestions"
+    id: str
+    limb: LimbName
+    options: tuple[SuggestedFoothold, ...] = ()
+    reason: str = ""
+
+
+class PlannedStep(_Message):
+    """One step of a plan: a swing of ``limb`` to ``point_world_m``, or a base move by
+    ``displacement_world_m`` [m, W], with the margins the checks predict."""
+
+    kind: Literal["swing", "base"]
+    limb: LimbName | None = None
+    point_world_m: tuple[float, float, float] | None = None
+    normal_world: tuple[float, float, float] | None = None
+    displacement_world_m: tuple[float, float, float] | None = None
+    stability_margin_m: float | None = None
+    stability_after_m: float | None = None
+    min_torque_margin_nm: float | None = None
+    graspability_score: float | None = None
+    duration_s: float = 0.0
+    why: str = ""
+
+
+class ClimbPlan(_Message):
+    """Ordered steps towards the goal; ``stopped_because`` says why the plan ends there."""
+
+    type: Literal["climb_plan"] = "climb_plan"
+    id: str
+    goal_world_m: tuple[float, float, float]
+    steps: tuple[PlannedStep, ...] = ()
+    reached: bool = False
+    remaining_m: float | None = None
+    stopped_because: str = ""
+
+
+ClimbPhase = Literal["idle", "waiting_confirmation", "running", "paused", "done", "aborted"]
+
+
+class ClimbProgress(_Message):
+    """The supervised execution, in every telemetry message while a plan exists."""
+
+    phase: ClimbPhase
+    mode: Literal["step", "run"] | None = None
+    steps_done: int = 0
+    climbed_m: float = 0.0
+    remaining_m: float | None = None
+    current: PlannedStep | None = None
+    step_phase: str = ""
+    pause_reason: str = ""
+    operator_actions: int = 0
+
+
 class Telemetry(_Message):
     """One snapshot of the robot, streamed at the telemetry rate."""
 
@@ -455,10 +586,12 @@ class Telemetry(_Message):
     controlled: bool = False
     last_event: str = ""
     """What the robot last did or refused on its own (a fault stop, a slipping grip), in words."""
+    climb: ClimbProgress | None = None  # planner (#12): the supervised climb, if any
 
 
 ServerMessage = Annotated[
-    Welcome | HelloRefused | LeaseState | Ack | FootholdPreview | Telemetry,
+    Welcome | HelloRefused | LeaseState | Ack | FootholdPreview | Telemetry
+    | FootholdSuggestions | ClimbPlan,  # planner (#12)
     Field(discriminator="type"),
 ]
 """Anything the server sends."""
@@ -469,7 +602,8 @@ _SERVER_ADAPTER: TypeAdapter[Any] = TypeAdapter(ServerMessage)
 CLIENT_TYPES: frozenset[str] = frozenset(
     model.model_fields["type"].default
     for model in (Hello, TakeControl, SelectSwingLimb, SetFoothold, PreviewFoothold, JogLimb,
-                  MoveBase, Grip, Release, Stop, TorqueOff, TorqueOn, RebootJoint, Heartbeat)
+                  MoveBase, Grip, Release, Stop, TorqueOff, TorqueOn, RebootJoint, Heartbeat,
+                  SuggestFootholds, PlanClimb, ExecutePlan, PlanControl)  # planner (#12)
 )
 _MAX_MESSAGE_CHARS = 16_384
 
@@ -528,11 +662,10 @@ def parse_client_message(raw: str | bytes) -> Hello | Command:
 
 
 def parse_server_message(raw: str | bytes) -> Welcome | HelloRefused | LeaseState | Ack | \
-        FootholdPreview | Telemetry:
+        FootholdPreview | Telemetry | FootholdSuggestions | ClimbPlan:
     """Parse one server frame (for clients); raises ``pydantic.ValidationError`` if invalid."""
-    result: Welcome | HelloRefused | LeaseState | Ack | FootholdPreview | Telemetry = (
-        _SERVER_ADAPTER.validate_json(raw)
-    )
+    result: (Welcome | HelloRefused | LeaseState | Ack | FootholdPreview | Telemetry
+             | FootholdSuggestions | ClimbPlan) = _SERVER_ADAPTER.validate_json(raw)
     return result
 
 

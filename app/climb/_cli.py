@@ -143,14 +143,21 @@ def run(args: argparse.Namespace) -> int:
 def _climb_sim(args: argparse.Namespace, description: Any, terrain: Any,
                start: tuple[float, float], planner: Any) -> Any:
     from app.climb._fast_climb import climb  # noqa: PLC0415
+    from app.climb._planner_process import PlannerProcess  # noqa: PLC0415
     from app.climb._realtime import RealTimeRobot  # noqa: PLC0415
     from robot.control import simulated_system  # noqa: PLC0415
 
-    system = simulated_system(description, terrain, incline_deg=args.incline,
-                              start_on_wall_m=start)
+    worker = PlannerProcess(planner)  # planning must not take the GIL from the bus
     try:
-        robot = RealTimeRobot(system)
-        robot.advance(0.3)
-        return climb(robot, system.world, planner, up_m=args.up, max_steps=args.max_steps)
+        worker.warm()  # the worker starts before the robot does
+        system = simulated_system(description, terrain, incline_deg=args.incline,
+                                  start_on_wall_m=start)
+        try:
+            robot = RealTimeRobot(system)
+            robot.advance(0.3)
+            return climb(robot, system.world, worker, up_m=args.up,  # type: ignore[arg-type]
+                         max_steps=args.max_steps)
+        finally:
+            system.stop()
     finally:
-        system.stop()
+        worker.close()

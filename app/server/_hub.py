@@ -21,9 +21,11 @@ from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 from app import protocol
+from app.climb._planner_process import PlannerProcess
 from app.server._clients import ClientSession
 from app.server._commands import to_robot_command
 from app.server._lease import ControlLease, LeaseRefused
+from app.server._planner import PlanExecutor
 from app.server._recorder import SessionRecorder
 from app.server._robot_link import RobotLink
 from app.server._settings import ServerSettings
@@ -60,12 +62,19 @@ class ServerHub:
         self._tasks: list[asyncio.Task[None]] = []
         self._preview_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="preview")
         self._previews_pending = 0
+        self.planner: PlanExecutor | None = None
+        """Supervised climbing (planner, #12); made in :meth:`start` once the wall is scored."""
 
     # ------------------------------------------------------------------ lifecycle
 
     async def start(self) -> None:
         """Start the telemetry pump and the lease watchdog (the robot is already running)."""
         loop = asyncio.get_running_loop()
+        if self.robot.running:
+            planner = self.robot.climb_planner()
+            # planning in its own process: in this one it would take the GIL from the bus
+            worker = PlannerProcess(planner) if planner is not None else None
+            self.planner = PlanExecutor(worker, self.robot.state, self._submit_planned)
         self._tasks = [loop.create_task(self._pump_telemetry(), name="telemetry"),
                        loop.create_task(self._watch_lease(), name="lease-watchdog")]
 
@@ -81,6 +90,8 @@ class ServerHub:
             with contextlib.suppress(Exception):
                 await client.websocket.close(code=1001)
         self.clients.clear()
+        if self.planner is not None:
+            self.planner.close()
         self._preview_pool.shutdown(wait=True, cancel_futures=True)
 
     def uptime_s(self) -> float:
@@ -187,6 +198,9 @@ class ServerHub:
         if isinstance(message, protocol.PreviewFoothold):
             self._preview(client, message)
             return
+        if isinstance(message, protocol.SuggestFootholds | protocol.PlanClimb):
+            self._plan_request(client, message)  # planner (#12): computed like a preview
+            return
         if isinstance(message, protocol.Stop) and client.authenticated:
             pass  # anyone with the token may stop the robot, lease or not
         elif not holds:
@@ -202,6 +216,9 @@ class ServerHub:
             self._ack(client, message.id, message.type,
                       protocol.RefusalCode.ROBOT_UNAVAILABLE, "the robot system is not running")
             return
+        if isinstance(message, protocol.ExecutePlan | protocol.PlanControl):
+            self._supervise(client, message)  # planner (#12)
+            return
         try:
             command = to_robot_command(message)
         except ValueError as exc:
@@ -212,6 +229,8 @@ class ServerHub:
         result = self.robot.submit(command)
         if result.accepted and isinstance(message, protocol.SelectSwingLimb):
             self.swing_limb = message.limb
+        if isinstance(message, protocol.Stop) and self.planner is not None:
+            self.planner.pause("STOP from the operator")
         self._ack(client, message.id, message.type, None if result.accepted else result.code,
                   result.message)
 
@@ -259,6 +278,66 @@ class ServerHub:
         if client.client_id in self.clients:
             client.send_reply(protocol.encode(preview))
 
+    # ------------------------------------------------------------------ planner (#12)
+
+    def _submit_planned(self, command: robot_commands.Command) -> Any:
+        """The executor's commands: the same ``submit`` (and count) as an operator's."""
+        self.submitted[f"planner:{type(command).__name__}"] += 1
+        result = self.robot.submit(command)
+        self._record("/planner/command", None, {"command": repr(command),
+                                                "accepted": result.accepted,
+                                                "code": result.code, "message": result.message})
+        return result
+
+    def _plan_request(self, client: ClientSession,
+                      message: protocol.SuggestFootholds | protocol.PlanClimb) -> None:
+        """Acknowledge, compute in the preview thread, then send the answer with the same id."""
+        planner = self.planner
+        if not self.robot.running or planner is None:
+            self._ack(client, message.id, message.type,
+                      protocol.RefusalCode.ROBOT_UNAVAILABLE, "the robot system is not running")
+            return
+        if message.goal_world_m is not None and message.up_m is not None:
+            self._ack(client, message.id, message.type, protocol.RefusalCode.INVALID_VALUE,
+                      "give goal_world_m or up_m, not both")
+            return
+        if self._previews_pending >= _MAX_PENDING_PREVIEWS:
+            self._ack(client, message.id, message.type, protocol.RefusalCode.BUSY,
+                      f"{self._previews_pending} requests are being computed; ask again")
+            return
+        self._ack(client, message.id, message.type, None, "answer follows")
+        self._previews_pending += 1
+        work = planner.suggest if isinstance(message, protocol.SuggestFootholds) else planner.plan
+        future = asyncio.get_running_loop().run_in_executor(
+            self._preview_pool, work, message)  # type: ignore[arg-type]
+
+        def send(done: asyncio.Future[Any]) -> None:
+            self._previews_pending -= 1
+            try:
+                answer = done.result()
+            except Exception as exc:
+                logger.exception("%s %s failed", message.type, message.id)
+                self._ack(client, message.id, message.type, "internal_error",
+                          f"{message.type} failed: {type(exc).__name__}: {exc}")
+                return
+            self._record("/server/plan", client.client_id, answer.model_dump())
+            if client.client_id in self.clients:
+                client.send_reply(protocol.encode(answer))
+
+        future.add_done_callback(send)
+
+    def _supervise(self, client: ClientSession,
+                   message: protocol.ExecutePlan | protocol.PlanControl) -> None:
+        if self.planner is None:
+            self._ack(client, message.id, message.type,
+                      protocol.RefusalCode.ROBOT_UNAVAILABLE, "no planner on this server")
+            return
+        if isinstance(message, protocol.ExecutePlan):
+            ok, text = self.planner.execute(message.mode)
+        else:
+            ok, text = self.planner.control(message.action)
+        self._ack(client, message.id, message.type, None if ok else "bad_command", text)
+
     def _ack(self, client: ClientSession, message_id: str | None, kind: str | None,
              code: str | None, text: str) -> None:
         """Answer a command: accepted when ``code`` is ``None``, else refused with ``code``."""
@@ -284,6 +363,8 @@ class ServerHub:
             return
         result = self.robot.submit(robot_commands.Stop())
         self.submitted["stop"] += 1
+        if self.planner is not None:
+            self.planner.pause(why)
         logger.warning("robot stopped: %s (%s)", why, result.message or result.code)
 
     async def _watch_lease(self) -> None:
@@ -325,6 +406,10 @@ class ServerHub:
                     failing = repr(exc)
                 continue
             failing = ""
+            if self.planner is not None:
+                progress = self.planner.progress()
+                if progress is not None:
+                    telemetry = telemetry.model_copy(update={"climb": progress})
             seq += 1
             self.last_telemetry = telemetry
             text = protocol.encode(telemetry)

@@ -110,6 +110,15 @@ class RobotLink:
         raise RobotError("no place within 0.3 m of the wall's origin where all four feet stand "
                          "on the terrain; give start_on_wall_m")
 
+    def climb_planner(self) -> Any:
+        """A :class:`robot.planner.ClimbPlanner` on the scored wall (planner, #12), or None
+        without a terrain (a flat wall or a real robot without a map)."""
+        if self.terrain is None:
+            return None
+        from robot.planner import ClimbPlanner  # noqa: PLC0415
+
+        return ClimbPlanner(self.description, self.terrain)
+
     def stop(self) -> None:
         """Stop the control loop, the bus and (in simulation) the chain."""
         with self._lock:

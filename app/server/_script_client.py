@@ -54,6 +54,8 @@ class ScriptClient:
         self.acks: dict[str, protocol.Ack] = {}
         self.anonymous_acks: deque[protocol.Ack] = deque()
         self.previews: dict[str, protocol.FootholdPreview] = {}
+        self.plans: dict[str, protocol.FootholdSuggestions | protocol.ClimbPlan] = {}
+        """Planner answers (suggestions, plans) by request id."""
         self.telemetry: deque[protocol.Telemetry] = deque(maxlen=5000)
         self.telemetry_received = 0
         self.ack_times: dict[str, float] = {}
@@ -160,6 +162,18 @@ class ScriptClient:
             raise ValueError(f"preview refused: {ack.code}: {ack.message}")
         return self.wait_preview(request.id, timeout_s=timeout_s)
 
+    def wait_plan(self, message_id: str, *, timeout_s: float = 30.0
+                  ) -> protocol.FootholdSuggestions | protocol.ClimbPlan:
+        """The planner's answer to request ``message_id`` (after its ack)."""
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while message_id not in self.plans:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0 or self.closed:
+                    raise TimeoutError(f"no planner answer to {message_id} in {timeout_s} s")
+                self._cond.wait(remaining)
+            return self.plans[message_id]
+
     def wait_preview(self, message_id: str, *, timeout_s: float = 5.0) -> protocol.FootholdPreview:
         """The preview answering request ``message_id`` (waits for it)."""
         with self._cond:
@@ -231,6 +245,8 @@ class ScriptClient:
                             self.ack_times[message.id] = now
                     elif isinstance(message, protocol.FootholdPreview):
                         self.previews[message.id] = message
+                    elif isinstance(message, protocol.FootholdSuggestions | protocol.ClimbPlan):
+                        self.plans[message.id] = message
                     elif isinstance(message, protocol.LeaseState):
                         self.leases.append(message)
                     self._cond.notify_all()

@@ -45,11 +45,11 @@ class PlannerParams:
     """
 
     lead_m: float = 0.03
-    search_radius_m: float = 0.09
-    min_step_m: float = 0.012
-    max_base_step_m: float = 0.05
+    search_radius_m: float = 0.13
+    min_step_m: float = 0.02
+    max_base_step_m: float = 0.06
     min_base_step_m: float = 0.008
-    max_lag_m: float = 0.075
+    max_lag_m: float = 0.15
     full_checks: int = 6
 
     def __post_init__(self) -> None:
@@ -219,7 +219,8 @@ def suggest_footholds(
             rank=rank,
             q_goal=tuple(float(v) for v in check.q_goal),
         ))
-        if len(options) >= count and len(options) + len(refusals) >= params.full_checks:
+        if len(options) >= count and len(options) + len(refusals) >= min(params.full_checks,
+                                                                           count + 1):
             break
     options.sort(key=lambda option: -option.rank)
     if not options:

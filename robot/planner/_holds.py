@@ -30,22 +30,27 @@ class HoldMap:
     points_world : (H, 3) hold positions [m, W].
     score : (H,) graspability [percent] of each hold.
     normal_world : (3,) the outward normal every hold is gripped along (unit, W).
-    tree : a KD-tree over ``points_world``.
+    plane_axes : (3, 2) two unit axes of the wall's plane (W): holds are found by where they
+        are along the wall, whatever their height on their rock.
+    tree : a 2-D KD-tree over ``points_world @ plane_axes``.
     """
 
     points_world: FloatArray
     score: FloatArray
     normal_world: FloatArray
+    plane_axes: FloatArray
     tree: cKDTree
 
     def __len__(self) -> int:
         return int(self.points_world.shape[0])
 
     def near(self, point_world: ArrayLike, radius_m: float) -> NDArray[np.intp]:
-        """Indices of the holds within ``radius_m`` [m] of ``point_world`` [m, W]."""
+        """Indices of the holds within ``radius_m`` [m] of ``point_world`` [m, W], measured
+        along the wall (the distance out of the wall is ignored)."""
         if len(self) == 0:
             return np.zeros(0, dtype=np.intp)
-        found = self.tree.query_ball_point(np.asarray(point_world, dtype=float), radius_m)
+        where = np.asarray(point_world, dtype=float) @ self.plane_axes
+        found = self.tree.query_ball_point(where, radius_m)
         return np.asarray(sorted(found), dtype=np.intp)
 
 
@@ -83,13 +88,14 @@ def hold_map(
     if graspable.shape != (len(points),) or score.shape != (len(points),) or \
             plane.shape != points.shape:
         raise ValueError("terrain.graspable, score and points_plane must match points_input")
-    normal = np.asarray(terrain.rotation, dtype=float)[:, 2]
-    normal = normal / np.linalg.norm(normal)
+    rotation = np.asarray(terrain.rotation, dtype=float)
+    normal = rotation[:, 2] / np.linalg.norm(rotation[:, 2])
+    axes = rotation[:, :2] / np.linalg.norm(rotation[:, :2], axis=0)
     if outward_world is not None and float(normal @ np.asarray(outward_world, float)) < 0:
         normal = -normal
     keep = np.flatnonzero(graspable)
     if keep.size == 0:
-        return HoldMap(np.zeros((0, 3)), np.zeros(0), normal, cKDTree(np.zeros((1, 3))))
+        return HoldMap(np.zeros((0, 3)), np.zeros(0), normal, axes, cKDTree(np.zeros((1, 2))))
     cells = np.floor(plane[keep, :2] / cell_m).astype(np.int64)
     # best score first, then the highest point: the first row of each cell wins
     order = np.lexsort((-plane[keep, 2], -score[keep], cells[:, 1], cells[:, 0]))
@@ -98,4 +104,4 @@ def hold_map(
     first[1:] = np.any(cells_sorted[1:] != cells_sorted[:-1], axis=1)
     chosen = keep[order[first]]
     holds = points[chosen]
-    return HoldMap(holds, score[chosen], normal, cKDTree(holds))
+    return HoldMap(holds, score[chosen], normal, axes, cKDTree(holds @ axes))

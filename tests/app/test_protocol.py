@@ -104,6 +104,11 @@ def test_every_command_type_round_trips() -> None:
         p.TorqueOn(id="j2"),
         p.RebootJoint(id="k", joint="limb_3_gripper"),
         p.Heartbeat(id="l"),
+        # planner (#12)
+        p.SuggestFootholds(id="m", limb="limb_2", up_m=0.2, count=2),
+        p.PlanClimb(id="n", goal_world_m=(0.0, 0.5, 0.8), max_steps=12),
+        p.ExecutePlan(id="o", mode="step"),
+        p.PlanControl(id="q", action="resume"),
     ]
     assert {c.type for c in commands} == p.CLIENT_TYPES
     for command in commands:
@@ -132,3 +137,24 @@ def test_server_messages_round_trip() -> None:
     ]
     for message in messages:
         assert p.parse_server_message(p.encode(message)) == message
+
+
+def test_planner_messages_are_bounded_and_round_trip() -> None:
+    """Planner requests (#12): goals and step counts are bounded before any work is done."""
+    for raw in ('{"type":"plan_climb","id":"a","up_m":50}',
+                '{"type":"plan_climb","id":"a","max_steps":1000}',
+                '{"type":"suggest_footholds","id":"a","limb":"limb_9"}',
+                '{"type":"execute_plan","id":"a","mode":"fly"}',
+                '{"type":"plan_control","id":"a","action":"skip"}'):
+        with pytest.raises(p.ProtocolError) as caught:
+            p.parse_client_message(raw)
+        assert caught.value.code is p.RefusalCode.INVALID_VALUE
+    plan = p.ClimbPlan(id="a", goal_world_m=(0.0, 0.1, 0.2), steps=(
+        p.PlannedStep(kind="swing", limb="limb_1", point_world_m=(0.1, 0.2, 0.3),
+                      normal_world=(0.0, 0.0, 1.0), stability_margin_m=0.3),
+        p.PlannedStep(kind="base", displacement_world_m=(0.0, 0.05, 0.0))),
+        stopped_because="step limit (2) reached")
+    assert p.parse_server_message(p.encode(plan)) == plan
+    telemetry = p.Telemetry(seq=1, time_s=0.0, joints=(), climb=p.ClimbProgress(
+        phase="paused", mode="run", pause_reason="STOP from the operator"))
+    assert p.parse_server_message(p.encode(telemetry)) == telemetry

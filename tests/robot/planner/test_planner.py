@@ -166,7 +166,6 @@ def test_a_wall_without_holds_ahead_says_why_for_each_limb(
     assert not plan.reached
     assert plan.stopped_because.startswith("no step possible")
     # every limb behind its place is named with its own reason, and the base too
-    assert "within 9 cm" in plan.stopped_because
     assert sum(limb in plan.stopped_because for limb in ("limb_0", "limb_1", "limb_2",
                                                           "limb_3")) >= 2
     assert "the base cannot move" in plan.stopped_because

@@ -1,0 +1,101 @@
+"""Climb benchmark: ``limbero climb --fast`` over many seeds, and the planner's speed.
+
+For each seed a synthetic wall (``--height`` m along the slope, 60°) is generated and scored,
+and the robot climbs ``--up`` m from 0.4 m above its foot with the planner, in virtual time
+(the same checks, the emulated servos and the climbing model, no bus). Prints, per seed, the
+JSON report's figures, then the success rate, metres per hour of simulated time, operator
+actions per metre, the smallest margins seen and why the failures stopped; and the time to
+plan ten steps from the start stance. Goals (issue 12): >= 95 % of seeds reach 2 m on 3 m
+walls with no falls and no overload faults; a ten-step plan in under a second.
+
+    .venv/bin/python bench/climb.py [--seeds 0-9] [--height 3] [--up 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import statistics
+import time
+
+import graspability
+from app.climb import climb_fast
+from app.server._terrain import assess_from_viewpoint
+from robot import load_robot_description
+from robot.planner import ClimbGoal, ClimbPlanner, PlannerState
+from robot.sim import ClimbingModel
+
+
+def _seeds(text: str) -> list[int]:
+    if "-" in text:
+        low, high = text.split("-")
+        return list(range(int(low), int(high) + 1))
+    return [int(s) for s in text.split(",")]
+
+
+def _start_state(description: object, world: ClimbingModel) -> PlannerState:
+    positions: dict[str, float] = {}
+    for limb in world.description.limbs:
+        positions.update(zip(limb.joint_names,
+                             world.start_joint_positions()[limb.name].tolist(), strict=True))
+        positions[limb.gripper_name] = world.description.gripper.closed_joint_rad
+    return PlannerState(world.base_pose_world(), positions,
+                        {limb.name: "gripped" for limb in world.description.limbs})
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", default="0-4")
+    parser.add_argument("--height", type=float, default=3.0)
+    parser.add_argument("--up", type=float, default=2.0)
+    parser.add_argument("--max-steps", type=int, default=4000)
+    args = parser.parse_args()
+    description = load_robot_description()
+    reports = []
+    plan_times: list[float] = []
+    for seed in _seeds(args.seeds):
+        started = time.perf_counter()
+        points = graspability.synthetic_test_field(seed=seed, width_m=1.5, height_m=args.height)
+        viewpoint = graspability.synthetic_scan_origin(width_m=1.5, height_m=args.height)
+        terrain = assess_from_viewpoint(points, "limbero", viewpoint)
+        scored_s = time.perf_counter() - started
+        start = (0.0, -0.5 * args.height + 0.4)
+        planner = ClimbPlanner(description, terrain)
+        world = ClimbingModel(description, terrain=terrain, start_on_wall_m=start)
+        state = _start_state(description, world)
+        t0 = time.perf_counter()
+        plan = planner.plan(state, ClimbGoal.up_by(state.T_world_base, args.up), max_steps=10)
+        plan_times.append(time.perf_counter() - t0)
+        report = climb_fast(description, terrain, up_m=args.up, start_on_wall_m=start,
+                            max_steps=args.max_steps, planner=planner).as_json()
+        report["seed"] = seed
+        reports.append(report)
+        print(f"seed {seed}: wall {scored_s:.1f} s, 10-step plan {plan_times[-1]:.2f} s "
+              f"({len(plan.steps)} steps), climb {json.dumps(report)}", flush=True)
+    reached = [r for r in reports if r["reached"]]
+    sim_h = sum(r["sim_seconds"] for r in reports) / 3600.0
+    climbed = sum(r["climbed_m"] for r in reports)
+    actions = sum(r["operator_actions"] for r in reports)
+    print(f"\n{len(reached)}/{len(reports)} seeds reached {args.up:g} m on "
+          f"{args.height:g} m walls ({100 * len(reached) / len(reports):.0f} %)")
+    print(f"climbed {climbed:.2f} m in {sim_h:.2f} h simulated: {climbed / sim_h:.2f} m/h; "
+          f"{actions / max(climbed, 1e-9):.2f} operator actions per metre")
+    print(f"falls {sum(r['falls'] for r in reports)}, faults {sum(r['faults'] for r in reports)}"
+          f", slips {sum(r['slips'] for r in reports)}, "
+          f"refusals {sum(r['refusals'] for r in reports)}")
+    stability = [r["min_stability_margin_m"] for r in reports
+                 if r["min_stability_margin_m"] is not None]
+    torque = [r["min_torque_margin_nm"] for r in reports if r["min_torque_margin_nm"] is not None]
+    if stability and torque:
+        print(f"smallest margins: stability {min(stability):.3f} m, torque {min(torque):.2f} N·m")
+    print(f"wall time per seed: median {statistics.median(r['wall_seconds'] for r in reports):.0f}"
+          f" s; 10-step plan: median {statistics.median(plan_times):.2f} s, "
+          f"max {max(plan_times):.2f} s")
+    why = collections.Counter(r["stopped_because"] for r in reports if not r["reached"])
+    for reason, count in why.most_common():
+        print(f"  stopped short x{count}: {reason}")
+
+
+if __name__ == "__main__":
+    main()
