@@ -284,7 +284,11 @@ class ServerHub:
         """The executor's commands: the same ``submit`` (and count) as an operator's."""
         self.submitted[f"planner:{type(command).__name__}"] += 1
         result = self.robot.submit(command)
-        self._record("/planner/command", None, {"command": repr(command),
+        # recorded as the commands of a client named "planner" (the recorder's topics are
+        # fixed): what it sent and how the robot answered
+        self._record("/client/command", "planner", {"type": type(command).__name__,
+                                                    "command": repr(command)})
+        self._record("/server/ack", "planner", {"command": type(command).__name__,
                                                 "accepted": result.accepted,
                                                 "code": result.code, "message": result.message})
         return result
@@ -320,7 +324,7 @@ class ServerHub:
                 self._ack(client, message.id, message.type, "internal_error",
                           f"{message.type} failed: {type(exc).__name__}: {exc}")
                 return
-            self._record("/server/plan", client.client_id, answer.model_dump())
+            self._record("/server/preview", client.client_id, answer.model_dump())
             if client.client_id in self.clients:
                 client.send_reply(protocol.encode(answer))
 
