@@ -1,6 +1,6 @@
 """The server's hold on the robot: starts and stops the ``RobotSystem`` the settings ask for.
 
-With ``sim`` it starts ``robot.control.simulated_system``: the emulated servo chain on a pty
+With ``sim`` it starts ``robot.simulated.simulated_system``: the emulated servo chain on a pty
 with the climbing model behind it, driven through the real bus exactly as the real chain on
 ``serial_port`` would be. The simulated wall is the scored synthetic test field, a scan
 (``terrain_path``), or with ``flat_wall`` a flat wall that holds everywhere (no terrain).
@@ -22,15 +22,10 @@ from app.server._settings import ServerSettings
 from app.server._telemetry import preview_message
 from app.server._terrain import assess_from_viewpoint, load_scan
 from robot import RobotDescription, RobotError, load_robot_description
-from robot.control import (
-    CommandResult,
-    RobotState,
-    RobotSystem,
-    SimulatedRobotSystem,
-    simulated_system,
-)
+from robot.control import CommandResult, RobotState, RobotSystem
 from robot.control import commands as robot_commands
 from robot.sim import ClimbingModel, EmulatedChain
+from robot.simulated import SimulatedRobotSystem, simulated_system
 
 __all__ = ["RobotLink"]
 

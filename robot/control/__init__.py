@@ -7,7 +7,6 @@
 from robot.control import commands, safety
 from robot.control._estimator import GripState
 from robot.control._settings import ControlSettings
-from robot.control._simulated import SimulatedRobotSystem, simulated_system
 from robot.control._state import (
     FootholdPreview,
     JointTelemetry,
@@ -30,9 +29,7 @@ __all__ = [
     "RobotState",
     "RobotSystem",
     "SafetyLimits",
-    "SimulatedRobotSystem",
     "commands",
     "safety",
-    "simulated_system",
     "wall_base_pose",
 ]

@@ -13,8 +13,9 @@ from collections.abc import Callable, Iterator
 import pytest
 
 import robot
-from robot.control import ControlSettings, RobotState, SimulatedRobotSystem, simulated_system
+from robot.control import ControlSettings, RobotState
 from robot.control import commands as cmd
+from robot.simulated import SimulatedRobotSystem, simulated_system
 
 FAST = ControlSettings(release_closure=0.8)
 

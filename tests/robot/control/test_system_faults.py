@@ -8,8 +8,9 @@ import time
 import numpy as np
 import pytest
 
-from robot.control import ControlSettings, SafetyLimits, simulated_system
+from robot.control import ControlSettings, SafetyLimits
 from robot.control import commands as cmd
+from robot.simulated import simulated_system
 
 pytestmark = pytest.mark.slow
 

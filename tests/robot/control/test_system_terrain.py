@@ -8,9 +8,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from robot.control import ControlSettings, simulated_system
+from robot.control import ControlSettings
 from robot.control import commands as cmd
 from robot.control._terrain import GraspabilityLookup
+from robot.simulated import simulated_system
 
 pytestmark = pytest.mark.slow
 

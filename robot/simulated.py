@@ -1,4 +1,9 @@
-"""A robot system on the simulated wall: emulated chain + climbing model, through the real SDK."""
+"""A robot system on the simulated wall: emulated chain + climbing model, through the real SDK.
+
+This is the one module that puts the emulator (``robot.sim``) and the control (``robot.control``)
+together. It lives outside ``robot.control`` so that the real control path never imports the
+emulator: ``robot.control`` sees only what hardware could measure (docs/architecture.md).
+"""
 
 from __future__ import annotations
 
@@ -6,8 +11,7 @@ import logging
 from typing import Any
 
 from robot._description import RobotDescription, load_robot_description
-from robot.control._settings import ControlSettings
-from robot.control._system import RobotSystem
+from robot.control import ControlSettings, RobotSystem
 from robot.sim import ClimbingModel, EmulatedChain
 
 logger = logging.getLogger(__name__)
