@@ -2,6 +2,7 @@
 
 from robot.bus._bus import SUPPORTED_BAUDRATES, DynamixelBus, SyncReadResult
 from robot.bus._errors import (
+    ALERT_STATUS_UNREAD,
     BusError,
     CommunicationError,
     InstructionError,
@@ -24,6 +25,7 @@ from robot.bus._tables import (
 from robot.bus._thread import BusThread, CycleStats, JointStates
 
 __all__ = [
+    "ALERT_STATUS_UNREAD",
     "GOAL_MOTION",
     "MODELS",
     "OPERATING_MODES",

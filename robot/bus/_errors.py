@@ -57,10 +57,21 @@ class ModelMismatchError(BusError):
         super().__init__("; ".join(parts) or "model check failed")
 
 
+ALERT_STATUS_UNREAD = 0x80
+"""What :class:`~robot.bus.BusThread` reports for a servo whose status packet carries the
+hardware alert while its Hardware Error Status register could not be read yet (bit 7 is no
+register bit; the thread reads the register again until it answers, then reports its bits)."""
+
+
 def decode_hardware_error(status: int) -> list[str]:
-    """Names of the Hardware Error Status bits set in ``status`` (e.g. ``["overload"]``)."""
+    """Names of the Hardware Error Status bits set in ``status`` (e.g. ``["overload"]``).
+
+    :data:`ALERT_STATUS_UNREAD` is named as what it is: an alert whose register is not read yet.
+    """
     flags = [name for bit, name in HARDWARE_ERROR_BITS.items() if status & (1 << bit)]
-    unknown = status & ~sum(1 << b for b in HARDWARE_ERROR_BITS) & 0xFF
+    if status & ALERT_STATUS_UNREAD:
+        flags.append("hardware alert (status not read yet)")
+    unknown = status & ~sum(1 << b for b in HARDWARE_ERROR_BITS) & ~ALERT_STATUS_UNREAD & 0xFF
     if unknown:
         flags.append(f"unknown bits 0x{unknown:02X}")
     return flags

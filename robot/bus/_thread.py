@@ -28,13 +28,21 @@ from types import MappingProxyType
 from typing import Any, TypeVar
 
 from robot.bus._bus import DynamixelBus
-from robot.bus._errors import BusError, CommunicationError
+from robot.bus._errors import (
+    ALERT_STATUS_UNREAD,
+    BusError,
+    CommunicationError,
+    decode_hardware_error,
+)
 from robot.bus._tables import GOAL_MOTION, PRESENT_STATE, RegisterBlock
 from robot.bus._units import si_to_raw
 
 logger = logging.getLogger(__name__)
 
 T = TypeVar("T")
+
+STATUS_READ_TRIES = 3
+"""Tries of a faulted servo's first Hardware Error Status read (then one per cycle)."""
 
 _LIMITS = RegisterBlock("position_limits", ("Max_Position_Limit", "Min_Position_Limit"))
 
@@ -385,12 +393,9 @@ class BusThread:
             return
         for n in self.names:
             if n in result.alerts:
-                if not self._faults.get(n):
-                    try:
-                        self._faults[n] = self.bus.hardware_error_status(n) or 0x80
-                    except BusError:
-                        self._faults[n] = 0x80
-                    logger.warning("%s faulted: Hardware Error Status 0x%02X", n, self._faults[n])
+                status = self._faults.get(n, 0)
+                if not status or status == ALERT_STATUS_UNREAD:
+                    self._faults[n] = self._fault_status(n, first=not status)
             else:
                 self._faults[n] = 0
         values = result.values
@@ -409,6 +414,28 @@ class BusThread:
         )
         with self._lock:
             self._snapshot = snapshot
+
+    def _fault_status(self, name: str, *, first: bool) -> int:
+        """The Hardware Error Status of a servo that raised its alert, or
+        :data:`ALERT_STATUS_UNREAD` while the register does not answer.
+
+        The first read gets :data:`STATUS_READ_TRIES` tries; after that, one try per cycle
+        until it answers (bounded: a servo that never answers costs one exchange a cycle), so
+        the label comes from the register, never from a lost reply.
+        """
+        tries = STATUS_READ_TRIES if first else 1
+        try:
+            status = self.bus.hardware_error_status(name, retries=tries - 1)
+        except BusError as exc:
+            if first:
+                logger.warning("%s raised its hardware alert; its status read failed (%s): "
+                               "reading it again each cycle", name, exc)
+            return ALERT_STATUS_UNREAD
+        if not status:  # the alert without a bit: a reply raced the latch; read again
+            return ALERT_STATUS_UNREAD
+        logger.warning("%s faulted: Hardware Error Status 0x%02X (%s)", name, status,
+                       ", ".join(decode_hardware_error(status)))
+        return status
 
     def _publish_stale(self, io_start: float) -> None:
         with self._lock:

@@ -8,7 +8,15 @@ from collections.abc import Iterator, Mapping
 
 import pytest
 
-from robot.bus import BusError, BusThread, DynamixelBus, JointStates, MotorSpec
+from robot.bus import (
+    ALERT_STATUS_UNREAD,
+    BusError,
+    BusThread,
+    DynamixelBus,
+    JointStates,
+    MotorSpec,
+    decode_hardware_error,
+)
 from robot.sim import EmulatedChain
 
 
@@ -227,3 +235,46 @@ def test_a_stalled_thread_trips_the_watchdog_then_rearms_it(
         assert s.stats.watchdog_rearms >= 1
     finally:
         t.stop()
+
+
+class _StatusRepliesLost(DynamixelBus):
+    """The real bus; the chain drops the replies of the first ``lost`` Hardware Error Status
+    reads of a servo on the wire (every try of each), as a noisy link would."""
+
+    def __init__(self, chain: EmulatedChain, lost: int, *args: object, **kwargs: object):
+        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+        self.chain, self.lost, self.status_reads = chain, lost, 0
+
+    def hardware_error_status(self, name: str, *, retries: int = 2) -> int:
+        self.status_reads += 1
+        if self.status_reads <= self.lost:
+            self.chain.drop_replies(retries + 1, servo_id=self.motor(name).id)
+        return super().hardware_error_status(name, retries=retries)
+
+
+@pytest.mark.parametrize("lost", [1, 4])
+def test_a_fault_whose_status_read_fails_is_labelled_from_the_register_once_read(
+    chain: EmulatedChain, motors: Mapping[str, MotorSpec], lost: int
+) -> None:
+    bus = _StatusRepliesLost(chain, lost, chain.device_path, 4_000_000, motors,
+                             latency_timer_ms=40.0)
+    bus.connect()
+    thread = BusThread(bus, rate_hz=200.0, watchdog_s=1.0)
+    thread.start()
+    try:
+        chain.inject_overload(33)
+        s = wait_for(thread, lambda s: s.faults["limb_2_pitch2"] != 0)
+        assert s.faulted == ["limb_2_pitch2"]  # reported at once, read or not
+        s = wait_for(thread, lambda s: s.faults["limb_2_pitch2"] == 0x20, timeout_s=10.0)
+        assert bus.status_reads > lost  # read again until a reply came
+        reads = bus.status_reads
+        time.sleep(0.2)
+        assert bus.status_reads == reads  # and no more once labelled
+    finally:
+        thread.stop()
+        bus.disconnect()
+
+
+def test_an_unread_fault_status_is_named_as_such_not_as_unknown_bits() -> None:
+    assert decode_hardware_error(ALERT_STATUS_UNREAD) == ["hardware alert (status not read yet)"]
+    assert decode_hardware_error(0x20) == ["overload"]

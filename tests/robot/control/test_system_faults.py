@@ -33,8 +33,9 @@ def test_overload_mid_motion_stops_everything_and_a_reboot_recovers(
     time.sleep(0.8)
     sim.chain.inject_overload(LIMB_1_PITCH1_ID)
     state = wait_until(sim, lambda s: "limb_1_pitch1" in s.faults, 2.0, "the fault report")
-    # the bus reports "overload" (or only the alert bit when the status read is lost)
-    assert state.faults["limb_1_pitch1"] in {("overload",), ("unknown bits 0x80",)}
+    # labelled from the register (read again until it answers), never "unknown bits"
+    state = wait_until(sim, lambda s: s.faults.get("limb_1_pitch1") == ("overload",), 3.0,
+                       "the register's label")
     state = wait_until(sim, lambda s: s.primitive is None, 1.0, "motion to stop")
     assert "servo fault on limb_1_pitch1" in state.last_event
     assert not state.joints["limb_1_pitch1"].torque_enabled
