@@ -32,7 +32,8 @@ from robot.control._primitives import (
     ServoReading,
 )
 from robot.control._settings import ControlSettings
-from robot.control._task_space import vector_world_to_base
+from robot.control._task_space import translated, vector_world_to_base
+from robot.control._terrain import KnownSurface
 from robot.control._trajectory import JointPath
 from robot.control.commands import (
     LIMB_NAMES,
@@ -118,9 +119,15 @@ class HighLevelController:
         description: RobotDescription,
         settings: ControlSettings,
         predictor: StancePredictor | None = None,
+        surface: KnownSurface | None = None,
     ) -> None:
         self.description = description
         self.settings = settings
+        self.surface = surface or KnownSurface(
+            60.0, palm_radius_m=description.gripper.grasp_search_radius_m
+        )
+        """The rock as the robot knows it (wall plane and scored map): footholds and base
+        moves are checked against it."""
         self.limits = settings.safety
         self.predictor = predictor or StancePredictor(description, settings.gravity_world)
         self.low_level = LowLevelController(description, settings)
@@ -259,15 +266,20 @@ class HighLevelController:
     ) -> SwingPlan:
         """Check and time a swing of ``limb`` to a foothold [m, W] with its normal (W).
 
-        Reach and joint limits along the whole path, the torques of the stance that carries
+        The foothold against the known rock surface (not inside the rock, not off the scan),
+        reach and joint limits along the whole path, the torques of the stance that carries
         the robot meanwhile, and its stability with the limb at the foothold.
         """
         T = view.T_world_base
+        on_surface = safety.check_foothold_surface(
+            limb, self.surface.depth_below_surface(point_world),
+            self.settings.foothold_depth_tolerance_m, scanned=self.surface.scanned,
+        )
         result, segments = self.low_level.swing(
             limb, view.limb_q(self.description, limb), T, point_world, normal_world
         )
         if not segments:
-            return SwingPlan(result, reachable=False)
+            return SwingPlan(safety.first_refusal(on_surface, result), reachable=False)
         q_goal = segments[-1][1].goal
         q_by_limb = view.q_by_limb(self.description)
         stance = [name for name in view.gripping if name != limb]
@@ -282,6 +294,7 @@ class HighLevelController:
         q_by_limb[limb] = q_goal
         stability = self.predictor.margin_m(T, q_by_limb, stance)
         result = safety.first_refusal(
+            on_surface,
             safety.check_torques(
                 worst_torques, self.predictor.torque_limits_nm,
                 self.limits.torque_safety_factor, "during the swing",
@@ -383,6 +396,9 @@ class HighLevelController:
             )
         displacement_world = np.array(command.displacement_world)
         distance = float(np.linalg.norm(displacement_world))
+        clear = self.check_base_path(view.T_world_base, displacement_world)
+        if not clear.accepted:
+            return clear
         reach, plan = self.low_level.base_move(
             view.q_by_limb(self.description), view.T_world_base, displacement_world,
             command.duration_s or 0.0,
@@ -409,6 +425,21 @@ class HighLevelController:
         return CommandResult.ok(
             f"moving the base {100 * distance:.1f} cm in {path.duration_s:.1f} s"
         )
+
+    def check_base_path(
+        self, T_world_base: FloatArray, displacement_world: FloatArray
+    ) -> CommandResult:
+        """The base's clearance from the known rock (map and wall plane) along a straight move
+        of ``displacement_world`` [m, W], sampled every ``path_spacing_m``."""
+        distance = float(np.linalg.norm(displacement_world))
+        size = self.description.base.size_m
+        samples = max(2, math.ceil(distance / self.settings.path_spacing_m) + 1)
+        start = self.surface.box_clearance_m(T_world_base, size)
+        along = min(
+            self.surface.box_clearance_m(translated(T_world_base, s * displacement_world), size)
+            for s in np.linspace(0.0, 1.0, samples)
+        )
+        return safety.check_base_clearance(along, start, self.settings.base_clearance_m, distance)
 
     # ---- grippers ---------------------------------------------------------------------------
     def _grip(self, command: Grip, view: ControlView) -> CommandResult:

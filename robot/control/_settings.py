@@ -36,6 +36,10 @@ class ControlSettings:
     max_goal_step_rad : the joint controller never moves a goal by more than this per tick
         [rad] (a last line of defence against jumps).
     gravity_world : gravity acceleration in W [m/s²] (the model's IMU).
+    foothold_depth_tolerance_m : how far [m] below the known rock surface under it a foothold
+        may lie (map noise, a palm pressing on a knob); deeper is inside the rock.
+    base_clearance_m : smallest gap [m] a base move keeps between the body and the rock (the
+        scored map and the wall plane), along the whole move.
     safety : the margins the safety rules keep.
     """
 
@@ -53,6 +57,8 @@ class ControlSettings:
     max_goal_step_rad: float = 0.05
     stale_limit_s: float = 2.0
     gravity_world: tuple[float, float, float] = (0.0, 0.0, -9.81)
+    foothold_depth_tolerance_m: float = 0.02
+    base_clearance_m: float = 0.02
     safety: SafetyLimits = field(default_factory=SafetyLimits)
 
     def __post_init__(self) -> None:
@@ -69,6 +75,8 @@ class ControlSettings:
             "jog_expiry_s": self.jog_expiry_s,
             "max_goal_step_rad": self.max_goal_step_rad,
             "stale_limit_s": self.stale_limit_s,
+            "foothold_depth_tolerance_m": self.foothold_depth_tolerance_m,
+            "base_clearance_m": self.base_clearance_m,
         }
         for name, value in positive.items():
             if not (math.isfinite(value) and value > 0):

@@ -43,7 +43,7 @@ from robot.control._settings import ControlSettings
 from robot.control._snapshot import build_state, servo_torque_limits_nm, stopped
 from robot.control._state import FootholdPreview, RobotState
 from robot.control._state_estimator import Estimate, StateEstimator
-from robot.control._terrain import GraspabilityLookup
+from robot.control._terrain import GraspabilityLookup, KnownSurface
 from robot.control.commands import CommandResult, SetFoothold
 from robot.kinematics import limb_forward
 
@@ -85,11 +85,14 @@ class RobotSystem:
     ----------
     description : the robot.
     port, baudrate : the chain's device (a U2D2's ``/dev/ttyUSB0`` or an emulator's pty).
-    terrain : a scored terrain (``graspability.ScoredTerrain``) for the foothold previews.
+    terrain : a scored terrain (``graspability.ScoredTerrain``, in W) for the foothold previews
+        and the checks against the rock (footholds inside it or off the scan, base clearance).
     rate_hz : control and bus cycle rate [Hz].
     settings : controller tuning and safety margins.
     initial_T_world_base : where the robot is when it starts (4, 4); default
         :func:`wall_base_pose` for ``incline_deg``.
+    incline_deg : the wall's incline [deg]; the wall passes through W's origin (its plane is
+        the floor of every check against the rock).
     watchdog_s : the servos' Bus Watchdog [s]: they stop if the bus thread goes silent this
         long. Default the description's ``bus.watchdog_ms``.
     latency_timer_ms : the port's latency timer [ms], which sets the reply timeout. Default
@@ -139,7 +142,12 @@ class RobotSystem:
             description.bus.watchdog_ms / 1000.0 if watchdog_s is None else float(watchdog_s)
         )
         self.predictor = StancePredictor(description, self.settings.gravity_world)
-        self.controller = HighLevelController(description, self.settings, self.predictor)
+        self.surface = KnownSurface(
+            incline_deg, terrain, palm_radius_m=description.gripper.grasp_search_radius_m
+        )
+        self.controller = HighLevelController(
+            description, self.settings, self.predictor, self.surface
+        )
         gripper_model = description.servo_model(description.gripper.model)
         self.estimator = StateEstimator(
             description, self.settings, self.predictor, initial,

@@ -38,6 +38,11 @@ RefusalCode = Literal[
     "not_confirmed",
     "torque_off",
     "not_running",
+    # checks against the terrain the robot knows, the release override and torque off (safety)
+    "inside_terrain",
+    "off_scan",
+    "terrain_clearance",
+    "hanging",
 ]
 
 REFUSAL_CODES: Final[frozenset[str]] = frozenset(RefusalCode.__args__)  # type: ignore[attr-defined]

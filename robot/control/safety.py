@@ -236,6 +236,54 @@ def check_no_faults(faulted: Mapping[str, Iterable[str]]) -> CommandResult:
     return OK
 
 
+def check_foothold_surface(
+    limb: str, depth_m: float | None, tolerance_m: float, *, scanned: bool
+) -> CommandResult:
+    """Refuse a foothold inside the rock or off the scan.
+
+    ``depth_m`` [m] is how far the foothold lies below the known surface under it (negative
+    above it), None where the robot knows no surface (off the scanned map); ``tolerance_m``
+    [m] is how deep a palm may press. ``scanned`` says whether a map was given (else the wall
+    plane is the only surface known).
+    """
+    if depth_m is None:
+        return CommandResult.refuse(
+            "off_scan",
+            f"{limb}'s foothold is off the scanned terrain: the robot does not know where the "
+            "rock is there; choose a point on the map (or scan that part of the wall)",
+        )
+    if not math.isfinite(depth_m) or depth_m > tolerance_m:
+        surface = "scanned rock surface" if scanned else "wall"
+        return CommandResult.refuse(
+            "inside_terrain",
+            f"{limb}'s foothold is {100 * depth_m:.1f} cm inside the rock (below the {surface} "
+            f"under it; at most {100 * tolerance_m:.1f} cm allowed): pick a point on the surface",
+        )
+    return OK
+
+
+def check_base_clearance(
+    clearance_m: float, start_clearance_m: float, required_m: float, distance_m: float
+) -> CommandResult:
+    """Refuse a base move that brings the body into (or too close to) the rock.
+
+    ``clearance_m`` [m] is the smallest gap between the base and the rock along the whole move,
+    ``start_clearance_m`` the gap now. A move must keep ``required_m``, or, when the body is
+    already closer than that, never come closer than it is (so it can always back away).
+    """
+    floor = min(required_m, start_clearance_m)
+    if not math.isfinite(clearance_m) or clearance_m < floor - 1e-6:
+        where = ("into the rock" if clearance_m < 0
+                 else f"within {100 * clearance_m:.1f} cm of the rock")
+        return CommandResult.refuse(
+            "terrain_clearance",
+            f"moving the base by {100 * distance_m:.1f} cm would bring the body {where} "
+            f"({100 * required_m:.1f} cm clearance required, "
+            f"{100 * start_clearance_m:.1f} cm now): move it away from the wall instead",
+        )
+    return OK
+
+
 def check_jog_speed(speed_m_s: float, limits: SafetyLimits) -> CommandResult:
     """Refuse a jog faster than ``limits.max_jog_speed_m_s``."""
     if speed_m_s > limits.max_jog_speed_m_s:
