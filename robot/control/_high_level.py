@@ -32,6 +32,7 @@ from robot.control._primitives import (
     ServoReading,
 )
 from robot.control._settings import ControlSettings
+from robot.control._support import stance_support_margin_m
 from robot.control._task_space import translated, vector_world_to_base
 from robot.control._terrain import KnownSurface
 from robot.control._trajectory import JointPath
@@ -466,9 +467,12 @@ class HighLevelController:
         )
 
     def margin_without(self, limb: str, view: ControlView) -> float:
-        """Stability margin [m] of the firm grips other than ``limb``'s, at the present pose."""
+        """Stability margin [m] of the firm grips other than ``limb``'s, at the present pose
+        (below three grips the margin of their line or point, ``_support``)."""
         stance = [name for name in view.gripping if name != limb]
-        return self.predictor.margin_m(view.T_world_base, view.q_by_limb(self.description), stance)
+        return stance_support_margin_m(
+            self.predictor, view.T_world_base, view.q_by_limb(self.description), stance
+        )
 
     def _release(self, command: Release, view: ControlView) -> CommandResult:
         limb = command.limb

@@ -159,8 +159,10 @@ def check_release(
 
     Refused when ``limb`` is not gripping, when no grip would remain (always), when fewer than
     ``limits.min_grips`` would remain (unless ``override``), and when the stance left behind
-    would be less stable than ``limits.min_stability_margin_m`` (``margin_without_m`` [m]; not
-    defined below three grips, where only ``override`` permits the release).
+    would be less stable than ``limits.min_stability_margin_m`` (``margin_without_m`` [m]).
+    The override never skips the stability check: below three grips ``margin_without_m`` is
+    the margin of the line (or point) of the grips that remain (``robot/control/_support.py``),
+    so the override lets go only where the remaining grips still keep the robot on the wall.
     """
     if limb not in gripping:
         return CommandResult.refuse(
@@ -179,8 +181,16 @@ def check_release(
                 f"({', '.join(remaining)}); at least {limits.min_grips} are required "
                 "unless you override",
             )
+        held = check_stability(
+            margin_without_m, limits.min_stability_margin_m,
+            f"even with the override, {len(remaining)} grip(s) ({', '.join(remaining)}) would "
+            "not keep the robot on the wall without " + limb,
+        )
+        if not held.accepted:
+            return held
         return CommandResult.ok(
-            f"release {limb} overridden: {len(remaining)} grip(s) remain ({', '.join(remaining)})"
+            f"release {limb} overridden: {len(remaining)} grip(s) remain ({', '.join(remaining)}), "
+            f"stability margin {100 * margin_without_m:.1f} cm"
         )
     stable = check_stability(
         margin_without_m, limits.min_stability_margin_m, f"without {limb}'s grip"

@@ -25,8 +25,16 @@ def test_release_refused_below_three_grips_unless_overridden():
     refused = safety.check_release("limb_0", three, 0.05, LIMITS)
     assert not refused.accepted and refused.code == "too_few_grips"
     assert "2 grip" in refused.message and "override" in refused.message
-    overridden = safety.check_release("limb_0", three, math.nan, LIMITS, override=True)
-    assert overridden.accepted
+    overridden = safety.check_release("limb_0", three, 0.05, LIMITS, override=True)
+    assert overridden.accepted and "5.0 cm" in overridden.message
+
+
+@pytest.mark.parametrize("margin", [0.019, -0.03, math.nan])
+def test_the_override_never_skips_the_stability_check(margin):
+    three = ("limb_0", "limb_1", "limb_2")
+    refused = safety.check_release("limb_0", three, margin, LIMITS, override=True)
+    assert refused.code == "stability"
+    assert "even with the override" in refused.message and "limb_1, limb_2" in refused.message
 
 
 def test_release_of_the_last_grip_is_refused_even_with_override():

@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from robot.control import ControlSettings
+from robot.control import ControlSettings, SafetyLimits
 from robot.control import commands as cmd
 from robot.simulated import simulated_system
 from tests.robot.control.test_terrain_checks import block_terrain, scored, wall_points
@@ -94,3 +94,33 @@ def test_a_base_move_onto_a_scanned_rock_is_refused(description):
         assert result.accepted, result.message  # along the wall, clear of the block
     finally:
         sim.stop()
+
+
+def test_the_release_override_never_skips_the_stability_check(description, release):
+    """Two diagonal grips keep a 3.8 cm margin at the nominal stance: under a 5 cm requirement
+    the override is refused (today it lets go on the torque check alone)."""
+    strict = ControlSettings(release_closure=0.8,
+                             safety=SafetyLimits(min_stability_margin_m=0.05))
+    sim = simulated_system(description, settings=strict)
+    try:
+        release(sim, "limb_0")
+        assert sim.submit(cmd.SelectSwingLimb("limb_2")).accepted
+        refused = sim.submit(cmd.Release("limb_2", override=True))
+        assert refused.code == "stability", refused.message
+        assert "even with the override" in refused.message and "limb_1, limb_3" in refused.message
+        time.sleep(0.3)
+        assert sim.state().limbs["limb_2"].grip == "gripped"
+        assert sim.world.grip_states()["limb_2"] == "gripped"
+    finally:
+        sim.stop()
+
+
+def test_the_override_lets_go_where_two_grips_hold_and_never_where_they_do_not(sim, release):
+    release(sim, "limb_0")
+    assert sim.submit(cmd.SelectSwingLimb("limb_1")).accepted
+    side = sim.submit(cmd.Release("limb_1", override=True))  # limb_2 + limb_3: one side
+    assert not side.accepted and side.code in {"stability", "torque_limit"}, side.message
+    assert sim.submit(cmd.SelectSwingLimb("limb_2")).accepted
+    diagonal = sim.submit(cmd.Release("limb_2", override=True))  # limb_1 + limb_3
+    assert diagonal.accepted, diagonal.message
+    assert "2 grip(s) remain" in diagonal.message and "stability margin" in diagonal.message
