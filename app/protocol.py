@@ -292,10 +292,17 @@ class Stop(_Command):
 
 
 class TorqueOff(_Command):
-    """Cut torque on every servo. Deliberate: ``confirm`` must be ``true``."""
+    """Cut torque on every servo. Deliberate: ``confirm`` must be ``true``.
+
+    While the robot hangs on the wall the robot refuses it (code ``hanging``) unless
+    ``held_by_person`` is ``true``: the operator says explicitly that a person holds the robot.
+    """
 
     type: Literal["torque_off"] = "torque_off"
     confirm: Literal[True]
+    # --- safety (#11): torque off while hanging needs an explicit word that a person holds it
+    held_by_person: bool = False
+    """Strictly a JSON boolean (the model is strict: ``1`` or ``"true"`` is refused)."""
 
 
 class TorqueOn(_Command):

@@ -32,8 +32,8 @@ def to_robot_command(message: protocol.Command) -> robot_commands.Command:
             return robot_commands.Release(limb, override)
         case protocol.Stop():
             return robot_commands.Stop()
-        case protocol.TorqueOff(confirm=confirm):
-            return robot_commands.TorqueOff(confirm)
+        case protocol.TorqueOff(confirm=confirm, held_by_person=held):
+            return robot_commands.TorqueOff(confirm, held_by_person=held)
         case protocol.TorqueOn():
             return robot_commands.TorqueOn()
         case protocol.RebootJoint(joint=joint):

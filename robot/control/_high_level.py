@@ -73,6 +73,8 @@ class ControlView:
     grip: Mapping[str, GripState]
     faults: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
     torque_enabled: bool = True
+    torques_nm: Mapping[str, float] = field(default_factory=dict)
+    """Measured joint torques [N·m] (from the servo currents); empty when not known."""
 
     def limb_q(self, description: RobotDescription, limb: str) -> FloatArray:
         """Joint angles (4,) [rad] of one limb."""
@@ -519,15 +521,42 @@ class HighLevelController:
             "torque on"
         )
 
+    def loaded_grips(self, view: ControlView) -> list[str]:
+        """Holding limbs that carry load: a joint's measured torque at least
+        ``hanging_torque_nm`` (every holding limb when the torques are not known)."""
+        loaded = []
+        for limb in LIMB_NAMES:
+            if view.grip.get(limb) not in HOLDING_STATES:
+                continue
+            joints = self.description.limb(limb).joint_names
+            torques = [view.torques_nm.get(joint) for joint in joints]
+            if any(tau is None or abs(tau) >= self.settings.hanging_torque_nm
+                   for tau in torques):
+                loaded.append(limb)
+        return loaded
+
     def _torque_off(self, command: TorqueOff, view: ControlView) -> CommandResult:
-        if not command.confirm:
+        if command.confirm is not True:
             return CommandResult.refuse(
                 "not_confirmed",
                 "cutting torque lets the joints go limp; send it again with confirm=true",
             )
+        hanging = self.loaded_grips(view) if view.torque_enabled else []
+        if hanging and command.held_by_person is not True:
+            return CommandResult.refuse(
+                "hanging",
+                f"the robot hangs on the wall ({', '.join(hanging)} grip and carry its weight): "
+                "torque off would let the limbs sag and wrench the grips; put it on a support "
+                "first, or hold it and send torque_off again with held_by_person=true",
+            )
         self.freeze("torque off")
         self.grippers.clear()
         self.bus_requests.append(BusRequest("torque_off"))
+        if hanging:
+            return CommandResult.ok(
+                "torque off on every servo while a person holds the robot (the worm-geared "
+                "grips keep holding)"
+            )
         return CommandResult.ok("torque off on every servo (the worm-geared grips keep holding)")
 
     def _torque_on(self, command: TorqueOn, view: ControlView) -> CommandResult:

@@ -40,6 +40,8 @@ class ControlSettings:
         may lie (map noise, a palm pressing on a knob); deeper is inside the rock.
     base_clearance_m : smallest gap [m] a base move keeps between the body and the rock (the
         scored map and the wall plane), along the whole move.
+    hanging_torque_nm : a holding limb with a joint torque [N·m] at least this large carries
+        the robot: torque off is refused then unless a person holds it.
     safety : the margins the safety rules keep.
     """
 
@@ -59,6 +61,7 @@ class ControlSettings:
     gravity_world: tuple[float, float, float] = (0.0, 0.0, -9.81)
     foothold_depth_tolerance_m: float = 0.02
     base_clearance_m: float = 0.02
+    hanging_torque_nm: float = 0.3
     safety: SafetyLimits = field(default_factory=SafetyLimits)
 
     def __post_init__(self) -> None:
@@ -77,6 +80,7 @@ class ControlSettings:
             "stale_limit_s": self.stale_limit_s,
             "foothold_depth_tolerance_m": self.foothold_depth_tolerance_m,
             "base_clearance_m": self.base_clearance_m,
+            "hanging_torque_nm": self.hanging_torque_nm,
         }
         for name, value in positive.items():
             if not (math.isfinite(value) and value > 0):

@@ -16,6 +16,7 @@ import logging
 import math
 import threading
 import time
+from collections import deque
 from concurrent.futures import Future
 from typing import Any
 
@@ -59,6 +60,10 @@ BUS_FAULT = "bus"
 
 MAX_SKIPPED_SNAPSHOTS = 10
 """Consecutive snapshots with positions beyond where the robot can be that are ignored."""
+
+LOAD_WINDOW_S = 0.5
+"""The checks see each joint's peak measured torque over this long [s] (torque off counts a
+grip as unloaded only if it stayed so; shorter after start, the load is taken as unknown)."""
 
 
 def wall_base_pose(description: RobotDescription, incline_deg: float = 60.0) -> FloatArray:
@@ -173,6 +178,7 @@ class RobotSystem:
         self._known_faults: dict[str, tuple[str, ...]] = {}
         self._loop_error: BaseException | None = None
         self._skipped = 0
+        self._torque_history: deque[tuple[float, dict[str, float]]] = deque()
 
     # ---- lifecycle -----------------------------------------------------------------------
     def start(self) -> None:
@@ -418,6 +424,9 @@ class RobotSystem:
                 now, {n: r.position_rad for n, r in measured.items()},
                 estimate.T_world_base, estimate.grip, faults, self._torque_enabled,
             )
+            self._torque_history.append((now, dict(states.torques_nm)))
+            while now - self._torque_history[0][0] > 2 * LOAD_WINDOW_S:
+                self._torque_history.popleft()
             self._start_requests()
             if not first:
                 sendable = {n: q for n, q in goals.items() if n not in follow}
@@ -491,7 +500,23 @@ class RobotSystem:
         if self._view is None:
             raise RuntimeError("no estimate yet")
         view = self._view
+        now = time.monotonic()
         return ControlView(
-            time.monotonic(), view.positions_rad, view.T_world_base, view.grip, view.faults,
-            view.torque_enabled,
+            now, view.positions_rad, view.T_world_base, view.grip, view.faults,
+            view.torque_enabled, self._peak_torques(now),
         )
+
+    def _peak_torques(self, now: float) -> dict[str, float]:
+        """Each joint's measured torque [N·m] of largest magnitude over the last
+        :data:`LOAD_WINDOW_S`; empty (unknown) until the loop has run that long."""
+        history = self._torque_history
+        if not history or now - history[0][0] < LOAD_WINDOW_S:
+            return {}
+        peak: dict[str, float] = {}
+        for when, torques in history:
+            if now - when > LOAD_WINDOW_S:
+                continue
+            for name, tau in torques.items():
+                if abs(tau) >= abs(peak.get(name, 0.0)):
+                    peak[name] = tau
+        return peak

@@ -153,7 +153,8 @@ class Release:
     """Open the limb's gripper.
 
     Refused unless the remaining grips keep the robot statically stable with margin, and
-    never with fewer than three remaining grips unless ``override`` is true.
+    never with fewer than three remaining grips unless ``override`` is true (the stability
+    check still applies then: the override never lets go below what keeps the robot up).
     """
 
     limb: str
@@ -161,6 +162,7 @@ class Release:
 
     def __post_init__(self) -> None:
         _limb_name(self.limb)
+        _strict_bool(self.override, "override")
 
 
 @dataclass(frozen=True)
@@ -168,11 +170,27 @@ class Stop:
     """Freeze and hold: motion stops, grippers stay closed, torque stays on."""
 
 
+def _strict_bool(value: object, name: str) -> None:
+    """A flag must be exactly ``True`` or ``False``: ``1`` or ``"yes"`` is a typo, not a yes."""
+    if type(value) is not bool:
+        raise ValueError(f"{name} must be true or false, got {value!r}")
+
+
 @dataclass(frozen=True)
 class TorqueOff:
-    """Cut torque on every servo. Deliberate: refused unless ``confirm`` is true."""
+    """Cut torque on every servo. Deliberate: refused unless ``confirm`` is true.
+
+    While the robot hangs on the wall (a grip holds and its limb carries load) the limbs would
+    sag and the grips be wrenched: refused unless ``held_by_person`` says, explicitly, that a
+    person holds the robot. Both flags must be real booleans (``1`` is refused).
+    """
 
     confirm: bool = False
+    held_by_person: bool = False
+
+    def __post_init__(self) -> None:
+        _strict_bool(self.confirm, "confirm")
+        _strict_bool(self.held_by_person, "held_by_person")
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,16 @@ def test_torque_off_needs_confirmation_then_cuts_every_servo(server: RunningServ
     assert not refused.accepted and refused.code == "invalid_value"
     assert all(j.torque_enabled for j in client.latest().joints)
 
-    assert client.send(p.TorqueOff(id="t1", confirm=True)).accepted
+    hanging = client.send(p.TorqueOff(id="t1a", confirm=True))
+    assert not hanging.accepted and hanging.code == "hanging", hanging
+    assert "held_by_person" in hanging.message
+    for i, flag in enumerate(("1", '"true"')):
+        loose = client.send_raw(
+            f'{{"type": "torque_off", "id": "t1b{i}", "confirm": true, "held_by_person": {flag}}}',
+            message_id=f"t1b{i}")
+        assert not loose.accepted and loose.code == "invalid_value"
+    assert all(j.torque_enabled for j in client.latest().joints)
+    assert client.send(p.TorqueOff(id="t1", confirm=True, held_by_person=True)).accepted
     off = client.wait_for(lambda t: not any(j.torque_enabled for j in t.joints), timeout_s=5)
     assert all(x.grip == "gripped" for x in off.limbs)  # self-locking worms hold the rock
     moved = client.send(p.MoveBase(id="t2", displacement_world_m=(0.0, 0.01, 0.0)))

@@ -90,9 +90,10 @@ def test_release_refused_with_three_grips_unless_overridden(description, hlc):
     refused = hlc.submit(cmd.Release("limb_1"), view)
     assert refused.code == "too_few_grips" and "unless you override" in refused.message
     assert "limb_1" not in hlc.grippers and hlc.intent["limb_1"] is None  # nothing changed
-    # the override lifts the count rule only: two grips would overload a wrist, still refused
+    # the override lifts the count rule only: limb_2 and limb_3 (one side) would not keep the
+    # robot up (and would overload a wrist): still refused
     overridden = hlc.submit(cmd.Release("limb_1", override=True), view)
-    assert overridden.code == "torque_limit" and "once limb_1 lets go" in overridden.message
+    assert overridden.code == "stability" and "even with the override" in overridden.message
 
 
 def test_release_refused_when_the_margin_left_is_too_small(description):
@@ -211,7 +212,7 @@ def test_torque_off_needs_confirmation(description, hlc):
     view = _view(description, _positions(description))
     assert hlc.submit(cmd.TorqueOff(), view).code == "not_confirmed"
     assert hlc.bus_requests == []
-    assert hlc.submit(cmd.TorqueOff(confirm=True), view).accepted
+    assert hlc.submit(cmd.TorqueOff(confirm=True, held_by_person=True), view).accepted
     assert hlc.bus_requests == [BusRequest("torque_off")]
 
 

@@ -145,9 +145,11 @@ def test_release_refused_without_enough_stability_margin(description):
 
 def test_torque_off_is_deliberate_and_the_grips_hold(sim, wait_until):
     assert sim.submit(cmd.TorqueOff()).code == "not_confirmed"
+    hanging = sim.submit(cmd.TorqueOff(confirm=True))  # on the wall: only if someone holds it
+    assert hanging.code == "hanging" and "held_by_person" in hanging.message
     time.sleep(0.2)
     assert sim.state().torque_enabled
-    assert sim.submit(cmd.TorqueOff(confirm=True)).accepted
+    assert sim.submit(cmd.TorqueOff(confirm=True, held_by_person=True)).accepted
     state = wait_until(sim, lambda s: "torque_off of every servo done" in s.last_event, 3.0,
                        "torque off")
     assert not state.torque_enabled

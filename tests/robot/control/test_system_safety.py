@@ -124,3 +124,18 @@ def test_the_override_lets_go_where_two_grips_hold_and_never_where_they_do_not(s
     diagonal = sim.submit(cmd.Release("limb_2", override=True))  # limb_1 + limb_3
     assert diagonal.accepted, diagonal.message
     assert "2 grip(s) remain" in diagonal.message and "stability margin" in diagonal.message
+
+
+def test_torque_off_while_hanging_is_refused_on_the_measured_loads(sim, wait_until):
+    time.sleep(1.0)  # a full window of measured joint torques: the stance limbs carry ~2 N·m
+    assert max(abs(j.torque_nm) for j in sim.state().joints.values()) > 1.0
+    refused = sim.submit(cmd.TorqueOff(confirm=True))
+    assert refused.code == "hanging", refused.message
+    assert "limb_0, limb_1, limb_2, limb_3 grip and carry its weight" in refused.message
+    time.sleep(0.2)
+    assert sim.state().torque_enabled
+    with pytest.raises(ValueError, match="held_by_person must be true or false"):
+        cmd.TorqueOff(confirm=True, held_by_person=1)  # type: ignore[arg-type]
+    held = sim.submit(cmd.TorqueOff(confirm=True, held_by_person=True))
+    assert held.accepted, held.message
+    wait_until(sim, lambda s: not s.torque_enabled, 3.0, "torque off")
