@@ -345,6 +345,10 @@ class Welcome(_Message):
     telemetry_rate_hz: float
     limbs: tuple[LimbName, ...] = LIMB_NAMES
     joints: tuple[JointName, ...] = JOINT_NAMES
+    # -- world (#11, the one wall frame): the console builds graspability.WallFrame from this
+    wall_incline_deg: float | None = Field(default=None, ge=0.0, le=90.0)
+    """Incline of the wall through W's origin [deg] (``graspability.WallFrame``); None when the
+    server does not know it (an old server)."""
 
 
 class HelloRefused(_Message):

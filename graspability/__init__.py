@@ -11,6 +11,7 @@ from ._downsample import DownsampledCloud, voxel_downsample
 from ._errors import TerrainError
 from ._export import save_npz, save_ply, score_colours
 from ._io import PointCloudError, load_point_cloud, read_pcd_viewpoint, write_pcd
+from ._lookup import GraspabilityLookup
 from ._mask import GripperMask, build_gripper_mask, round_half_away
 from ._occlusion_fill import FilledHeightField, fill_occlusions
 from ._plane_frame import PlaneFrame, fit_plane_frame
@@ -27,6 +28,7 @@ from ._settings import (
 from ._synth import synthetic_scan_origin, synthetic_test_field, wall_rotation
 from ._threshold import GraspableSelection, select_graspable
 from ._voxelize import TerrainVoxels, voxelize
+from ._wall import WallFrame
 
 __all__ = [
     "GRIPPER_CONFIG_DIR",
@@ -35,6 +37,7 @@ __all__ = [
     "Clusters",
     "DownsampledCloud",
     "FilledHeightField",
+    "GraspabilityLookup",
     "GraspableSelection",
     "GripperConfigError",
     "GripperGeometry",
@@ -46,6 +49,7 @@ __all__ = [
     "ScoredTerrain",
     "TerrainError",
     "TerrainVoxels",
+    "WallFrame",
     "assess",
     "available_grippers",
     "build_gripper_mask",

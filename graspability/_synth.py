@@ -23,6 +23,7 @@ from functools import lru_cache
 import numpy as np
 
 from ._field_cache import cache_key, cached_points
+from ._wall import WallFrame
 
 logger = logging.getLogger(__name__)
 
@@ -60,11 +61,9 @@ class _Rock:
 
 
 def wall_rotation(incline_deg: float) -> np.ndarray:
-    """(3, 3) rotation whose columns are the wall axes x, u (up-slope), n (outward) in W."""
-    a = math.radians(incline_deg)
-    return np.array(
-        [[1.0, 0.0, 0.0], [0.0, math.cos(a), -math.sin(a)], [0.0, math.sin(a), math.cos(a)]]
-    )
+    """(3, 3) rotation whose columns are the wall axes x, u (up-slope), n (outward) in W
+    (:attr:`graspability.WallFrame.rotation`, the one owner of the wall frame)."""
+    return WallFrame(incline_deg).rotation
 
 
 def scan_origin_wall(width_m: float, height_m: float, sensor_distance_m: float) -> np.ndarray:

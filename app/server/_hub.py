@@ -133,7 +133,8 @@ class ServerHub:
         role: protocol.Role = "controller" if client.controller else "observer"
         client.send_reply(protocol.encode(protocol.Welcome(
             session_id=self.session_id, role=role,
-            telemetry_rate_hz=self.settings.telemetry_rate_hz)))
+            telemetry_rate_hz=self.settings.telemetry_rate_hz,
+            wall_incline_deg=self.settings.incline_deg)))
         client.send_reply(protocol.encode(protocol.LeaseState(
             role=role, controlled=self.lease.holder is not None, reason=reason)))
         logger.info("%s connected (%s, %s)", client_id, hello.client or "unnamed", role)

@@ -7,6 +7,7 @@ from robot.kinematics._chain import LimbChain, limb_chain, point_jacobian
 from robot.kinematics._forward import LimbFK, limb_forward
 from robot.kinematics._inverse import limb_inverse
 from robot.kinematics._jacobian import limb_angular_jacobian, limb_jacobian
+from robot.kinematics._rigid_fit import rigid_fit
 from robot.kinematics._torques import (
     foot_torques_for_chain,
     gravity_torques_for_chain,
@@ -33,4 +34,5 @@ __all__ = [
     "limb_link_masses",
     "limb_mass_points",
     "point_jacobian",
+    "rigid_fit",
 ]

@@ -31,8 +31,8 @@ from collections.abc import Mapping
 from typing import Any, Literal
 
 import numpy as np
-from scipy.spatial import cKDTree
 
+from graspability import GraspabilityLookup, WallFrame
 from robot._description import RobotDescription
 from robot.errors import ConfigError, StaticsError, UnreachableError
 from robot.kinematics import (
@@ -40,6 +40,7 @@ from robot.kinematics import (
     gravity_torques_for_chain,
     limb_chain,
     limb_inverse,
+    rigid_fit,
 )
 from robot.statics import solve_stance
 
@@ -52,25 +53,6 @@ _TICKS_PER_RAD = 4096.0 / (2.0 * math.pi)
 _NORMAL_LEVER_M = 0.05  # a gripped palm's normal enters the rigid fit as a point this far out
 
 
-def wall_axes(incline_deg: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """W's x, the up-slope ``u`` and the outward wall normal ``n`` for an incline [deg]."""
-    a = math.radians(incline_deg)
-    return (
-        np.array([1.0, 0.0, 0.0]),
-        np.array([0.0, math.cos(a), math.sin(a)]),
-        np.array([0.0, -math.sin(a), math.cos(a)]),
-    )
-
-
-def _rigid_fit(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rotation R and translation t minimising ``|R src + t - dst|`` (Kabsch), ``(n,3)`` each."""
-    cs, cd = src.mean(axis=0), dst.mean(axis=0)
-    u, _, vt = np.linalg.svd((src - cs).T @ (dst - cd))
-    d = 1.0 if np.linalg.det(vt.T @ u.T) > 0 else -1.0
-    rotation = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
-    return rotation, cd - rotation @ cs
-
-
 def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The smallest rotation taking unit vector ``a`` onto unit vector ``b``."""
     v = np.cross(a, b)
@@ -81,61 +63,36 @@ def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.eye(3) + vx + vx @ vx / (1.0 + c)
 
 
-# Candidates sit on rock tops; a point with one this close [m] is inside the scan, on bare wall.
-_SCAN_COVER_M = 0.15
-
-
 class _Surface:
-    """Where the rock is: the flat wall, or a scored terrain's points (W) and their scores."""
+    """Where the rock is: the flat wall (holds everywhere), or a scored terrain's points (W)
+    judged by the one rule of :class:`graspability.GraspabilityLookup`."""
 
-    def __init__(self, incline_deg: float, terrain: Any | None, threshold: int) -> None:
-        self.x_axis, self.up_slope, self.normal = wall_axes(incline_deg)
+    def __init__(self, wall: WallFrame, terrain: Any | None, threshold: int,
+                 radius_m: float) -> None:
+        self.wall = wall
+        self.x_axis, self.up_slope, self.normal = wall.x_axis, wall.up_slope, wall.normal
         self.threshold = threshold
         self.terrain = terrain
+        self.lookup: GraspabilityLookup | None = None
         if terrain is None:
             return
-        missing = [name for name in ("points_input", "score") if not hasattr(terrain, name)]
-        if missing:
-            raise ConfigError(
-                f"terrain must be a scored terrain with points_input and score; missing {missing}"
-            )
-        points = np.asarray(terrain.points_input, dtype=float)
-        score = np.asarray(terrain.score)
-        if points.ndim != 2 or points.shape[1] != 3 or len(points) == 0:
-            raise ConfigError(f"terrain.points_input must be (K>0, 3), got {points.shape}")
-        if score.shape != (len(points),):
-            raise ConfigError(f"terrain.score must be ({len(points)},), got {score.shape}")
-        self.points = points
-        self.score = score
-        self.height = points @ self.normal
-        self.tree_3d = cKDTree(points)
-        self.tree_wall = cKDTree(np.stack([points @ self.x_axis, points @ self.up_slope], axis=1))
+        try:
+            self.lookup = GraspabilityLookup(terrain, radius_m, wall=wall,
+                                             threshold_percent=threshold)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from exc
 
     def height_under(self, point_w: np.ndarray, radius_m: float) -> float:
-        """Surface height [m, along n] under ``point_w``: the highest rock within ``radius_m`` in
-        the wall plane. A scored terrain keeps only candidate points (above its regression
-        plane), so over a hollow the lowest candidate within ``4 * radius_m`` bounds the floor
-        from above, and between rocks (no candidate that close, but some within
-        ``_SCAN_COVER_M``) the wall plane itself (height 0) is the floor; ``-inf`` off the
-        scan."""
-        if self.terrain is None:
+        """Surface height [m, along n] under ``point_w`` (0 on the flat wall)."""
+        if self.lookup is None:
             return 0.0
-        where = [float(point_w @ self.x_axis), float(point_w @ self.up_slope)]
-        idx = self.tree_wall.query_ball_point(where, radius_m)
-        if idx:
-            return float(self.height[idx].max())
-        idx = self.tree_wall.query_ball_point(where, 4.0 * radius_m)
-        if idx:
-            return float(self.height[idx].min())
-        on_scan = self.tree_wall.query_ball_point(where, _SCAN_COVER_M)
-        return 0.0 if on_scan else -math.inf
+        return self.lookup.height_under(point_w, radius_m)
 
-    def graspable_at(self, point_w: np.ndarray, radius_m: float) -> bool:
-        """True if a terrain point within ``radius_m`` [m] of ``point_w`` scores >= threshold."""
-        if self.terrain is None:
+    def graspable_at(self, point_w: np.ndarray) -> bool:
+        """The one rule: a point within the palm's radius scores >= threshold."""
+        if self.lookup is None:
             return True
-        idx = self.tree_3d.query_ball_point(point_w, radius_m)
-        return bool(idx) and bool(np.any(self.score[idx] >= self.threshold))
+        return self.lookup.graspable_at(point_w)
 
 
 class ClimbingModel:
@@ -185,7 +142,9 @@ class ClimbingModel:
         self.statics_period_s = float(statics_period_s)
         self.bite_torque_nm = float(bite_torque_nm)
         self.gravity_world = np.array([0.0, 0.0, -gravity_m_s2])
-        self._surface = _Surface(incline_deg, terrain, self.grasp_threshold)
+        self.wall = WallFrame(self.incline_deg)
+        self._surface = _Surface(self.wall, terrain, self.grasp_threshold,
+                                 description.gripper.grasp_search_radius_m)
         self._specs = description.motor_specs()
         self._limbs = description.limbs
         self._limb_by_name = {limb.name: limb for limb in self._limbs}
@@ -196,7 +155,7 @@ class ClimbingModel:
     def _place(self, start_on_wall_m: tuple[float, float]) -> None:
         surface = self._surface
         x_axis, up, n = surface.x_axis, surface.up_slope, surface.normal
-        rotation = np.stack([up, np.cross(n, up), n], axis=1)  # base x up-slope, z out of the wall
+        rotation = surface.wall.base_rotation  # base x up-slope, z out of the wall
         centre = start_on_wall_m[0] * x_axis + start_on_wall_m[1] * up
         nominal_feet = {
             limb.name: limb_chain(limb, limb.nominal_stance.as_array()).foot_in_base
@@ -365,7 +324,7 @@ class ClimbingModel:
                 if gap > grip.contact_tolerance_m:
                     logger.info("%s: closed %.4f m off the surface: holds nothing", name, gap)
                     self._grip[name] = "slipped"
-                elif not self._surface.graspable_at(foot_w, grip.grasp_search_radius_m):
+                elif not self._surface.graspable_at(foot_w):
                     logger.info("%s: closed on ungraspable terrain: slips", name)
                     self._grip[name] = "slipped"
                 else:
@@ -390,7 +349,8 @@ class ClimbingModel:
                     chain.foot_in_base + _NORMAL_LEVER_M * chain.palm_normal_in_base,
                 ]
                 dst += [foot_w, foot_w + _NORMAL_LEVER_M * normal_w]
-            rotation, origin = _rigid_fit(np.array(src), np.array(dst))
+            fit = rigid_fit(np.array(src), np.array(dst))
+            rotation, origin = fit[:3, :3], fit[:3, 3]
         else:
             # one foot: its grip fixes position and palm normal; the palm yaw keeps the heading
             ((name, (foot_w, normal_w)),) = self._anchor.items()

@@ -12,6 +12,7 @@ import pytest
 
 from graspability import (
     MatchingSettings,
+    WallFrame,
     assess,
     load_gripper,
     synthetic_scan_origin,
@@ -21,7 +22,6 @@ from robot import ConfigError, RobotDescription, load_robot_description
 from robot.bus import DynamixelBus
 from robot.kinematics import limb_forward, limb_inverse
 from robot.sim import ClimbingModel, EmulatedChain
-from robot.sim._climbing import wall_axes
 from robot.statics import solve_stance
 
 _DESCRIPTION = load_robot_description()
@@ -49,6 +49,11 @@ def _scored_wall(bad_centre_wall: tuple[float, float], bad_radius_m: float) -> _
     pts = xs.reshape(-1, 1) * x_axis + ss.reshape(-1, 1) * up
     bad = np.hypot(xs.ravel() - bad_centre_wall[0], ss.ravel() - bad_centre_wall[1]) < bad_radius_m
     return _ScoredWall(pts.astype(np.float32), np.where(bad, 0, 100).astype(np.int32))
+
+
+def wall_axes(incline_deg: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    wall = WallFrame(incline_deg)
+    return wall.x_axis, wall.up_slope, wall.normal
 
 
 def _horns(model: ClimbingModel) -> dict[int, float]:
