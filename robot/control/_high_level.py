@@ -59,6 +59,14 @@ FloatArray = NDArray[np.float64]
 OK = CommandResult.ok()
 
 
+def _limb_of(servo: str) -> str | None:
+    """The limb of a servo name, None for faults that are not a limb's (the silent bus)."""
+    try:
+        return safety.limb_of(servo)
+    except ValueError:
+        return None
+
+
 @dataclass(frozen=True)
 class ControlView:
     """What the checks look at: the latest estimate of the robot.
@@ -225,10 +233,62 @@ class HighLevelController:
             logger.info("refused %s: %s %s", command, result.code, result.message)
         return result
 
-    def _can_move(self, view: ControlView) -> CommandResult:
+    def _can_move(self, view: ControlView, limb: str | None = None) -> CommandResult:
+        """Torque on and no fault; a free ``limb`` may also move while servos of *other* limbs
+        are faulted, as long as the healthy grips carry the robot (the way back to four grips:
+        swing the free limb to a foothold and grip it)."""
         if not view.torque_enabled:
             return CommandResult.refuse("torque_off", "torque is off; turn it on before moving")
-        return safety.check_no_faults(view.faults)
+        if limb is None:
+            return safety.check_no_faults(view.faults)
+        elsewhere = {j: f for j, f in view.faults.items() if _limb_of(j) not in (None, limb)}
+        own = {j: f for j, f in view.faults.items() if j not in elsewhere}
+        result = safety.check_no_faults(own)
+        if not result.accepted or not elsewhere:
+            return result
+        carried = self.healthy_carry(limb, view)
+        if not carried.accepted:
+            fault = safety.check_no_faults(elsewhere)
+            return CommandResult.refuse(
+                "fault", f"{fault.message}; {limb} may move only while the healthy grips carry "
+                f"the robot, and {carried.message}",
+            )
+        return OK
+
+    def faulted_limbs(self, view: ControlView) -> set[str]:
+        """Limbs with a faulted servo: limp, so their grip anchors the foot but carries nothing."""
+        return {limb for limb in map(_limb_of, view.faults) if limb is not None}
+
+    def healthy_grips(self, view: ControlView, without: str | None = None) -> list[str]:
+        """The firm grips of limbs without a faulted servo (those that carry load), less
+        ``without``."""
+        faulted = self.faulted_limbs(view)
+        return [name for name in view.gripping if name != without and name not in faulted]
+
+    def healthy_carry(self, without: str, view: ControlView) -> CommandResult:
+        """Whether the healthy grips other than ``without``'s carry the robot now: enough of
+        them, stable with margin (``_support`` below three) and every joint within its
+        torque limit by the safety factor."""
+        stance = self.healthy_grips(view, without)
+        if len(stance) < 2:
+            return CommandResult.refuse(
+                "too_few_grips",
+                f"only {len(stance)} healthy grip(s) ({', '.join(stance) or 'none'}) would "
+                "carry the robot",
+            )
+        T, q = view.T_world_base, view.q_by_limb(self.description)
+        names = ", ".join(stance)
+        return safety.first_refusal(
+            safety.check_stability(
+                stance_support_margin_m(self.predictor, T, q, stance),
+                self.limits.min_stability_margin_m, f"{names} alone would not hold the robot",
+            ),
+            safety.check_torques(
+                self.predictor.torques_nm(T, q, stance), self.predictor.torque_limits_nm,
+                self.limits.torque_safety_factor, f"with only {names} carrying the robot",
+            ),
+            CommandResult.ok(f"{names} carry the load"),
+        )
 
     def _select(self, command: SelectSwingLimb, view: ControlView) -> CommandResult:
         if self.motion is not None and self.motion.limb not in (None, command.limb):
@@ -285,7 +345,8 @@ class HighLevelController:
             return SwingPlan(safety.first_refusal(on_surface, result), reachable=False)
         q_goal = segments[-1][1].goal
         q_by_limb = view.q_by_limb(self.description)
-        stance = [name for name in view.gripping if name != limb]
+        stance = self.healthy_grips(view, limb)  # a faulted (limp) limb carries nothing
+        recovering = bool(self.faulted_limbs(view) - {limb})
         worst_torques: dict[str, float] = {}
         for _, path in segments:  # the stance carries the swinging limb along its path
             q_by_limb[limb] = path.goal
@@ -295,7 +356,8 @@ class HighLevelController:
                     worst_torques[name] = tau
         margins = self.predictor.margins_nm(worst_torques)
         q_by_limb[limb] = q_goal
-        stability = self.predictor.margin_m(T, q_by_limb, stance)
+        stability = stance_support_margin_m(self.predictor, T, q_by_limb, stance)
+        enough = len(stance) >= 3 or (recovering and len(stance) >= 2)
         result = safety.first_refusal(
             on_surface,
             safety.check_torques(
@@ -305,7 +367,7 @@ class HighLevelController:
             safety.check_stability(
                 stability, self.limits.min_stability_margin_m, f"while {limb} swings"
             )
-            if len(stance) >= 3
+            if enough
             else CommandResult.refuse(
                 "too_few_grips",
                 f"only {len(stance)} grip(s) ({', '.join(stance) or 'none'}) would hold the "
@@ -317,13 +379,13 @@ class HighLevelController:
         )
         return SwingPlan(
             result, True, q_goal, tuple(segments), margins,
-            None if math.isnan(stability) else stability,
+            None if not math.isfinite(stability) else stability,
         )
 
     def swing_readiness(self, limb: str, view: ControlView) -> CommandResult:
         """Whether ``limb`` may swing now: torque on, no fault, selected, released, idle."""
         return safety.first_refusal(
-            self._can_move(view), self._free_limb(limb, view, "swing it"), self._idle()
+            self._can_move(view, limb), self._free_limb(limb, view, "swing it"), self._idle()
         )
 
     def _set_foothold(self, command: SetFoothold, view: ControlView) -> CommandResult:
@@ -351,7 +413,7 @@ class HighLevelController:
     def _jog(self, command: JogLimb, view: ControlView) -> CommandResult:
         velocity_world = np.array(command.velocity_world)
         result = safety.first_refusal(
-            self._can_move(view),
+            self._can_move(view, command.limb),
             self._free_limb(command.limb, view, "jog it"),
             safety.check_jog_speed(float(np.linalg.norm(velocity_world)), self.limits),
         )
@@ -566,14 +628,61 @@ class HighLevelController:
         return CommandResult.ok("torque on, holding the present positions")
 
     def _reboot(self, command: RebootJoint, view: ControlView) -> CommandResult:
+        """The ways a faulted servo may come back (docs/architecture.md, "Ways back"): a
+        gripper at any time (its worm holds the grip unpowered); a joint while the healthy
+        grips of the other limbs carry the robot; or, for a gripping limb, when the stance its
+        torque comes back into (its grip and the healthy others) carries the robot within
+        every torque limit and with margin."""
         joint = command.joint
         if joint not in view.positions_rad:
             return CommandResult.refuse("unknown_joint", f"no servo named {joint!r}")
         limb = safety.limb_of(joint)
-        rule = safety.check_reboot(
-            joint, view.faults, view.gripping, self.margin_without(limb, view), self.limits
-        )
-        if not rule.accepted:
-            return rule
+        if joint not in view.faults:
+            return CommandResult.refuse(
+                "bad_command", f"{joint} is not faulted; nothing to recover"
+            )
+        if joint == self.description.limb(limb).gripper_name:
+            result = CommandResult.ok(
+                f"rebooting {joint}: its worm gear holds {limb}'s gripper where it is meanwhile"
+            )
+        else:
+            result = self._reboot_rule(joint, limb, view)
+        if not result.accepted:
+            return result
         self.bus_requests.append(BusRequest("reboot", joint))
-        return rule
+        return result
+
+    def _reboot_rule(self, joint: str, limb: str, view: ControlView) -> CommandResult:
+        carried = self.healthy_carry(limb, view)
+        if carried.accepted:
+            return CommandResult.ok(f"rebooting {joint}: {carried.message}")
+        if view.grip.get(limb) == "gripped":
+            stance = [*self.healthy_grips(view, limb), limb]
+            T, q = view.T_world_base, view.q_by_limb(self.description)
+            back = safety.first_refusal(
+                safety.check_stability(
+                    stance_support_margin_m(self.predictor, T, q, stance),
+                    self.limits.min_stability_margin_m, f"once {joint} holds again",
+                ),
+                safety.check_torques(
+                    self.predictor.torques_nm(T, q, stance), self.predictor.torque_limits_nm,
+                    self.limits.torque_safety_factor, f"once {joint} holds again",
+                ),
+            )
+            if back.accepted:
+                return CommandResult.ok(
+                    f"rebooting {joint}: once its torque is back, {', '.join(stance)} carry "
+                    f"the robot within their limits ({carried.message} meanwhile, as now)"
+                )
+            return CommandResult.refuse(
+                back.code, f"cannot reboot {joint}: {carried.message}, and {back.message}; "
+                "grip the free limb first (set_foothold, then grip)",
+            )
+        loose = [name for name in LIMB_NAMES if name != limb and name not in view.gripping]
+        hint = (f"grip {', '.join(loose)} first (set_foothold, then grip)" if loose
+                else "let the healthy limbs carry more first")
+        return CommandResult.refuse(
+            "too_few_grips",
+            f"cannot reboot {joint}: the other limbs do not carry {limb}'s load "
+            f"({carried.message}); {hint}",
+        )

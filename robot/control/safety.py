@@ -200,40 +200,6 @@ def check_release(
     return CommandResult.ok(f"release {limb}: {', '.join(remaining)} keep the robot stable")
 
 
-def check_reboot(
-    joint: str,
-    faulted: Mapping[str, object],
-    gripping: Collection[str],
-    margin_without_m: float,
-    limits: SafetyLimits,
-) -> CommandResult:
-    """The recovery rule: reboot a servo only while the other limbs carry its limb's load.
-
-    The other three limbs must all grip and keep the stance stable without this limb
-    (``margin_without_m`` [m]). A servo that is not faulted is not rebooted.
-    """
-    try:
-        limb = limb_of(joint)
-    except ValueError as exc:
-        return CommandResult.refuse("unknown_joint", str(exc))
-    if joint not in faulted:
-        return CommandResult.refuse("bad_command", f"{joint} is not faulted; nothing to recover")
-    others = [name for name in LIMB_NAMES if name != limb]
-    loose = [name for name in others if name not in gripping]
-    if loose:
-        return CommandResult.refuse(
-            "too_few_grips",
-            f"cannot reboot {joint}: {', '.join(loose)} not gripping, so the other limbs do "
-            f"not carry {limb}'s load",
-        )
-    stable = check_stability(
-        margin_without_m, limits.min_stability_margin_m, f"cannot reboot {joint}; without {limb}"
-    )
-    if not stable.accepted:
-        return stable
-    return CommandResult.ok(f"rebooting {joint}: {', '.join(others)} carry the load")
-
-
 def check_no_faults(faulted: Mapping[str, Iterable[str]]) -> CommandResult:
     """Refuse motion while any servo is faulted (a fault stops all motion until recovered)."""
     if faulted:

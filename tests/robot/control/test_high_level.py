@@ -223,10 +223,12 @@ def test_faults_stop_motion_commands_and_reboot_needs_the_others_gripping(descri
     assert hlc.submit(cmd.MoveBase((0, 0.01, 0)), view).code == "fault"
     assert hlc.submit(cmd.RebootJoint("limb_1_pitch1"), view).accepted
     assert hlc.bus_requests == [BusRequest("reboot", "limb_1_pitch1")]
-    loose = {**dict.fromkeys(LIMBS, "gripped"), "limb_3": "open"}
+    # the faulted limb swings (open) and only limb_0 and limb_3 (the front pair) grip: they do
+    # not carry the robot, limb_2 must grip first (docs/architecture.md, "Ways back")
+    loose = {**dict.fromkeys(LIMBS, "gripped"), "limb_1": "open", "limb_2": "open"}
     refused = hlc.submit(cmd.RebootJoint("limb_1_pitch1"), _view(description, positions, loose,
                                                                   faults=faults))
-    assert refused.code == "too_few_grips" and "limb_3" in refused.message
+    assert refused.code == "too_few_grips" and "grip limb_2 first" in refused.message
     assert hlc.submit(cmd.RebootJoint("limb_1_gripper"), view).code == "bad_command"
 
 

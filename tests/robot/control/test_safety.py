@@ -53,24 +53,6 @@ def test_release_of_an_open_limb_is_refused():
     assert result.code == "limb_not_gripping"
 
 
-def test_reboot_only_when_the_other_three_grip_and_stay_stable():
-    faulted = {"limb_1_pitch1": ("overload",)}
-    carried = ("limb_0", "limb_2", "limb_3")
-    ok = safety.check_reboot("limb_1_pitch1", faulted, carried, 0.04, LIMITS)
-    assert ok.accepted
-    loose_stance = ("limb_0", "limb_1", "limb_2")
-    loose = safety.check_reboot("limb_1_pitch1", faulted, loose_stance, 0.04, LIMITS)
-    assert loose.code == "too_few_grips" and "limb_3" in loose.message
-    shaky = safety.check_reboot("limb_1_pitch1", faulted, ALL, 0.001, LIMITS)
-    assert shaky.code == "stability"
-
-
-def test_reboot_of_a_healthy_or_unknown_servo_is_refused():
-    assert safety.check_reboot("limb_0_yaw", {}, ALL, 0.1, LIMITS).code == "bad_command"
-    unknown = safety.check_reboot("limb_9_yaw", {"limb_9_yaw": ()}, ALL, 0.1, LIMITS)
-    assert unknown.code == "unknown_joint"
-
-
 def test_joint_limits_refusal_names_the_joint_in_degrees():
     limits = {"limb_0_yaw": (-1.0, 1.0), "limb_0_wrist": (-2.0, 2.0)}
     assert safety.check_joint_limits({"limb_0_yaw": 0.99, "limb_0_wrist": 0.0}, limits).accepted

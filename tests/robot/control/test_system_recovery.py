@@ -1,0 +1,91 @@
+"""The ways back to four grips after a fault (docs/architecture.md, "Ways back"), through
+RobotSystem on the emulated chain with injected overloads (real SDK, real bus)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from robot.control import commands as cmd
+
+pytestmark = pytest.mark.slow
+
+ALL_GRIPPED = dict.fromkeys(cmd.LIMB_NAMES, "gripped")
+LIMB_2_PITCH1_ID = 32
+LIMB_1_PITCH1_ID = 22
+
+
+def _v(vector) -> tuple[float, float, float]:
+    return (float(vector[0]), float(vector[1]), float(vector[2]))
+
+
+def _swing_back_and_grip(sim, foot, settle, wait_until):
+    normal = sim.state().T_world_base[:3, 2]
+    result = sim.submit(cmd.SetFoothold("limb_0", _v(foot), _v(normal)))
+    assert result.accepted, result.message
+    settle(sim, 15.0)
+    assert sim.submit(cmd.Grip("limb_0")).accepted
+    wait_until(sim, lambda s: s.limbs["limb_0"].grip == "gripped", 10.0, "limb_0's grip")
+
+
+def _reboot(sim, joint, wait_until):
+    result = sim.submit(cmd.RebootJoint(joint))
+    assert result.accepted, result.message
+    wait_until(sim, lambda s: joint not in s.faults, 5.0, f"{joint}'s fault to clear")
+    return result
+
+
+def test_a_stance_overload_during_a_swing_is_left_by_regripping_then_rebooting(
+    sim, release, settle, wait_until
+):
+    foot = np.array(sim.state().limbs["limb_0"].foot_world)
+    release(sim, "limb_0")
+    sim.chain.inject_overload(LIMB_2_PITCH1_ID)
+    wait_until(sim, lambda s: "limb_2_pitch1" in s.faults, 2.0, "the fault report")
+    _swing_back_and_grip(sim, foot, settle, wait_until)  # limb_1 and limb_3 carry meanwhile
+    result = _reboot(sim, "limb_2_pitch1", wait_until)
+    assert "limb_0, limb_1, limb_3 carry the load" in result.message
+    state = wait_until(sim, lambda s: not s.faults, 5.0, "no fault")
+    assert {limb: x.grip for limb, x in state.limbs.items()} == ALL_GRIPPED
+    assert sim.world.grip_states() == ALL_GRIPPED and not sim.world.fallen
+
+
+def test_a_stance_overload_during_a_swing_is_left_by_rebooting_then_regripping(
+    sim, release, settle, wait_until
+):
+    foot = np.array(sim.state().limbs["limb_0"].foot_world)
+    release(sim, "limb_0")
+    sim.chain.inject_overload(LIMB_2_PITCH1_ID)
+    wait_until(sim, lambda s: "limb_2_pitch1" in s.faults, 2.0, "the fault report")
+    result = _reboot(sim, "limb_2_pitch1", wait_until)
+    assert "limb_1, limb_3 carry the load" in result.message
+    _swing_back_and_grip(sim, foot, settle, wait_until)
+    state = wait_until(sim, lambda s: not s.faults, 5.0, "no fault")
+    assert {limb: x.grip for limb, x in state.limbs.items()} == ALL_GRIPPED
+    assert sim.world.grip_states() == ALL_GRIPPED and not sim.world.fallen
+
+
+def test_a_stance_overload_the_others_cannot_carry_is_rebooted_into_its_stance(
+    sim, release, settle, wait_until
+):
+    """limb_1 overloads while limb_0 swings: limb_2 and limb_3 alone cannot carry the robot
+    (the swing limb may not move), but limb_1 still grips: the reboot puts it back into the
+    stance limb_1, limb_2, limb_3, and then limb_0 swings back and grips."""
+    foot = np.array(sim.state().limbs["limb_0"].foot_world)
+    release(sim, "limb_0")
+    sim.chain.inject_overload(LIMB_1_PITCH1_ID)
+    wait_until(sim, lambda s: "limb_1_pitch1" in s.faults, 2.0, "the fault report")
+    normal = sim.state().T_world_base[:3, 2]
+    refused = sim.submit(cmd.SetFoothold("limb_0", _v(foot), _v(normal)))
+    assert refused.code == "fault" and "alone would not hold" in refused.message
+    result = _reboot(sim, "limb_1_pitch1", wait_until)
+    assert "once its torque is back" in result.message
+    # the world loaded limb_2 and limb_3 alone meanwhile: a wrist may have overloaded too;
+    # each such fault has the same way back
+    state = sim.state()
+    for joint in sorted(state.faults):
+        _reboot(sim, joint, wait_until)
+    _swing_back_and_grip(sim, foot, settle, wait_until)
+    state = wait_until(sim, lambda s: not s.faults, 5.0, "no fault")
+    assert {limb: x.grip for limb, x in state.limbs.items()} == ALL_GRIPPED
+    assert sim.world.grip_states() == ALL_GRIPPED and not sim.world.fallen
