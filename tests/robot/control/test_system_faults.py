@@ -59,15 +59,17 @@ def test_overload_mid_motion_stops_everything_and_a_reboot_recovers(
     assert sim.world.grip_states() == dict.fromkeys(state.limbs, "gripped")
 
 
-def test_reboot_refused_while_the_other_limbs_do_not_carry_the_load(sim, release, wait_until):
+def test_a_stance_fault_during_a_swing_is_rebooted_into_the_stance_it_restores(
+    sim, release, wait_until
+):
+    """limb_2 and limb_3 alone do not carry the robot, but limb_1 still grips: the reboot is
+    the way back (test_system_recovery.py follows it to four grips)."""
     release(sim, "limb_0")
     sim.chain.inject_overload(LIMB_1_PITCH1_ID)
     wait_until(sim, lambda s: "limb_1_pitch1" in s.faults, 2.0, "the fault report")
-    refused = sim.submit(cmd.RebootJoint("limb_1_pitch1"))
-    assert refused.code == "too_few_grips" and "limb_0" in refused.message
     assert sim.submit(cmd.Release("limb_1")).code == "fault"
-    assert "limb_1_pitch1" in sim.state().faults  # nothing was tried
-    # (only limb_2 and limb_3 hold the robot now: the simulated wrists soon overload too)
+    result = sim.submit(cmd.RebootJoint("limb_1_pitch1"))
+    assert result.accepted and "once its torque is back" in result.message
 
 
 def test_a_fault_on_the_swing_limb_is_recovered_while_the_stance_carries_it(
