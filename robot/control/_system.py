@@ -44,7 +44,7 @@ from robot.control._settings import ControlSettings
 from robot.control._snapshot import build_state, servo_torque_limits_nm, stopped
 from robot.control._state import FootholdPreview, RobotState
 from robot.control._state_estimator import Estimate, StateEstimator
-from robot.control._terrain import GraspabilityLookup, KnownSurface
+from robot.control._terrain import KnownSurface
 from robot.control.commands import CommandResult, SetFoothold
 from robot.kinematics import limb_forward
 
@@ -126,11 +126,6 @@ class RobotSystem:
         self.rate_hz = rate_hz
         self.settings = settings or ControlSettings()
         self.terrain = terrain
-        self._lookup = (
-            GraspabilityLookup(terrain, description.gripper.grasp_search_radius_m)
-            if terrain is not None
-            else None
-        )
         initial = (
             wall_base_pose(description, incline_deg)
             if initial_T_world_base is None
@@ -150,6 +145,7 @@ class RobotSystem:
         self.surface = KnownSurface(
             incline_deg, terrain, palm_radius_m=description.gripper.grasp_search_radius_m
         )
+        self._lookup = self.surface.lookup
         self.controller = HighLevelController(
             description, self.settings, self.predictor, self.surface
         )

@@ -1,7 +1,10 @@
 """The terrain as the robot knows it: graspability at a foothold, and where the rock's surface is.
 
 Both come from what the robot was given, the scored map (``graspability.ScoredTerrain``) and
-the wall's incline, never from the simulated world.
+the wall's incline, never from the simulated world. The rules are graspability's own
+(:class:`graspability.GraspabilityLookup`: best score within the palm radius, the surface under
+a point; :class:`graspability.WallFrame`): the simulated world decides with the same ones, so
+belief and truth never disagree about the map.
 """
 
 from __future__ import annotations
@@ -13,51 +16,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
+from graspability import GraspabilityLookup, WallFrame
+
+__all__ = ["GraspabilityLookup", "KnownSurface", "WallFrame", "box_corners"]
+
 FloatArray = NDArray[np.float64]
-
-
-class GraspabilityLookup:
-    """Nearest scored terrain point to a foothold, within ``radius_m`` [m].
-
-    ``terrain`` is a ``graspability.ScoredTerrain`` (its ``points_input`` (K, 3) [m, the
-    terrain's frame, W for the simulated wall], ``score`` (K,) percent and ``graspable`` (K,)).
-    """
-
-    def __init__(self, terrain: Any, radius_m: float) -> None:
-        points = np.asarray(terrain.points_input, dtype=float)
-        if points.ndim != 2 or points.shape[1] != 3 or points.shape[0] == 0:
-            raise ValueError(f"terrain.points_input must be (K>0, 3), got {points.shape}")
-        self._tree = cKDTree(points)
-        self._score = np.asarray(
-            getattr(terrain, "score_float", None)
-            if getattr(terrain, "score_float", None) is not None
-            else terrain.score,
-            dtype=float,
-        )
-        self._graspable = np.asarray(terrain.graspable, dtype=bool)
-        self.radius_m = radius_m
-
-    def at(self, point_world: ArrayLike) -> tuple[float | None, bool | None]:
-        """``(score, graspable)`` of the nearest scored point, or ``(None, None)`` if none is
-        within the radius (an unscanned spot is not known to be graspable)."""
-        distance, index = self._tree.query(np.asarray(point_world, dtype=float), k=1)
-        if not np.isfinite(distance) or distance > self.radius_m:
-            return None, None
-        return float(self._score[index]), bool(self._graspable[index])
-
-
-SCAN_COVER_M = 0.15
-"""A point with a scanned point this close [m] in the wall plane lies inside the scan (between
-rocks the bare wall is the floor); farther from every scanned point it is off the scan. The
-simulated world uses the same rule (``robot/sim/_climbing.py``)."""
-
-
-def wall_frame(incline_deg: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """W's x, the up-slope ``u`` and the outward wall normal ``n`` of the wall through W's origin
-    at ``incline_deg`` [deg] (docs/architecture.md, "World frame W")."""
-    a = math.radians(incline_deg)
-    return (np.array([1.0, 0.0, 0.0]), np.array([0.0, math.cos(a), math.sin(a)]),
-            np.array([0.0, -math.sin(a), math.cos(a)]))
 
 
 def box_corners(size_m: ArrayLike) -> FloatArray:
@@ -87,44 +50,41 @@ class KnownSurface:
     def __init__(self, incline_deg: float, terrain: Any = None, *, palm_radius_m: float) -> None:
         if not palm_radius_m > 0:
             raise ValueError(f"palm_radius_m must be > 0, got {palm_radius_m}")
-        self.x_axis, self.up_slope, self.normal = wall_frame(incline_deg)
+        self.wall = WallFrame(incline_deg)
+        self.normal = self.wall.normal
         self.palm_radius_m = float(palm_radius_m)
         self.scanned = terrain is not None
-        self._height = np.zeros(0)
+        self._lookup: GraspabilityLookup | None = None
         self._tree: cKDTree | None = None
         if terrain is not None:
-            points = np.asarray(terrain.points_input, dtype=float)
-            if points.ndim != 2 or points.shape[1] != 3 or points.shape[0] == 0:
-                raise ValueError(f"terrain.points_input must be (K>0, 3), got {points.shape}")
-            self._points = points
-            self._height = points @ self.normal
-            self._tree = cKDTree(np.stack([points @ self.x_axis, points @ self.up_slope], axis=1))
+            self._lookup = GraspabilityLookup(terrain, self.palm_radius_m, wall=self.wall)
+            self._points = self._lookup.points
+            self._tree = cKDTree(self.wall.to_wall(self._points)[:, :2])
+
+    @property
+    def lookup(self) -> GraspabilityLookup | None:
+        """The map's graspability verdicts (the one rule), None for a bare wall."""
+        return self._lookup
 
     def _in_plane(self, point_world: FloatArray) -> list[float]:
-        return [float(point_world @ self.x_axis), float(point_world @ self.up_slope)]
+        s, t, _ = self.wall.to_wall(point_world)
+        return [float(s), float(t)]
 
     def height_of(self, point_world: ArrayLike) -> float:
         """Height [m] of a point above the wall plane (along ``n``)."""
-        return float(np.asarray(point_world, dtype=float) @ self.normal)
+        return float(self.wall.height(np.asarray(point_world, dtype=float)))
 
     def height_under(self, point_world: ArrayLike) -> float | None:
         """Surface height [m, along n] under a point, or None off the scan.
 
-        The highest scanned rock within the palm radius (in the wall plane); over a hollow the
-        lowest candidate within four radii bounds the floor from above; between rocks (no
-        candidate that close but some within :data:`SCAN_COVER_M`) the wall plane (0). A bare
-        wall (no map) is the wall plane everywhere.
+        graspability's rule (:meth:`graspability.GraspabilityLookup.height_under`: the
+        highest scanned rock within the palm radius in the wall plane, the bare wall between
+        rocks), never below the wall plane; a bare wall (no map) is the wall plane everywhere.
         """
-        if self._tree is None:
+        if self._lookup is None:
             return 0.0
-        where = self._in_plane(np.asarray(point_world, dtype=float))
-        near = self._tree.query_ball_point(where, self.palm_radius_m)
-        if near:
-            return max(0.0, float(self._height[near].max()))
-        around = self._tree.query_ball_point(where, 4.0 * self.palm_radius_m)
-        if around:
-            return max(0.0, float(self._height[around].min()))
-        return 0.0 if self._tree.query_ball_point(where, SCAN_COVER_M) else None
+        height = self._lookup.height_under(np.asarray(point_world, dtype=float))
+        return None if not math.isfinite(height) else max(0.0, height)
 
     def depth_below_surface(self, point_world: ArrayLike) -> float | None:
         """How far [m] a point lies below the surface under it (negative: above it), or None
@@ -138,7 +98,7 @@ class KnownSurface:
         footprint, measured along the box's own z (negative: the box is in the rock)."""
         rotation, origin = T_world_box[:3, :3], T_world_box[:3, 3]
         corners = box_corners(size_m)
-        clearance = float(((corners @ rotation.T + origin) @ self.normal).min())
+        clearance = float(np.min(self.wall.height(corners @ rotation.T + origin)))
         if self._tree is None:
             return clearance
         half = 0.5 * np.asarray(size_m, dtype=float)

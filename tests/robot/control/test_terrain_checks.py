@@ -3,7 +3,6 @@ footholds inside the rock or off the scan, base moves that bring the body into t
 
 from __future__ import annotations
 
-import math
 from types import SimpleNamespace
 
 import numpy as np
@@ -13,10 +12,11 @@ import robot
 from robot.control import ControlSettings, safety
 from robot.control._high_level import HighLevelController
 from robot.control._system import wall_base_pose
-from robot.control._terrain import KnownSurface, wall_frame
+from robot.control._terrain import KnownSurface, WallFrame
 from robot.control.commands import REFUSAL_CODES
 
-X, UP, N = wall_frame(60.0)
+WALL = WallFrame(60.0)
+X, UP, N = WALL.x_axis, WALL.up_slope, WALL.normal
 BLOCK_HEIGHT_M = 0.05
 
 
@@ -118,12 +118,3 @@ def _shift(displacement_world: np.ndarray) -> np.ndarray:
     T = np.eye(4)
     T[:3, 3] = displacement_world
     return T
-
-
-@pytest.mark.parametrize("incline", [30.0, 60.0, 90.0])
-def test_the_wall_frame_matches_the_architecture(incline):
-    x, up, n = wall_frame(incline)
-    a = math.radians(incline)
-    assert np.allclose(up, [0.0, math.cos(a), math.sin(a)])
-    assert np.allclose(n, [0.0, -math.sin(a), math.cos(a)])
-    assert abs(float(np.cross(x, up) @ n) - 1.0) < 1e-12
