@@ -77,14 +77,19 @@ def test_a_stance_overload_the_others_cannot_carry_is_rebooted_into_its_stance(
     wait_until(sim, lambda s: "limb_1_pitch1" in s.faults, 2.0, "the fault report")
     normal = sim.state().T_world_base[:3, 2]
     refused = sim.submit(cmd.SetFoothold("limb_0", _v(foot), _v(normal)))
-    assert refused.code == "fault" and "alone would not hold" in refused.message
-    result = _reboot(sim, "limb_1_pitch1", wait_until)
-    assert "once its torque is back" in result.message
-    # the world loaded limb_2 and limb_3 alone meanwhile: a wrist may have overloaded too;
-    # each such fault has the same way back
-    state = sim.state()
-    for joint in sorted(state.faults):
-        _reboot(sim, joint, wait_until)
+    assert refused.code == "fault", refused.message
+    assert "may move only while the healthy grips carry the robot" in refused.message
+    # the world loaded limb_2 and limb_3 alone meanwhile: limb_2's wrist overloads too (the
+    # cascade of the paper); every fault has its way back, whatever the order they came in
+    for _ in range(6):
+        faults = sorted(sim.state().faults)
+        if not faults:
+            break
+        results = {joint: sim.submit(cmd.RebootJoint(joint)) for joint in faults}
+        going = {joint for joint, r in results.items() if r.accepted}
+        assert going, [r.message for r in results.values()]
+        wait_until(sim, lambda s, g=going: not g & set(s.faults) or "failed" in s.last_event,
+                   5.0, "the reboots to finish")
     _swing_back_and_grip(sim, foot, settle, wait_until)
     state = wait_until(sim, lambda s: not s.faults, 5.0, "no fault")
     assert {limb: x.grip for limb, x in state.limbs.items()} == ALL_GRIPPED
