@@ -51,7 +51,9 @@ def test_servo_models_and_stall_torques(description: RobotDescription) -> None:
     # ~37 N·m before losses after the 3.5:1 reducer; the TOML's efficiency takes a little off
     assert 33.0 < description.stall_torque_joint_nm("limb_1_pitch2") <= 37.1
     assert description.stall_torque_joint_nm("limb_1_yaw") == pytest.approx(10.6)
-    assert description.stall_torque_joint_nm("limb_1_wrist") == pytest.approx(4.1)
+    # the wrist pitch has the paper's 3.5:1 reducer too: ~13.6 N·m, not the bare servo's 4.1
+    assert description.stall_torque_joint_nm("limb_1_wrist") == pytest.approx(4.1 * 3.5 * 0.95)
+    assert specs["limb_3_wrist"].reduction == 3.5
 
 
 def test_motor_spec_maps_the_nominal_stance_to_the_centre_tick(
