@@ -57,6 +57,8 @@ __all__ = [
     "Command",
     "FaultReport",
     "FootholdPreview",
+    "GRIP_STATES",
+    "BiteState",
     "GripState",
     "Grip",
     "Heartbeat",
@@ -72,6 +74,8 @@ __all__ = [
     "PreviewFoothold",
     "PrimitiveStatus",
     "ProtocolError",
+    "PullTest",
+    "PullTestResult",
     "RebootJoint",
     "RefusalCode",
     "Release",
@@ -131,8 +135,26 @@ JOINT_NAMES: tuple[JointName, ...] = tuple(
 )
 
 Role = Literal["controller", "observer"]
-GripState = Literal["open", "opening", "closing", "gripped", "slipping", "unknown"]
-"""As robot.control estimates it; ``gripped`` and ``slipping`` hold the rock."""
+# ---- grip belief (branch belief, issue #11: what the robot believes about its grips) -------
+GripState = Literal[
+    "open", "closing", "unverified", "verified", "slipped", "opening", "unknown",
+    "gripped", "slipping",
+]
+"""As robot.control estimates it (:data:`GRIP_STATES`, the one vocabulary): ``open``;
+``closing``; ``unverified`` (closed and bitten, pull test not yet passed: not counted on);
+``verified`` (a pull test passed: the only state the release interlock, the stability margin
+and the reboot check count); ``slipped`` (closed on nothing, a failed pull test or a detected
+slip: holds nothing); ``opening``; ``unknown`` (a value this protocol does not know).
+``gripped`` and ``slipping`` are the pre-#11 words, only read from old recordings."""
+GRIP_STATES: tuple[str, ...] = (
+    "open", "closing", "unverified", "verified", "slipped", "opening",
+)
+"""The grip states the robot sends now (robot.control's vocabulary, tested equal)."""
+BiteState = Literal["none", "weak", "firm"]
+"""What the gripper servo felt while closing: no current rise (closed on nothing), a current
+rise that never reached the stop current before full closure (weak), or the stop current (firm)."""
+PullTestResult = Literal["passed", "failed"]
+# ---- end grip belief
 
 Coordinate = Annotated[float, Field(allow_inf_nan=False, ge=-MAX_COORDINATE_M, le=MAX_COORDINATE_M)]
 PointM = tuple[Coordinate, Coordinate, Coordinate]
@@ -311,6 +333,16 @@ class RebootJoint(_Command):
     joint: JointName
 
 
+# ---- grip belief (branch belief, issue #11)
+class PullTest(_Command):
+    """Load ``limb``'s closed grip step by step and watch its foot and joint loads; only a
+    passed pull test makes a grip ``verified``. The robot runs one by itself after every grip."""
+
+    type: Literal["pull_test"] = "pull_test"
+    limb: LimbName
+# ---- end grip belief
+
+
 class Heartbeat(_Command):
     """Keeps the lease alive; send at least every 0.2 s (timeout :data:`HEARTBEAT_TIMEOUT_S`)."""
 
@@ -319,14 +351,14 @@ class Heartbeat(_Command):
 
 Command = Annotated[
     TakeControl | SelectSwingLimb | SetFoothold | PreviewFoothold | JogLimb | MoveBase | Grip
-    | Release | Stop | TorqueOff | TorqueOn | RebootJoint | Heartbeat,
+    | Release | Stop | TorqueOff | TorqueOn | RebootJoint | Heartbeat | PullTest,
     Field(discriminator="type"),
 ]
 """Every client message that carries an ``id`` and gets an :class:`Ack`."""
 
 ClientMessage = Annotated[
     Hello | TakeControl | SelectSwingLimb | SetFoothold | PreviewFoothold | JogLimb | MoveBase
-    | Grip | Release | Stop | TorqueOff | TorqueOn | RebootJoint | Heartbeat,
+    | Grip | Release | Stop | TorqueOff | TorqueOn | RebootJoint | Heartbeat | PullTest,
     Field(discriminator="type"),
 ]
 """Anything a client may send."""
@@ -418,6 +450,16 @@ class LimbTelemetry(_Message):
     contact: bool
     grip: GripState
     foot_world_m: tuple[float, float, float] | None = None
+    # ---- grip belief (branch belief, issue #11)
+    bite: BiteState | None = None
+    """What the gripper felt while it last closed (None while open)."""
+    pull_test: PullTestResult | None = None
+    """The last pull test of this grip (None: none since it closed)."""
+    grip_reason: str = ""
+    """Why the grip is in its state, in words (``pull test passed: foot moved 0.4 mm ...``)."""
+    drift_m: float | None = None
+    """How far the foot moved from where it gripped, relative to the other anchored feet [m]."""
+    # ---- end grip belief
 
 
 class FaultReport(_Message):
@@ -434,6 +476,8 @@ class PrimitiveStatus(_Message):
     name: str
     limb: str | None = None
     progress: Annotated[float, Field(ge=0.0, le=1.0)]
+    # ---- grip belief (branch belief, issue #11): a pull test's step and what it measured
+    detail: str = ""
 
 
 class Telemetry(_Message):
@@ -469,7 +513,8 @@ _SERVER_ADAPTER: TypeAdapter[Any] = TypeAdapter(ServerMessage)
 CLIENT_TYPES: frozenset[str] = frozenset(
     model.model_fields["type"].default
     for model in (Hello, TakeControl, SelectSwingLimb, SetFoothold, PreviewFoothold, JogLimb,
-                  MoveBase, Grip, Release, Stop, TorqueOff, TorqueOn, RebootJoint, Heartbeat)
+                  MoveBase, Grip, Release, Stop, TorqueOff, TorqueOn, RebootJoint, Heartbeat,
+                  PullTest)
 )
 _MAX_MESSAGE_CHARS = 16_384
 

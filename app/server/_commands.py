@@ -38,4 +38,6 @@ def to_robot_command(message: protocol.Command) -> robot_commands.Command:
             return robot_commands.TorqueOn()
         case protocol.RebootJoint(joint=joint):
             return robot_commands.RebootJoint(joint)
+        case protocol.PullTest(limb=limb):  # branch belief (issue #11)
+            return robot_commands.PullTest(limb)
     raise TypeError(f"{message.type} is answered by the server, not sent to the robot")

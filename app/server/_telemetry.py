@@ -10,7 +10,7 @@ from robot.control import FootholdPreview, RobotState
 
 __all__ = ["fault_reports", "preview_message", "telemetry_from_state"]
 
-_GRIP_STATES = frozenset({"open", "opening", "closing", "gripped", "slipping"})
+_GRIP_STATES = frozenset(protocol.GRIP_STATES)
 
 
 def _finite_or_none(value: float | None) -> float | None:

@@ -189,6 +189,19 @@ class RebootJoint:
             raise ValueError(f"joint must be a joint name like 'limb_0_pitch1', got {self.joint!r}")
 
 
+@dataclass(frozen=True)
+class PullTest:
+    """Load ``limb``'s closed grip step by step and watch its foot and joint loads.
+
+    Only a passed pull test makes a grip ``verified``; one runs by itself after every grip.
+    """
+
+    limb: str
+
+    def __post_init__(self) -> None:
+        _limb_name(self.limb)
+
+
 Command = (
     SelectSwingLimb
     | SetFoothold
@@ -200,6 +213,7 @@ Command = (
     | TorqueOff
     | TorqueOn
     | RebootJoint
+    | PullTest
 )
 """Any command :meth:`robot.control.RobotSystem.submit` accepts."""
 

@@ -104,6 +104,7 @@ def test_every_command_type_round_trips() -> None:
         p.TorqueOn(id="j2"),
         p.RebootJoint(id="k", joint="limb_3_gripper"),
         p.Heartbeat(id="l"),
+        p.PullTest(id="m", limb="limb_2"),
     ]
     assert {c.type for c in commands} == p.CLIENT_TYPES
     for command in commands:
@@ -118,7 +119,8 @@ def test_server_messages_round_trip() -> None:
                                  current_a=0.2, torque_nm=1.5, torque_margin_nm=20.0),),
         faults=(p.FaultReport(source="limb_0_pitch1", code="overload", message="overload"),),
         T_world_base=((1, 0, 0, 0), (0, 1, 0, 0), (0, 0, 1, 0.1), (0, 0, 0, 1)),
-        limbs=(p.LimbTelemetry(limb="limb_0", contact=True, grip="gripped"),),
+        limbs=(p.LimbTelemetry(limb="limb_0", contact=True, grip="verified", bite="firm",
+                               pull_test="passed", grip_reason="pull test passed"),),
         primitive=p.PrimitiveStatus(name="swing", limb="limb_0", progress=0.5),
     )
     messages = [
@@ -132,3 +134,4 @@ def test_server_messages_round_trip() -> None:
     ]
     for message in messages:
         assert p.parse_server_message(p.encode(message)) == message
+
