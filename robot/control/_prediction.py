@@ -1,8 +1,9 @@
 """Predictions the safety checks need: joint torques and stability of a stance (via statics).
 
 A stance is the set of limbs whose grippers hold. For a base pose and joint angles it gives
-the joint torques that hold the robot (least-norm foot forces) and the tumble stability
-margin of the holding feet; both before anything moves.
+the joint torques that hold the robot (the torque-aware split of :mod:`robot.statics`, the one
+force distribution every torque margin, overload prediction and refusal rests on) and the
+tumble stability margin of the holding feet; both before anything moves.
 """
 
 from __future__ import annotations

@@ -2,28 +2,34 @@
 
 Quasi-static equilibrium of the whole robot: the terrain's reactions at the stance feet balance
 gravity on the base and on every limb link. The system is under-determined with three or more
-feet; the least-norm forces are returned (the internal squeeze is unknown without compliance).
-With one or two feet (or collinear ones) point forces cannot balance the moments, and the grips'
-moments join in, least-norm too, never about the palm normal (the passive palm yaw is free).
+feet; by default the split that loads the joints least relative to their limits, within each
+grip's capacity (:mod:`robot.statics._distribution`), is returned: the one prediction of foot
+forces the torque margins, overload predictions and refusals rest on. ``distribution=
+"least_norm"`` keeps the old least-norm forces (grip moments only when point forces cannot
+balance, never about the palm normal: the passive palm yaw is free); it is also the fallback
+when no split balances the robot.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Mapping
-from typing import NamedTuple
+from typing import Literal, NamedTuple
 
 import numpy as np
 
 from robot._description import LIMB_NAMES, RobotDescription
 from robot.errors import StaticsError, UnknownNameError, UnreachableError
 from robot.kinematics import (
+    LimbChain,
     foot_torques_for_chain,
     gravity_torques_for_chain,
     limb_chain,
     limb_inverse,
 )
 from robot.statics._com import robot_com_world
+from robot.statics._distribution import FootLoadModel, grip_capacities, split_loads
 
 logger = logging.getLogger(__name__)
 
@@ -40,7 +46,9 @@ class StanceSolution(NamedTuple):
     ``joint_torques``: torque [N·m] each of the 16 joints applies to its distal link.
     ``joint_positions``: the ``(4,)`` joint angles [rad] used per limb. ``com_world`` [m, W],
     ``total_mass_kg``, and ``residual`` [N, N·m]: the norm of the unbalanced wrench, ~0 when the
-    stance can hold the robot.
+    stance can hold the robot. ``load_ratio``: the largest ``|tau_j| / limit_j`` over the stance
+    joints (limit: the joint's stall torque) of the torque-aware split (NaN for least-norm);
+    ``within_capacity``: whether every foot's force and moment is within its grip's capacity.
     """
 
     foot_forces_world: dict[str, np.ndarray]
@@ -50,6 +58,8 @@ class StanceSolution(NamedTuple):
     com_world: np.ndarray
     total_mass_kg: float
     residual: float
+    load_ratio: float = math.nan
+    within_capacity: bool = True
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
@@ -80,6 +90,8 @@ def solve_stance(
     *,
     joint_positions: Mapping[str, object] | None = None,
     stance_normals_world: Mapping[str, object] | None = None,
+    distribution: Literal["torque", "least_norm"] = "torque",
+    grip_capacity: Mapping[str, tuple[float, float]] | None = None,
 ) -> StanceSolution:
     """Foot forces and joint torques that hold the robot at ``T_world_base`` (4x4, W <- B).
 
@@ -88,7 +100,12 @@ def solve_stance(
     stance limb's are solved by IK (palm parallel to ``stance_normals_world[limb]``, default the
     base's z) and a swing limb takes its nominal stance. Raises ``StaticsError`` with no stance
     foot or a bad pose, ``UnreachableError`` when a stance foot is out of its limb's reach.
+    ``distribution`` picks the split (see the module docstring); ``grip_capacity`` maps a limb
+    to its grip's (pull [N], moment [N·m]) capacity, default the gripper's rated
+    ``holding_force_n`` / ``holding_moment_nm``.
     """
+    if distribution not in ("torque", "least_norm"):
+        raise StaticsError(f"distribution must be 'torque' or 'least_norm', got {distribution!r}")
     T = _check_pose(T_world_base)
     if not stance_feet_world:
         raise StaticsError("no stance foot: at least one gripping foot is needed to hold the robot")
@@ -125,6 +142,17 @@ def solve_stance(
     chains = {limb.name: limb_chain(limb, q_by_limb[limb.name]) for limb in description.limbs}
     com, total_mass = robot_com_world(description, T, q_by_limb, chains=chains)
     names = list(feet)
+    if distribution == "torque":
+        split = _torque_split(description, names=names, feet=feet, chains=chains,
+                              rotation=rotation, com=com, weight_world=total_mass * g,
+                              g_base=g_base, grip_capacity=grip_capacity)
+        if split is not None:
+            forces_t, moments_t, ratio, within = split
+            torques_t = _joint_torques(description, chains=chains, g_base=g_base,
+                                       rotation=rotation, forces=forces_t, moments=moments_t)
+            return StanceSolution(forces_t, moments_t, torques_t, q_by_limb, com, total_mass,
+                                  0.0, ratio, within)
+        logger.debug("no torque-aware split balances %s: least squares", names)
     wrench = np.concatenate([-total_mass * g, np.zeros(3)])
     a_force = np.zeros((6, 3 * len(names)))
     for k, name in enumerate(names):
@@ -151,7 +179,31 @@ def solve_stance(
             moments[name] = bases[k] @ m * _MOMENT_LENGTH_M
         residual = float(np.linalg.norm(a_full @ solution - wrench))
     forces = {name: forces_flat[3 * k : 3 * k + 3].copy() for k, name in enumerate(names)}
+    torques = _joint_torques(description, chains=chains, g_base=g_base, rotation=rotation,
+                             forces=forces, moments=moments)
+    if residual > 1e-6:
+        logger.debug("stance %s cannot balance the robot: residual %.3g", names, residual)
+    capacity = grip_capacities(names, description.gripper.holding_force_n,
+                               description.gripper.holding_moment_nm, grip_capacity)
+    within = all(
+        float(np.linalg.norm(forces[n])) <= capacity[n][0]
+        and float(np.linalg.norm(moments[n])) <= capacity[n][1]
+        for n in names
+    )
+    return StanceSolution(forces, moments, torques, q_by_limb, com, total_mass, residual,
+                          math.nan, within)
 
+
+def _joint_torques(
+    description: RobotDescription,
+    *,
+    chains: Mapping[str, LimbChain],
+    g_base: np.ndarray,
+    rotation: np.ndarray,
+    forces: Mapping[str, np.ndarray],
+    moments: Mapping[str, np.ndarray],
+) -> dict[str, float]:
+    """All 16 joint torques [N·m]: each limb's weight, plus its foot's load if it stands."""
     torques: dict[str, float] = {}
     for limb in description.limbs:
         chain = chains[limb.name]
@@ -163,6 +215,48 @@ def solve_stance(
             )
         for name, value in zip(limb.joint_names, tau.tolist(), strict=True):
             torques[name] = value
-    if residual > 1e-6:
-        logger.debug("stance %s cannot balance the robot: residual %.3g", names, residual)
-    return StanceSolution(forces, moments, torques, q_by_limb, com, total_mass, residual)
+    return torques
+
+
+_UNIT = np.eye(3)
+
+
+def _torque_split(
+    description: RobotDescription,
+    *,
+    names: list[str],
+    feet: Mapping[str, np.ndarray],
+    chains: Mapping[str, LimbChain],
+    rotation: np.ndarray,
+    com: np.ndarray,
+    weight_world: np.ndarray,
+    g_base: np.ndarray,
+    grip_capacity: Mapping[str, tuple[float, float]] | None,
+) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], float, bool] | None:
+    """The torque-aware split over the stance feet, or None when none balances the robot."""
+    capacity = grip_capacities(names, description.gripper.holding_force_n,
+                               description.gripper.holding_moment_nm, grip_capacity)
+    models = []
+    for name in names:
+        limb = description.limb(name)
+        chain = chains[name]
+        torque_map = np.zeros((4, 6))
+        for i in range(3):  # linear in the load: one column per unit force / moment (B)
+            torque_map[:, i] = -foot_torques_for_chain(chain, _UNIT[i], np.zeros(3))
+            torque_map[:, 3 + i] = -foot_torques_for_chain(chain, np.zeros(3), _UNIT[i])
+        torque_map = np.hstack([torque_map[:, :3] @ rotation.T, torque_map[:, 3:] @ rotation.T])
+        models.append(FootLoadModel(
+            position_world=feet[name],
+            palm_normal_world=rotation @ chain.palm_normal_in_base,
+            gravity_torques=gravity_torques_for_chain(limb, chain, g_base),
+            torque_map=torque_map,
+            limits_nm=np.array([description.stall_torque_joint_nm(j) for j in limb.joint_names]),
+            capacity_n=capacity[name][0],
+            capacity_nm=capacity[name][1],
+        ))
+    split = split_loads(models, com, weight_world)
+    if split is None:
+        return None
+    forces = dict(zip(names, split.forces_world, strict=True))
+    moments = dict(zip(names, split.moments_world, strict=True))
+    return forces, moments, split.load_ratio, split.within_capacity

@@ -37,7 +37,8 @@ def _skew_moment(points: dict[str, np.ndarray], forces: dict[str, np.ndarray], a
 
 def test_symmetric_flat_stance_shares_the_weight_equally(description: RobotDescription) -> None:
     T = np.eye(4)
-    sol = solve_stance(description, T, _nominal_feet_world(description, T))
+    sol = solve_stance(description, T, _nominal_feet_world(description, T),
+                       distribution="least_norm")
     weight = description.total_mass_kg * 9.81
     for force in sol.foot_forces_world.values():
         np.testing.assert_allclose(force, [0.0, 0.0, weight / 4], atol=1e-9)
@@ -59,8 +60,10 @@ def test_forces_and_moments_balance_on_the_wall(
     sol = solve_stance(description, T, feet, GRAVITY_WORLD)
     total = sum(sol.foot_forces_world.values())
     np.testing.assert_allclose(total, -description.total_mass_kg * GRAVITY_WORLD, atol=1e-9)
-    moment = _skew_moment(feet, sol.foot_forces_world, sol.com_world)
-    np.testing.assert_allclose(moment, 0.0, atol=1e-9)
+    moment = _skew_moment(feet, sol.foot_forces_world, sol.com_world) + sum(
+        sol.foot_moments_world.values()
+    )
+    np.testing.assert_allclose(moment, 0.0, atol=1e-7)
     assert set(sol.foot_forces_world) == set(feet_used)
     assert sol.total_mass_kg == pytest.approx(description.total_mass_kg)
 
@@ -72,7 +75,7 @@ def test_two_feet_need_grip_moments_never_about_the_palm_normal(
     feet = {
         n: p for n, p in _nominal_feet_world(description, T).items() if n in ("limb_0", "limb_2")
     }
-    sol = solve_stance(description, T, feet)
+    sol = solve_stance(description, T, feet, distribution="least_norm")
     assert sol.residual < 1e-9
     moment = _skew_moment(feet, sol.foot_forces_world, sol.com_world) + sum(
         sol.foot_moments_world.values()
@@ -87,7 +90,9 @@ def test_two_feet_need_grip_moments_never_about_the_palm_normal(
 def test_joint_torques_by_virtual_work(description: RobotDescription) -> None:
     """tau . dq = -(F . dfoot) - sum(m g . dcom_k) for each stance limb, by finite differences."""
     T = _wall_pose(60.0, 0.1714)
-    sol = solve_stance(description, T, _nominal_feet_world(description, T))
+    sol = solve_stance(description, T, _nominal_feet_world(description, T),
+                       distribution="least_norm")
+    assert all(np.linalg.norm(m) == 0.0 for m in sol.foot_moments_world.values())
     rotation = T[:3, :3]
     g_base = rotation.T @ GRAVITY_WORLD
     h = 1e-6
