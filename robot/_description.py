@@ -60,6 +60,15 @@ class ServoModel(_Frozen):
     stall_torque_nm: float = Field(gt=0)
     stall_current_a: float = Field(gt=0)
     no_load_speed_rpm: float = Field(gt=0)
+    standby_current_a: float = Field(default=0.04, ge=0)
+    """Supply current of the servo's electronics with nothing to drive [A] (data sheet)."""
+    nominal_voltage_v: float = Field(default=12.0, gt=0)
+    """The supply the stall figures are given at [V]."""
+
+    @property
+    def winding_resistance_ohm(self) -> float:
+        """Motor resistance [Ω] from the stall line: at stall the supply drives only it."""
+        return self.nominal_voltage_v / self.stall_current_a
 
     @property
     def torque_per_amp_nm(self) -> float:

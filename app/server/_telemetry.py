@@ -31,6 +31,9 @@ def fault_reports(state: RobotState) -> tuple[protocol.FaultReport, ...]:
         reports.append(protocol.FaultReport(
             source=source, code=",".join(flags),
             message=f"{source}: {', '.join(flags)} (reboot the servo once its limb is unloaded)"))
+    for source, words in sorted(state.alerts.items()):  # grip belief (branch belief): slips
+        reports.append(protocol.FaultReport(
+            source=source, code="fall" if source == "base" else "grip_slipped", message=words))
     return tuple(reports)
 
 
@@ -51,7 +54,10 @@ def telemetry_from_state(state: RobotState, *, seq: int, time_s: float,
         protocol.LimbTelemetry(
             limb=cast(protocol.LimbName, limb.limb), contact=limb.contact,
             grip=cast(protocol.GripState, limb.grip if limb.grip in _GRIP_STATES else "unknown"),
-            foot_world_m=tuple(_finite(c) for c in limb.foot_world))  # type: ignore[arg-type]
+            foot_world_m=tuple(_finite(c) for c in limb.foot_world),  # type: ignore[arg-type]
+            # grip belief (branch belief, issue #11)
+            bite=limb.bite, pull_test=cast(protocol.PullTestResult | None, limb.pull_test),
+            grip_reason=limb.grip_reason, drift_m=_finite_or_none(limb.drift_m))
         for limb in state.limbs.values()
     )
     primitive = None
@@ -60,7 +66,8 @@ def telemetry_from_state(state: RobotState, *, seq: int, time_s: float,
             name=state.primitive.name if not state.primitive.phase
             else f"{state.primitive.name}:{state.primitive.phase}",
             limb=state.primitive.limb,
-            progress=min(1.0, max(0.0, _finite(state.primitive.progress))))
+            progress=min(1.0, max(0.0, _finite(state.primitive.progress))),
+            detail=state.primitive.detail)
     pose: Any = tuple(tuple(float(v) for v in row) for row in state.T_world_base)
     swing = state.swing_limb if state.swing_limb is not None else swing_limb
     return protocol.Telemetry(

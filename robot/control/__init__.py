@@ -5,7 +5,7 @@
 """
 
 from robot.control import commands, safety
-from robot.control._estimator import GripState
+from robot.control._grip_belief import GRIP_STATES, GripState
 from robot.control._settings import ControlSettings
 from robot.control._state import (
     FootholdPreview,
@@ -19,6 +19,7 @@ from robot.control.commands import CommandResult
 from robot.control.safety import SafetyLimits
 
 __all__ = [
+    "GRIP_STATES",
     "CommandResult",
     "ControlSettings",
     "FootholdPreview",

@@ -1,9 +1,9 @@
-"""The state estimator: base pose from the stance kinematics, and each limb's grip state.
+"""The state estimator's base pose: the rigid fit of the stance kinematics to anchored feet.
 
 The base pose ``T_world_base`` is the rigid fit of the feet as the kinematics puts them in the
-base frame to where those feet were in the world when they gripped (feet that grip do not
-move). A gripped foot whose fitted world position drifts from its grip-time position is
-slipping. Grip states come from the gripper servo (position, current) and the last command.
+base frame to where those feet were in the world when their grips were verified (feet that
+hold do not move). A foot whose fitted world position drifts from its anchor is slipping.
+Grip states live in :mod:`robot.control._grip_belief`.
 """
 
 from __future__ import annotations
@@ -12,16 +12,17 @@ import logging
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
+from robot.control._grip_belief import CLOSED_STATES, GripIntent, GripState
+
 logger = logging.getLogger(__name__)
 
-GripState = Literal["open", "closing", "gripped", "opening", "slipping"]
-GripIntent = Literal["close", "open"] | None
-HOLDING_STATES: frozenset[str] = frozenset({"gripped", "slipping"})
+HOLDING_STATES: frozenset[str] = CLOSED_STATES
+"""Closed grips that bit (``unverified`` or ``verified``); only ``verified`` ones are counted."""
+__all__ = ["HOLDING_STATES", "BasePoseEstimator", "GripIntent", "GripState", "rigid_fit"]
 
 
 def rigid_fit(
@@ -68,44 +69,6 @@ def rigid_fit(
     transform[:3, :3] = rotation
     transform[:3, 3] = centroid_world - rotation @ centroid_base
     return transform
-
-
-def classify_grip(
-    previous: GripState,
-    intent: GripIntent,
-    position_rad: float,
-    current_a: float,
-    *,
-    open_rad: float,
-    closed_rad: float,
-    tolerance_rad: float,
-    grip_current_a: float,
-    drifting: bool,
-    bitten: bool = True,
-) -> GripState:
-    """A gripper's state from its servo and the last command (``intent``).
-
-    Closing ends in ``gripped`` at the closed position or when the current reaches
-    ``grip_current_a`` (spines bit on rock), and stays gripped (the worm gear holds) until told
-    to open; a gripped foot that is ``drifting`` is ``slipping``. A gripper that closed all the
-    way without its current ever rising (``bitten`` false) closed on nothing: ``slipping``.
-    With no command yet, the position alone decides.
-    """
-    if intent is None:
-        nearer_closed = abs(position_rad - closed_rad) < abs(position_rad - open_rad)
-        if not nearer_closed:
-            return "open"
-        return "slipping" if drifting else "gripped"
-    if intent == "open":
-        return "open" if abs(position_rad - open_rad) <= tolerance_rad else "opening"
-    if previous in HOLDING_STATES:
-        missed = previous == "slipping" and not bitten  # closed on nothing stays so
-        return "slipping" if drifting or missed else "gripped"
-    if abs(current_a) >= grip_current_a:
-        return "slipping" if drifting else "gripped"
-    if abs(position_rad - closed_rad) <= tolerance_rad:
-        return "slipping" if drifting or not bitten else "gripped"
-    return "closing"
 
 
 @dataclass(frozen=True)

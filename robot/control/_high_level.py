@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from robot._description import RobotDescription
 from robot.control import safety
 from robot.control._estimator import HOLDING_STATES, GripIntent, GripState
+from robot.control._grip_belief import COUNTED_STATES
 from robot.control._low_level import LowLevelController
 from robot.control._prediction import StancePredictor
 from robot.control._primitives import (
@@ -31,6 +32,7 @@ from robot.control._primitives import (
     Primitive,
     ServoReading,
 )
+from robot.control._pull_test import PullOutcome, PullTestPrimitive
 from robot.control._settings import ControlSettings
 from robot.control._task_space import translated, vector_world_to_base
 from robot.control._terrain import KnownSurface
@@ -42,6 +44,7 @@ from robot.control.commands import (
     Grip,
     JogLimb,
     MoveBase,
+    PullTest,
     RebootJoint,
     Release,
     SelectSwingLimb,
@@ -51,6 +54,7 @@ from robot.control.commands import (
     TorqueOn,
 )
 from robot.errors import UnreachableError
+from robot.kinematics import foot_torques_for_chain, limb_chain, limb_forward
 
 logger = logging.getLogger(__name__)
 
@@ -83,8 +87,13 @@ class ControlView:
 
     @property
     def gripping(self) -> tuple[str, ...]:
-        """Limbs that hold firmly (``gripped``; a slipping grip is not counted on)."""
-        return tuple(limb for limb in LIMB_NAMES if self.grip.get(limb) == "gripped")
+        """Limbs whose grips are verified by a pull test: the only ones counted on."""
+        return tuple(limb for limb in LIMB_NAMES if self.grip.get(limb) in COUNTED_STATES)
+
+    @property
+    def closed(self) -> tuple[str, ...]:
+        """Limbs whose grippers are closed and bit (verified or not yet)."""
+        return tuple(limb for limb in LIMB_NAMES if self.grip.get(limb) in HOLDING_STATES)
 
 
 @dataclass(frozen=True)
@@ -139,6 +148,9 @@ class HighLevelController:
         self.goals: dict[str, float] = {}
         self.bus_requests: list[BusRequest] = []
         self.last_event = ""
+        self.pull_queue: list[str] = []
+        self.pull_results: dict[str, PullOutcome] = {}
+        self._pull_serial = 0
         gripper = description.gripper
         self._closed_rad = gripper.closed_joint_rad
         self.open_rad = (
@@ -161,14 +173,126 @@ class HighLevelController:
             if self.motion.finished:
                 if self.motion.failure:
                     self.last_event = f"{self.motion.name} failed: {self.motion.failure}"
+                if isinstance(self.motion, PullTestPrimitive):
+                    self._pull_finished(self.motion)
                 self.motion = None
         for limb, primitive in list(self.grippers.items()):
             self.goals.update(primitive.step(now_s, measured))
             if primitive.finished:
                 if primitive.failure:
                     self.last_event = f"{primitive.name} {limb} failed: {primitive.failure}"
+                elif primitive.name == "grip" and self.settings.pull_test_after_grip:
+                    self.queue_pull_tests([limb])
                 del self.grippers[limb]
         return dict(self.goals)
+
+    # ---- pull tests ------------------------------------------------------------------------
+    def queue_pull_tests(self, limbs: list[str]) -> None:
+        """Pull-test these limbs by themselves, one at a time, as soon as nothing else moves."""
+        for limb in limbs:
+            if limb not in self.pull_queue:
+                self.pull_queue.append(limb)
+
+    @property
+    def busy_limbs(self) -> tuple[str, ...]:
+        """Limbs whose loads change on purpose now (a pull test or a swing)."""
+        if self.motion is not None and self.motion.limb is not None:
+            return (self.motion.limb,)
+        return ()
+
+    def after_estimate(self, view: ControlView) -> None:
+        """Start the next queued pull test once nothing moves and its grip waits for one."""
+        if not self.pull_queue or self.motion is not None:
+            return
+        limb = self.pull_queue[0]
+        if limb in self.grippers:
+            return  # still closing
+        if view.grip.get(limb) != "unverified":
+            self.pull_queue.pop(0)  # opened, closed on nothing, or verified meanwhile
+            return
+        result = self._pull_ready(limb, view)
+        self.pull_queue.pop(0)
+        if not result.accepted:
+            self.last_event = f"{limb}'s pull test cannot run: {result.message}"
+            logger.warning(self.last_event)
+            return
+        self._start_pull_test(limb, view)
+
+    def _pull_ready(self, limb: str, view: ControlView) -> CommandResult:
+        if not view.torque_enabled:
+            return CommandResult.refuse("torque_off", "torque is off; turn it on first")
+        faults = safety.check_no_faults(view.faults)
+        if not faults.accepted:
+            return faults
+        if view.grip.get(limb) not in HOLDING_STATES:
+            return CommandResult.refuse(
+                "limb_not_gripping",
+                f"{limb} is {view.grip.get(limb, 'open')}: only a closed grip that bit can be "
+                "pull-tested",
+            )
+        others = [name for name in view.closed if name != limb]
+        if len(others) < 2:
+            return CommandResult.refuse(
+                "too_few_grips",
+                f"a pull test of {limb} needs two other closed grips to pull against "
+                f"({', '.join(others) or 'none'} closed)",
+            )
+        if limb in self.grippers:
+            return CommandResult.refuse("busy", f"{limb}'s gripper is still moving")
+        return self._idle()
+
+    def _pull_test(self, command: PullTest, view: ControlView) -> CommandResult:
+        result = self._pull_ready(command.limb, view)
+        if not result.accepted:
+            return result
+        self._start_pull_test(command.limb, view)
+        return CommandResult.ok(
+            f"pull test of {command.limb}: loading it to "
+            f"{self.settings.pull_test.target_force_n:.0f} N in "
+            f"{self.settings.pull_test.steps} steps"
+        )
+
+    def _start_pull_test(self, limb: str, view: ControlView) -> None:
+        controller = self.limbs[limb]
+        spec = self.description.limb(limb)
+        chain = limb_chain(spec, view.limb_q(self.description, limb))
+        reference = [name for name in view.closed if name != limb]
+        description = self.description
+
+        def feet_base(measured: Mapping[str, ServoReading]) -> dict[str, FloatArray]:
+            feet = {}
+            for name in [limb, *reference]:
+                limb_spec = description.limb(name)
+                q = np.array([measured[j].position_rad for j in limb_spec.joint_names])
+                feet[name] = limb_forward(limb_spec, q).foot_in_base
+            return feet
+
+        def push_map(q: FloatArray) -> FloatArray:
+            c = limb_chain(spec, q)
+            return np.column_stack(
+                [foot_torques_for_chain(c, e, np.zeros(3)) for e in np.eye(3)]
+            )
+
+        self.motion = PullTestPrimitive(
+            limb, controller.joint_names, solve=controller.solve, feet_base=feet_base,
+            push_map=push_map, reference=reference, foot_base=chain.foot_in_base,
+            normal_base=chain.palm_normal_in_base, start_s=view.now_s,
+            settings=self.settings.pull_test,
+        )
+        self.last_event = f"pull test of {limb} started"
+
+    def _pull_finished(self, test: PullTestPrimitive) -> None:
+        assert test.limb is not None
+        if test.result is None:
+            self.last_event = f"pull test of {test.limb} stopped before a verdict: {test.detail}"
+            return
+        passed, reason = test.result
+        self._pull_serial += 1
+        self.pull_results[test.limb] = PullOutcome(self._pull_serial, passed, reason)
+        self.last_event = (
+            f"{test.limb} pull test {'passed: grip verified' if passed else 'failed: no hold'}"
+            f" ({reason})"
+        )
 
     def hold(self, measured: Mapping[str, ServoReading], servos: list[str] | None = None) -> None:
         """Make the present positions of ``servos`` (default all) their goals."""
@@ -179,7 +303,11 @@ class HighLevelController:
     def freeze(self, reason: str, now_s: float | None = None) -> None:
         """Stop all motion where it is and keep the grips: closing grippers finish closing, and
         a gripper still opening closes again (from ``now_s`` [s]; without a time it stops)."""
-        if self.motion is not None:
+        self.pull_queue.clear()
+        if isinstance(self.motion, PullTestPrimitive) and now_s is not None:
+            logger.info("stopping the pull test of %s: %s", self.motion.limb, reason)
+            self.motion.abort(reason, now_s)  # it unloads the foot, then ends
+        elif self.motion is not None:
             logger.info("stopping %s: %s", self.motion.name, reason)
             self.motion = None
         for limb, primitive in list(self.grippers.items()):
@@ -211,6 +339,7 @@ class HighLevelController:
             TorqueOff: self._torque_off,
             TorqueOn: self._torque_on,
             RebootJoint: self._reboot,
+            PullTest: self._pull_test,
         }
         handler = handlers.get(type(command))
         if handler is None:
@@ -252,7 +381,7 @@ class HighLevelController:
         if not selected.accepted:
             return selected
         grip = view.grip.get(limb, "open")
-        if grip in HOLDING_STATES or grip == "closing":
+        if grip in HOLDING_STATES or grip in ("closing", "slipped"):
             return CommandResult.refuse(
                 "limb_gripping", f"{limb} is {grip}; release it before you {action}"
             )
@@ -388,11 +517,12 @@ class HighLevelController:
             return CommandResult.refuse(
                 "busy", f"{', '.join(sorted(self.grippers))} gripper(s) still moving"
             )
-        loose = [limb for limb in LIMB_NAMES if view.grip.get(limb) != "gripped"]
+        loose = [limb for limb in LIMB_NAMES if limb not in view.gripping]
         if loose:
             states = ", ".join(f"{limb} {view.grip.get(limb, 'open')}" for limb in loose)
             return CommandResult.refuse(
-                "too_few_grips", f"the base moves only with all four grippers engaged ({states})"
+                "too_few_grips",
+                f"the base moves only with all four grips verified by a pull test ({states})",
             )
         displacement_world = np.array(command.displacement_world)
         distance = float(np.linalg.norm(displacement_world))
@@ -451,6 +581,12 @@ class HighLevelController:
             return safety.check_no_faults({gripper: view.faults[gripper]})
         if view.grip.get(limb) in HOLDING_STATES:
             return CommandResult.refuse("limb_gripping", f"{limb} is already gripping")
+        if view.grip.get(limb) == "slipped":
+            return CommandResult.refuse(
+                "limb_gripping",
+                f"{limb}'s gripper is closed but holds nothing (slipped); release it, place it "
+                "and grip again",
+            )
         if self.motion is not None and self.motion.limb == limb:
             return CommandResult.refuse("busy", f"{limb} is still moving ({self.motion.name})")
         self._start_grip(limb, view.now_s)
@@ -481,8 +617,8 @@ class HighLevelController:
         if limb in self.grippers:
             return CommandResult.refuse("busy", f"{limb}'s gripper is still moving")
         holding = set(view.gripping)
-        if view.grip.get(limb) == "slipping":
-            holding.add(limb)  # a slipping grip may be opened if the firm ones are enough
+        if view.grip.get(limb) in ("unverified", "slipped"):
+            holding.add(limb)  # a grip not counted on may open if the verified ones suffice
         rule = safety.check_release(
             limb, holding, self.margin_without(limb, view), self.limits,
             override=command.override,

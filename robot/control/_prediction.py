@@ -132,6 +132,7 @@ class StancePredictor:
                 feet,
                 self.gravity_world,
                 joint_positions={limb: np.asarray(q) for limb, q in q_by_limb.items()},
+                distribution="torque",
             )
             return dict(solution.joint_torques)
         gravity_base = T_world_base[:3, :3].T @ self.gravity_world

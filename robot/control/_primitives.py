@@ -29,10 +29,14 @@ UNSETTLED_PROGRESS = 0.999
 
 @dataclass(frozen=True)
 class ServoReading:
-    """What a primitive may look at: one servo's present position [rad] and current [A]."""
+    """What a primitive may look at: one servo's present position [rad], current [A], the
+    torque [N·m, joint side] that current stands for, and when the bus read it (``stamp_s``,
+    ``time.monotonic()``; 0 when unknown)."""
 
     position_rad: float
     current_a: float = 0.0
+    torque_nm: float = 0.0
+    stamp_s: float = 0.0
 
 
 class Primitive:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from robot.control._pull_test import PullTestSettings
+from robot.control._slip import SlipSettings
 from robot.control.commands import JOG_EXPIRY_S
 from robot.control.safety import SafetyLimits
 
@@ -41,6 +43,10 @@ class ControlSettings:
     base_clearance_m : smallest gap [m] a base move keeps between the body and the rock (the
         scored map and the wall plane), along the whole move.
     safety : the margins the safety rules keep.
+    pull_test : how a pull test loads a new grip (``robot/control/_pull_test.py``).
+    pull_test_after_grip : run a pull test by itself after every grip that bit.
+    pull_test_at_start : pull-test each grip closed at start-up (placed by hand), one by one.
+    slip : the slip and fall detector's thresholds (``robot/control/_slip.py``).
     """
 
     joint_speed_fraction: float = 0.6
@@ -60,6 +66,10 @@ class ControlSettings:
     foothold_depth_tolerance_m: float = 0.02
     base_clearance_m: float = 0.02
     safety: SafetyLimits = field(default_factory=SafetyLimits)
+    pull_test: PullTestSettings = field(default_factory=PullTestSettings)
+    pull_test_after_grip: bool = True
+    pull_test_at_start: bool = True
+    slip: SlipSettings = field(default_factory=SlipSettings)
 
     def __post_init__(self) -> None:
         positive = {

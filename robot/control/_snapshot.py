@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Mapping
 from dataclasses import replace
@@ -20,7 +21,38 @@ from robot.control._state_estimator import Estimate
 from robot.control.commands import LIMB_NAMES
 
 NOMINAL_VOLTAGE_V = 12.0
-"""Supply voltage assumed for the power figure when a servo reports none [V]."""
+"""Supply voltage of the standby draw [V] (the servos' rated 12 V)."""
+
+
+def servo_power_figures(
+    description: RobotDescription,
+) -> tuple[dict[str, float], dict[str, float]]:
+    """Per servo, its standby current [A] and winding resistance [Ω] (from the stall line).
+
+    A servo holding still drives its motor by PWM: the supply delivers ``I² R`` to the winding
+    (no mechanical work) plus the electronics' standby, so the supply power is
+    ``I² R + V * I_standby``, not ``V * |I|`` (that counts the PWM's idle share as drawn).
+    """
+    standby: dict[str, float] = {}
+    resistance: dict[str, float] = {}
+    for limb in description.limbs:
+        for joint in limb.joints:
+            model = description.servo_model(joint.model)
+            standby[joint.name] = model.standby_current_a
+            resistance[joint.name] = model.winding_resistance_ohm
+        model = description.servo_model(description.gripper.model)
+        standby[limb.gripper_name] = model.standby_current_a
+        resistance[limb.gripper_name] = model.winding_resistance_ohm
+    return standby, resistance
+
+
+def servo_supply_power_w(current_a: float, standby_current_a: float, winding_ohm: float) -> float:
+    """Supply power [W] of one servo: ``I² R`` + standby at 12 V (see ``servo_power_figures``).
+
+    The present current is the motor's (what the servo reports); the horn's torque needs it.
+    """
+    motor = current_a * current_a * winding_ohm if math.isfinite(current_a) else 0.0
+    return motor + NOMINAL_VOLTAGE_V * standby_current_a
 
 
 def servo_torque_limits_nm(description: RobotDescription) -> dict[str, float]:
@@ -47,13 +79,17 @@ def build_state(
     primitive: Primitive | None,
     now_s: float,
     last_event: str,
+    standby_current_a: Mapping[str, float] | None = None,
+    winding_ohm: Mapping[str, float] | None = None,
 ) -> RobotState:
-    """One snapshot: per-servo telemetry (power = voltage x |current|), limbs, pose, status."""
+    """One snapshot: per-servo telemetry (power = I²R + standby), limbs, pose, status."""
     joints: dict[str, JointTelemetry] = {}
     total_power = 0.0
+    if standby_current_a is None or winding_ohm is None:
+        standby_current_a, winding_ohm = servo_power_figures(description)
     for name, position in states.positions_rad.items():
         current = states.currents_a[name]
-        power = abs(states.voltages_v.get(name, NOMINAL_VOLTAGE_V) * current)
+        power = servo_supply_power_w(current, standby_current_a[name], winding_ohm[name])
         total_power += power
         torque = states.torques_nm[name]
         limit = torque_limits_nm[name]
@@ -83,11 +119,16 @@ def build_state(
             foot_world=(float(foot[0]), float(foot[1]), float(foot[2])),
             gripper_closure=gripper.closure_fraction(horn),
             drift_m=estimate.drift_m.get(limb, 0.0),
+            bite=estimate.bite.get(limb),
+            pull_test=estimate.pull_test.get(limb),
+            grip_reason=estimate.reason.get(limb, ""),
+            load_nm=estimate.loads_nm.get(limb, 0.0),
         )
     status = None
     if primitive is not None:
         status = PrimitiveStatus(
-            primitive.name, primitive.limb, primitive.phase, primitive.progress(now_s)
+            primitive.name, primitive.limb, primitive.phase, primitive.progress(now_s),
+            str(getattr(primitive, "detail", "")),
         )
     return RobotState(
         sequence=sequence,
@@ -105,6 +146,7 @@ def build_state(
         bus_age_s=time.monotonic() - states.timestamp_s,
         last_event=last_event,
         gripping=estimate.gripping,
+        alerts=dict(estimate.alerts),
     )
 
 

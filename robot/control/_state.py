@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from robot.control._estimator import GripState
+from robot.control._grip_belief import Bite, GripState
 
 
 def frozen_array(values: object) -> NDArray[np.float64]:
@@ -23,7 +23,7 @@ class JointTelemetry:
 
     ``torque_nm`` is the load torque from the present current; ``torque_margin_nm`` is
     ``torque_limit_nm - |torque_nm|`` (the limit is the joint's stall torque).
-    ``power_w`` is the electrical power the servo draws (input voltage x |current|).
+    ``power_w`` is the supply power the servo draws: I²R in its winding + its standby.
     ``fault`` names the latched hardware errors, or is empty.
     """
 
@@ -45,8 +45,12 @@ class JointTelemetry:
 class LimbTelemetry:
     """One limb's foot: where it is (W), whether it holds, and its grip state.
 
-    ``contact`` is true while the gripper holds a foothold (``gripped`` or ``slipping``);
-    ``drift_m`` is how far a holding foot's estimate has moved from where it gripped [m].
+    ``contact`` is true while the gripper is closed on something (``unverified`` or
+    ``verified``; only ``verified`` is counted on); ``drift_m`` is how far a closed foot's
+    estimate has moved from where it closed, relative to the anchored feet [m]. ``bite`` is what
+    the gripper felt closing (none / weak / firm), ``pull_test`` the last pull test's result,
+    ``grip_reason`` the grip state's reason in words, ``load_nm`` the limb's measured joint
+    load (torques less its own weight's, norm) [N·m].
     """
 
     limb: str
@@ -55,16 +59,22 @@ class LimbTelemetry:
     foot_world: tuple[float, float, float]
     gripper_closure: float
     drift_m: float = 0.0
+    bite: Bite | None = None
+    pull_test: str | None = None
+    grip_reason: str = ""
+    load_nm: float = 0.0
 
 
 @dataclass(frozen=True)
 class PrimitiveStatus:
-    """The primitive being executed, its current phase and progress (0..1)."""
+    """The primitive being executed, its current phase and progress (0..1); ``detail`` says
+    what a pull test measures at this step."""
 
     name: str
     limb: str | None
     phase: str
     progress: float
+    detail: str = ""
 
 
 @dataclass(frozen=True)
@@ -78,7 +88,10 @@ class RobotState:
     ``robot/control/_grip_stability.py``). ``faults`` maps servo names (and ``"bus"`` when the
     chain has gone silent) to their flags.
     ``last_event`` says in words what the controller last did or refused on its own (a fault
-    stop, a failed grip); empty if nothing happened.
+    stop, a failed grip); empty if nothing happened. ``gripping`` are the verified grips (the
+    only ones counted on); ``alerts`` maps a limb whose grip slipped (or ``"base"`` after a
+    fall) to what happened and what to do, until it is re-gripped. ``total_power_w`` is the
+    supply power the servos draw, from their measured currents (I²R + standby at 12 V).
     """
 
     sequence: int
@@ -96,6 +109,7 @@ class RobotState:
     bus_age_s: float = 0.0
     last_event: str = ""
     gripping: tuple[str, ...] = field(default=())
+    alerts: dict[str, str] = field(default_factory=dict)
 
     def joint_positions(self) -> dict[str, float]:
         """Present position [rad] of every servo, by name."""

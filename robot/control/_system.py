@@ -40,7 +40,12 @@ from robot.control._joint_controller import (
 from robot.control._prediction import StancePredictor
 from robot.control._primitives import ServoReading
 from robot.control._settings import ControlSettings
-from robot.control._snapshot import build_state, servo_torque_limits_nm, stopped
+from robot.control._snapshot import (
+    build_state,
+    servo_power_figures,
+    servo_torque_limits_nm,
+    stopped,
+)
 from robot.control._state import FootholdPreview, RobotState
 from robot.control._state_estimator import Estimate, StateEstimator
 from robot.control._terrain import GraspabilityLookup, KnownSurface
@@ -157,6 +162,7 @@ class RobotSystem:
         )
         self._estimate: Estimate | None = None
         self._torque_limits = servo_torque_limits_nm(description)
+        self._standby_a, self._winding_ohm = servo_power_figures(description)
         self._ranges = position_ranges(description)
         self._lock = threading.RLock()
         self._stop = threading.Event()
@@ -381,7 +387,8 @@ class RobotSystem:
         self._skipped = 0
         now = time.monotonic()
         measured = {
-            name: ServoReading(states.positions_rad[name], states.currents_a[name])
+            name: ServoReading(states.positions_rad[name], states.currents_a[name],
+                               states.torques_nm.get(name, 0.0), states.timestamp_s)
             for name in states.positions_rad
         }
         faults = fault_flags(states)
@@ -391,12 +398,22 @@ class RobotSystem:
         with self._lock:
             self._finish_requests()
             if first:
-                estimate = self.estimator.start(measured)
+                estimate = self.estimator.start(measured, now)
+                if self.settings.pull_test_at_start:
+                    self.controller.queue_pull_tests(
+                        [limb for limb, g in estimate.grip.items() if g == "unverified"]
+                    )
             else:
-                estimate = self.estimator.update(measured, self.controller.intent)
+                estimate = self.estimator.update(
+                    measured, self.controller.intent, now_s=now,
+                    pull_results=self.controller.pull_results,
+                    busy=self.controller.busy_limbs,
+                )
             self._estimate = estimate
             for event in estimate.events:
                 self.controller.last_event = event
+            for slip in estimate.slips:  # a slip or a fall: freeze and hold, grips closed
+                self.controller.freeze(slip, now)
             new = sorted(set(faults) - set(self._known_faults))
             if new:
                 self.controller.freeze(
@@ -410,14 +427,16 @@ class RobotSystem:
             self._known_faults = faults
             limp = [name for name in faults if name in measured]
             follow = limp + (list(measured) if not self._torque_enabled else [])
-            goals = self.controller.step(now, measured)
-            self.controller.hold(measured, follow)  # a limp servo's goal follows it
-            for name in follow:
-                goals[name] = measured[name].position_rad
             self._view = ControlView(
                 now, {n: r.position_rad for n, r in measured.items()},
                 estimate.T_world_base, estimate.grip, faults, self._torque_enabled,
             )
+            if not first:
+                self.controller.after_estimate(self._view)  # e.g. start a queued pull test
+            goals = self.controller.step(now, measured)
+            self.controller.hold(measured, follow)  # a limp servo's goal follows it
+            for name in follow:
+                goals[name] = measured[name].position_rad
             self._start_requests()
             if not first:
                 sendable = {n: q for n, q in goals.items() if n not in follow}
@@ -429,6 +448,7 @@ class RobotSystem:
                 torque_limits_nm=self._torque_limits, torque_enabled=self._torque_enabled,
                 swing_limb=self.controller.swing_limb, primitive=self.controller.primitive,
                 now_s=now, last_event=self.controller.last_event,
+                standby_current_a=self._standby_a, winding_ohm=self._winding_ohm,
             )
 
     # ---- bus requests --------------------------------------------------------------------

@@ -2,12 +2,13 @@
 
 Quasi-static equilibrium of the whole robot: the terrain's reactions at the stance feet balance
 gravity on the base and on every limb link. The system is under-determined with three or more
-feet; by default the split that loads the joints least relative to their limits, within each
-grip's capacity (:mod:`robot.statics._distribution`), is returned: the one prediction of foot
-forces the torque margins, overload predictions and refusals rest on. ``distribution=
-"least_norm"`` keeps the old least-norm forces (grip moments only when point forces cannot
-balance, never about the palm normal: the passive palm yaw is free); it is also the fallback
-when no split balances the robot.
+feet. ``distribution="torque"`` returns the split that loads the joints least relative to their
+limits, within each grip's capacity (:mod:`robot.statics._distribution`): the one prediction of
+foot forces the control's torque margins, overload predictions and refusals rest on (a linear
+program, ~3 ms). The default ``"least_norm"`` keeps the old least-norm forces (grip moments only
+when point forces cannot balance, never about the palm normal: the passive palm yaw is free),
+cheap enough for the simulated world's 5 ms physics tick; it is also the fallback when no split
+balances the robot.
 """
 
 from __future__ import annotations
@@ -90,7 +91,7 @@ def solve_stance(
     *,
     joint_positions: Mapping[str, object] | None = None,
     stance_normals_world: Mapping[str, object] | None = None,
-    distribution: Literal["torque", "least_norm"] = "torque",
+    distribution: Literal["torque", "least_norm"] = "least_norm",
     grip_capacity: Mapping[str, tuple[float, float]] | None = None,
 ) -> StanceSolution:
     """Foot forces and joint torques that hold the robot at ``T_world_base`` (4x4, W <- B).

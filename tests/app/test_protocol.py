@@ -8,6 +8,7 @@ import math
 import pytest
 
 from app import protocol as p
+from robot.control import GRIP_STATES
 
 
 def _foothold(**overrides: object) -> str:
@@ -135,3 +136,11 @@ def test_server_messages_round_trip() -> None:
     for message in messages:
         assert p.parse_server_message(p.encode(message)) == message
 
+
+
+def test_grip_states_are_robot_controls_vocabulary() -> None:
+    assert tuple(p.GRIP_STATES) == tuple(GRIP_STATES)
+    assert set(p.GRIP_STATES) <= set(p.GripState.__args__)  # type: ignore[attr-defined]
+    # a closed grip is either waiting for its pull test or verified by one; nothing else holds
+    assert {"unverified", "verified", "slipped"} <= set(p.GRIP_STATES)
+    assert "gripped" not in p.GRIP_STATES

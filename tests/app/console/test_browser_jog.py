@@ -33,7 +33,7 @@ def test_a_held_jog_button_moves_the_foot_and_letting_go_stops_it(
     try:
         page = open_page(console.url)
         page.wait_text("You control the robot", 30)
-        _wait(lambda: _grip_of(console, "limb_0") == "gripped", 30, "limb_0 gripping at start")
+        _wait(lambda: _grip_of(console, "limb_0") == "verified", 30, "limb_0 gripping at start")
         page.click_button("0 front-left")
         page.click_button("Release")
         _wait(lambda: _grip_of(console, "limb_0") == "open", 120, "limb_0 open")

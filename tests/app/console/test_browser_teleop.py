@@ -39,7 +39,7 @@ def test_click_a_foothold_step_grip_refusal_stop_then_play_it_back(  # noqa: PLR
         page.tab("Map")
         page.wait_text("candidates", 90)  # the scored map is on screen
         page.tab("Step")
-        _wait(lambda: console.app.latest is not None and _grip_of(console, "limb_0") == "gripped",
+        _wait(lambda: console.app.latest is not None and _grip_of(console, "limb_0") == "verified",
               30, "limb_0 gripping at start")
 
         # A refusal in plain words: gripping a limb that already grips.
@@ -87,7 +87,7 @@ def test_click_a_foothold_step_grip_refusal_stop_then_play_it_back(  # noqa: PLR
         assert np.linalg.norm(foot_now - point) < 0.015
 
         page.click_button("Grip")
-        _wait(lambda: _grip_of(console, "limb_0") == "gripped", 60, "limb_0 gripped again",
+        _wait(lambda: _grip_of(console, "limb_0") == "verified", 60, "limb_0 gripped again",
               acks)
         page.tab("Limbs")
         page.wait_text("gripping", 10)

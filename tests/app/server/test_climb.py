@@ -56,7 +56,7 @@ def test_scripted_client_climbs_one_step(server_factory: Callable[..., RunningSe
     server = server_factory(flat_wall=wall == "flat", heartbeat_timeout_s=2.0)
     client = client_factory(server, token=server.token, name="climber")
     assert client.role == "controller"
-    start = client.wait_for(lambda t: all(x.grip == "gripped" for x in t.limbs), timeout_s=20)
+    start = client.wait_for(lambda t: all(x.grip == "verified" for x in t.limbs), timeout_s=20)
     base_start = np.asarray(start.T_world_base)[:3, 3]
 
     assert client.send(p.SelectSwingLimb(id=client.next_id(), limb="limb_0")).accepted
@@ -89,7 +89,7 @@ def test_scripted_client_climbs_one_step(server_factory: Callable[..., RunningSe
     assert np.linalg.norm(foot_now - chosen) < 0.01, (foot_now, chosen, placed.last_event)
 
     assert client.send(p.Grip(id=client.next_id(), limb="limb_0")).accepted
-    client.wait_for(lambda t: _limb(t, "limb_0").grip == "gripped" and _idle(t), timeout_s=30)
+    client.wait_for(lambda t: _limb(t, "limb_0").grip == "verified" and _idle(t), timeout_s=30)
 
     ack = client.send(p.MoveBase(id=client.next_id(),
                                  displacement_world_m=tuple(0.02 * UP_SLOPE)))
@@ -98,5 +98,5 @@ def test_scripted_client_climbs_one_step(server_factory: Callable[..., RunningSe
     done = client.wait_for(_idle, timeout_s=60)
     climbed = (np.asarray(done.T_world_base)[:3, 3] - base_start) @ UP_SLOPE
     assert climbed == pytest.approx(0.02, abs=0.005), (done.last_event, done.limbs)
-    assert all(x.grip == "gripped" for x in done.limbs)
+    assert all(x.grip == "verified" for x in done.limbs)
     assert done.stability_margin_m is not None and done.stability_margin_m > 0

@@ -27,7 +27,7 @@ def test_lost_heartbeat_stops_motion_and_keeps_grips(server: RunningServer,
                                                      host_pauses: Any) -> None:
     operator = client_factory(server, token=server.token, name="operator", heartbeat_s=0.1)
     watcher = client_factory(server, name="watcher")
-    operator.wait_for(lambda t: all(x.grip == "gripped" for x in t.limbs), timeout_s=20)
+    operator.wait_for(lambda t: all(x.grip == "verified" for x in t.limbs), timeout_s=20)
     ack = operator.send(p.MoveBase(id=operator.next_id(),
                                    displacement_world_m=tuple(0.03 * np.asarray(UP_SLOPE)),
                                    duration_s=4.0))
@@ -59,7 +59,7 @@ def test_lost_heartbeat_stops_motion_and_keeps_grips(server: RunningServer,
     assert took < 0.6 + 0.05, (still_at - last_sent, paused)
     assert seen[-1][0] - still_at > 0.5  # and it stayed still for at least half a second
     after = seen[-1][1]
-    assert all(x.grip == "gripped" for x in after.limbs), after.limbs
+    assert all(x.grip == "verified" for x in after.limbs), after.limbs
     assert all(j.torque_enabled for j in after.joints)
     assert after.controlled is False
     assert server.hub.lease.holder is None

@@ -20,11 +20,30 @@ from robot.simulated import SimulatedRobotSystem, simulated_system
 FAST = ControlSettings(release_closure=0.8)
 
 
+def verified_at_start(system: SimulatedRobotSystem, timeout_s: float = 40.0) -> RobotState:
+    """Wait for the start-up pull tests: every grip verified and nothing running."""
+    deadline = time.monotonic() + timeout_s
+    state = system.state()
+    while time.monotonic() < deadline:
+        state = system.state()
+        if state.primitive is None and all(
+            limb.grip == "verified" for limb in state.limbs.values()
+        ):
+            return state
+        time.sleep(0.05)
+    raise AssertionError(
+        "the start-up pull tests did not verify all four grips: "
+        + ", ".join(f"{k} {v.grip} ({v.grip_reason})" for k, v in state.limbs.items())
+    )
+
+
 @pytest.fixture
 def sim(description: robot.RobotDescription) -> Iterator[SimulatedRobotSystem]:
-    """A started robot on the flat 60° wall, all four feet gripped; stopped afterwards."""
+    """A started robot on the flat 60° wall, all four grips verified by their start-up pull
+    tests; stopped afterwards."""
     system = simulated_system(description, settings=FAST)
     try:
+        verified_at_start(system)
         yield system
     finally:
         system.stop()

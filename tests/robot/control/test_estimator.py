@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from robot.control._estimator import BasePoseEstimator, classify_grip, rigid_fit
+from robot.control._estimator import BasePoseEstimator, rigid_fit
 
 FEET_BASE = {
     "limb_0": np.array([0.22, 0.22, -0.05]),
@@ -59,37 +57,6 @@ def test_rigid_fit_with_two_feet_keeps_the_prior_rotation_or_uses_gravity():
 def test_rigid_fit_rejects_mismatched_input():
     with pytest.raises(ValueError):
         rigid_fit(np.zeros((3, 3)), np.zeros((2, 3)))
-
-
-GRIP: dict[str, Any] = {
-    "open_rad": -1.2566, "closed_rad": 0.0, "tolerance_rad": 0.02, "grip_current_a": 0.8
-}
-
-
-def test_grip_states_follow_the_command_and_the_servo():
-    assert classify_grip("open", "close", -0.6, 0.1, drifting=False, **GRIP) == "closing"
-    # spines bite on the rock: current reaches the threshold before the closed stop
-    assert classify_grip("closing", "close", -0.3, 0.9, drifting=False, **GRIP) == "gripped"
-    assert classify_grip("closing", "close", -0.01, 0.0, drifting=False, **GRIP) == "gripped"
-    # the worm gear holds: current falls, it stays gripped
-    assert classify_grip("gripped", "close", -0.3, 0.05, drifting=False, **GRIP) == "gripped"
-    assert classify_grip("gripped", "close", -0.3, 0.05, drifting=True, **GRIP) == "slipping"
-    assert classify_grip("gripped", "open", -0.3, 0.05, drifting=False, **GRIP) == "opening"
-    assert classify_grip("opening", "open", -1.25, 0.05, drifting=False, **GRIP) == "open"
-
-
-def test_a_grip_that_closes_without_biting_holds_nothing():
-    closing = classify_grip("closing", "close", -0.01, 0.0, drifting=False, bitten=False, **GRIP)
-    assert closing == "slipping"
-    assert classify_grip("slipping", "close", -0.01, 0.0, drifting=False, bitten=False,
-                         **GRIP) == "slipping"
-    assert classify_grip("closing", "close", -0.01, 0.3, drifting=False, bitten=True,
-                         **GRIP) == "gripped"
-
-
-def test_grip_state_at_start_up_comes_from_the_position():
-    assert classify_grip("open", None, -0.05, 0.0, drifting=False, **GRIP) == "gripped"
-    assert classify_grip("open", None, -1.2, 0.0, drifting=False, **GRIP) == "open"
 
 
 def test_estimator_tracks_a_base_that_moves_over_fixed_feet():

@@ -59,7 +59,8 @@ def test_predicted_torques_are_the_statics_solution_with_the_given_angles(descri
     q = {limb.name: limb.nominal_stance.as_array() for limb in description.limbs}
     stance = ["limb_0", "limb_1", "limb_2", "limb_3"]
     feet = predictor.feet_world(T, q, stance)
-    expected = solve_stance(description, T, feet, DOWN, joint_positions=q).joint_torques
+    expected = solve_stance(description, T, feet, DOWN, joint_positions=q,
+                            distribution="torque").joint_torques
     assert predictor.torques_nm(T, q, stance) == pytest.approx(expected)
     margins = predictor.margins_nm(expected)
     for name, tau in expected.items():

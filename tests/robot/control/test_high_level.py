@@ -48,7 +48,7 @@ def _positions(description, gripper_rad=0.0):
 
 
 def _view(description, positions, grip=None, now_s=0.0, **kwargs):
-    grip = grip or dict.fromkeys(LIMBS, "gripped")
+    grip = grip or dict.fromkeys(LIMBS, "verified")
     return ControlView(now_s, dict(positions), T_WALL, grip, **kwargs)
 
 
@@ -90,7 +90,8 @@ def test_release_needs_selection_then_respects_the_grip_rules(description, hlc):
 )
 def test_release_refused_with_three_grips_unless_overridden(description, hlc):
     positions = _positions(description)
-    view = _view(description, positions, grip={**dict.fromkeys(LIMBS, "gripped"), "limb_0": "open"})
+    grip = {**dict.fromkeys(LIMBS, "verified"), "limb_0": "open"}
+    view = _view(description, positions, grip=grip)
     hlc.submit(cmd.SelectSwingLimb("limb_1"), view)
     refused = hlc.submit(cmd.Release("limb_1"), view)
     assert refused.code == "too_few_grips" and "unless you override" in refused.message
@@ -113,7 +114,7 @@ def test_release_refused_when_the_margin_left_is_too_small(description):
 
 def test_swing_reaches_the_foothold(description, hlc):
     positions = _positions(description)
-    grip = {**dict.fromkeys(LIMBS, "gripped"), "limb_0": "open"}
+    grip = {**dict.fromkeys(LIMBS, "verified"), "limb_0": "open"}
     start = _foot_world(description, positions, "limb_0")
     up_slope = T_WALL[:3, 0]
     target = start + 0.04 * up_slope
@@ -144,7 +145,7 @@ def test_swing_reaches_the_foothold(description, hlc):
 
 def test_swing_to_an_unreachable_foothold_is_refused_and_nothing_moves(description, hlc):
     positions = _positions(description)
-    grip = {**dict.fromkeys(LIMBS, "gripped"), "limb_0": "open"}
+    grip = {**dict.fromkeys(LIMBS, "verified"), "limb_0": "open"}
     view = _view(description, positions, grip)
     hlc.submit(cmd.SelectSwingLimb("limb_0"), view)
     far = _foot_world(description, positions, "limb_0") + 0.5 * T_WALL[:3, 0]
@@ -163,7 +164,7 @@ def test_a_gripping_limb_cannot_swing_or_jog(description, hlc):
 
 def test_jog_moves_the_foot_in_world_and_expires(description, hlc):
     positions = _positions(description)
-    grip = {**dict.fromkeys(LIMBS, "gripped"), "limb_0": "open"}
+    grip = {**dict.fromkeys(LIMBS, "verified"), "limb_0": "open"}
     view = _view(description, positions, grip)
     hlc.submit(cmd.SelectSwingLimb("limb_0"), view)
     assert hlc.submit(cmd.JogLimb("limb_0", (0.0, 0.0, 0.2)), view).code == "too_fast"
@@ -192,15 +193,15 @@ def test_move_base_keeps_the_feet_fixed_in_the_world(description, hlc):
 
 
 def test_move_base_needs_all_four_grips(description, hlc):
-    grip = {**dict.fromkeys(LIMBS, "gripped"), "limb_2": "slipping"}
+    grip = {**dict.fromkeys(LIMBS, "verified"), "limb_2": "slipped"}
     view = _view(description, _positions(description), grip)
     result = hlc.submit(cmd.MoveBase((0, 0.01, 0)), view)
-    assert result.code == "too_few_grips" and "limb_2 slipping" in result.message
+    assert result.code == "too_few_grips" and "limb_2 slipped" in result.message
 
 
 def test_stop_freezes_a_swing_where_it_is(description, hlc):
     positions = _positions(description)
-    grip = {**dict.fromkeys(LIMBS, "gripped"), "limb_0": "open"}
+    grip = {**dict.fromkeys(LIMBS, "verified"), "limb_0": "open"}
     view = _view(description, positions, grip)
     hlc.submit(cmd.SelectSwingLimb("limb_0"), view)
     target = _foot_world(description, positions, "limb_0") + 0.04 * T_WALL[:3, 0]
@@ -228,7 +229,7 @@ def test_faults_stop_motion_commands_and_reboot_needs_the_others_gripping(descri
     assert hlc.submit(cmd.MoveBase((0, 0.01, 0)), view).code == "fault"
     assert hlc.submit(cmd.RebootJoint("limb_1_pitch1"), view).accepted
     assert hlc.bus_requests == [BusRequest("reboot", "limb_1_pitch1")]
-    loose = {**dict.fromkeys(LIMBS, "gripped"), "limb_3": "open"}
+    loose = {**dict.fromkeys(LIMBS, "verified"), "limb_3": "open"}
     refused = hlc.submit(cmd.RebootJoint("limb_1_pitch1"), _view(description, positions, loose,
                                                                   faults=faults))
     assert refused.code == "too_few_grips" and "limb_3" in refused.message
@@ -237,7 +238,7 @@ def test_faults_stop_motion_commands_and_reboot_needs_the_others_gripping(descri
 
 def test_grip_closes_until_the_current_threshold(description, hlc):
     positions = _positions(description, gripper_rad=-1.2)
-    grip = {**dict.fromkeys(LIMBS, "gripped"), "limb_0": "open"}
+    grip = {**dict.fromkeys(LIMBS, "verified"), "limb_0": "open"}
     view = _view(description, positions, grip)
     assert hlc.submit(cmd.Grip("limb_0"), view).accepted
     assert hlc.submit(cmd.Grip("limb_0"), view).accepted  # restarting a close is harmless
@@ -266,10 +267,77 @@ def test_stop_during_a_release_closes_the_gripper_again(description, hlc):
 
 def test_a_foothold_facing_away_from_the_robot_is_refused(description, hlc):
     positions = _positions(description)
-    grip = {**dict.fromkeys(LIMBS, "gripped"), "limb_0": "open"}
+    grip = {**dict.fromkeys(LIMBS, "verified"), "limb_0": "open"}
     view = _view(description, positions, grip)
     hlc.submit(cmd.SelectSwingLimb("limb_0"), view)
     target = _foot_world(description, positions, "limb_0") + 0.02 * T_WALL[:3, 0]
     result = hlc.submit(cmd.SetFoothold("limb_0", _v(target), _v(-T_WALL[:3, 2])), view)
     assert result.code == "unreachable" and "faces away" in result.message
     assert hlc.motion is None
+
+
+def test_only_verified_grips_count_for_a_release(description, hlc):
+    """A grip waiting for its pull test (or one that failed it) is not support: releasing a
+    verified one would leave too little verified support, and is refused with the reason."""
+    positions = _positions(description)
+    for not_counted in ("unverified", "slipped"):
+        grip = {**dict.fromkeys(LIMBS, "verified"), "limb_1": not_counted}
+        view = _view(description, positions, grip=grip)
+        hlc.submit(cmd.SelectSwingLimb("limb_0"), view)
+        refused = hlc.submit(cmd.Release("limb_0"), view)
+        assert refused.code == "too_few_grips", refused.message
+        assert "limb_2, limb_3" in refused.message and "limb_0" not in hlc.grippers
+    # with all four verified the same release goes ahead
+    view = _view(description, positions)
+    assert hlc.submit(cmd.Release("limb_0"), view).accepted
+
+
+def test_the_base_moves_only_on_four_verified_grips(description, hlc):
+    positions = _positions(description)
+    grip = {**dict.fromkeys(LIMBS, "verified"), "limb_3": "unverified"}
+    refused = hlc.submit(cmd.MoveBase((0.0, 0.01, 0.0)), _view(description, positions, grip=grip))
+    assert refused.code == "too_few_grips" and "limb_3 unverified" in refused.message
+
+
+def test_a_pull_test_runs_after_a_grip_and_makes_it_verified(description):
+    """The pull test primitive loads the limb, and its verdict goes to the estimator's input."""
+    hlc = HighLevelController(description, ControlSettings())
+    positions = _positions(description)
+    grip = {**dict.fromkeys(LIMBS, "verified"), "limb_2": "unverified"}
+    view = _view(description, positions, grip=grip)
+    assert hlc.submit(cmd.PullTest("limb_2"), view).accepted
+    assert hlc.motion is not None and hlc.motion.name == "pull_test"
+    assert hlc.submit(cmd.PullTest("limb_1"), view).code == "busy"
+    # a grip that is open cannot be pull-tested
+    open_view = _view(description, positions, grip={**grip, "limb_2": "open"})
+    assert HighLevelController(description, ControlSettings()).submit(
+        cmd.PullTest("limb_2"), open_view).code == "limb_not_gripping"
+    # with perfect (stiff, unloaded) servos the foot follows its goal with no load: no hold
+    t = 0.0
+    while hlc.motion is not None and t < 5.0:
+        measured = {n: ServoReading(q, 0.0, 0.0, t) for n, q in positions.items()}
+        positions.update(hlc.step(t, measured))
+        t += 0.01
+    outcome = hlc.pull_results["limb_2"]
+    assert not outcome.passed and "no hold" in outcome.reason
+    # the foot is back where it was: the goals returned to the start
+    nominal = description.limb("limb_2").nominal_stance.as_array()
+    q = np.array([positions[j] for j in description.limb("limb_2").joint_names])
+    assert np.allclose(q, nominal, atol=1e-6)
+
+
+def test_a_grip_queues_its_pull_test_by_itself(description):
+    hlc = HighLevelController(description, ControlSettings())
+    positions = _positions(description, gripper_rad=-1.2566)
+    grip = {**dict.fromkeys(LIMBS, "verified"), "limb_0": "open"}
+    assert hlc.submit(cmd.Grip("limb_0"), _view(description, positions, grip=grip)).accepted
+    t = 0.0
+    while "limb_0" in hlc.grippers and t < 20.0:
+        measured = {n: ServoReading(q) for n, q in positions.items()}
+        positions.update(hlc.step(t, measured))
+        t += 0.05
+    assert hlc.pull_queue == ["limb_0"]
+    hlc.after_estimate(_view(description, positions, now_s=t,
+                             grip={**grip, "limb_0": "unverified"}))
+    assert hlc.motion is not None and hlc.motion.name == "pull_test"
+    assert hlc.motion.limb == "limb_0" and hlc.pull_queue == []

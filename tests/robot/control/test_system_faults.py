@@ -121,7 +121,7 @@ def test_release_refused_when_fewer_than_three_grips_would_remain(sim, release):
     assert "2 grip(s)" in refused.message and "override" in refused.message
     time.sleep(0.3)
     state = sim.state()
-    assert state.limbs["limb_1"].grip == "gripped"
+    assert state.limbs["limb_1"].grip == "verified"
     assert sim.world.grip_states()["limb_1"] == "gripped"
     assert abs(state.joints["limb_1_gripper"].position_rad) < 0.02  # never started opening
 
@@ -138,7 +138,7 @@ def test_release_refused_without_enough_stability_margin(description):
         assert refused.code == "stability" and "without limb_2" in refused.message
         time.sleep(0.3)
         assert sim.world.grip_states()["limb_2"] == "gripped"
-        assert sim.state().limbs["limb_2"].grip == "gripped"
+        assert sim.state().limbs["limb_2"].grip == "verified"
     finally:
         sim.stop()
 

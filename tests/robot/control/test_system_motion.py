@@ -48,7 +48,7 @@ def test_swing_reaches_the_foothold_and_grips_there(sim, release, settle, wait_u
     assert np.linalg.norm(truth - target) < 0.004  # the simulated world's truth
     assert np.linalg.norm(np.array(state.limbs["limb_0"].foot_world) - target) < 0.004
     assert sim.submit(cmd.Grip("limb_0")).accepted
-    state = wait_until(sim, lambda s: s.limbs["limb_0"].grip == "gripped", 10.0, "the grip")
+    state = wait_until(sim, lambda s: s.limbs["limb_0"].grip == "verified", 10.0, "the grip")
     assert sim.world.grip_states()["limb_0"] == "gripped"
     assert state.gripping == ("limb_0", "limb_1", "limb_2", "limb_3")
     assert np.allclose(state.T_world_base, sim.world.base_pose_world(), atol=2e-3)
@@ -57,7 +57,7 @@ def test_swing_reaches_the_foothold_and_grips_there(sim, release, settle, wait_u
     held = wait_until(sim, lambda s: s.primitive is None, 5.0, "the grip to finish")
     time.sleep(0.2)
     assert abs(sim.state().joints["limb_0_gripper"].current_a) < 0.05, held.joints
-    assert sim.state().limbs["limb_0"].grip == "gripped"
+    assert sim.state().limbs["limb_0"].grip == "verified"
 
 
 def test_move_base_keeps_the_stance_feet_on_the_rock(sim, settle):
@@ -138,7 +138,7 @@ def test_a_grip_closed_in_the_air_is_seen_holding_nothing(sim, release, settle, 
     assert sim.submit(cmd.JogLimb("limb_0", 0.03 * T[:3, 2])).accepted  # 1.5 cm off the wall
     settle(sim, 2.0)
     assert sim.submit(cmd.Grip("limb_0")).accepted
-    state = wait_until(sim, lambda s: s.limbs["limb_0"].grip == "slipping", 10.0, "the miss")
+    state = wait_until(sim, lambda s: s.limbs["limb_0"].grip == "slipped", 10.0, "the miss")
     assert not state.limbs["limb_0"].contact
     assert state.last_event == "limb_0 closed on nothing: no grip"
     assert sim.world.grip_states()["limb_0"] == "slipped"  # the simulated truth agrees
@@ -154,6 +154,6 @@ def test_stop_during_a_release_closes_the_gripper_again(sim, wait_until):
     wait_until(sim, lambda s: s.limbs["limb_1"].grip == "opening", 2.0, "opening")
     time.sleep(0.3)
     assert sim.submit(cmd.Stop()).accepted
-    state = wait_until(sim, lambda s: s.limbs["limb_1"].grip == "gripped", 10.0, "re-closed")
+    state = wait_until(sim, lambda s: s.limbs["limb_1"].grip == "verified", 10.0, "re-closed")
     assert state.gripping == ("limb_0", "limb_1", "limb_2", "limb_3")
     assert sim.world.grip_states()["limb_1"] == "gripped"

@@ -75,7 +75,7 @@ def test_preview_shows_graspability_and_the_grip_holds_where_it_said(
         assert result.accepted, result.message
         settle(sim, 15.0)
         assert sim.submit(cmd.Grip("limb_0")).accepted
-        wait_until(sim, lambda s: s.limbs["limb_0"].grip == "gripped", 10.0, "the grip")
+        wait_until(sim, lambda s: s.limbs["limb_0"].grip == "verified", 10.0, "the grip")
         assert sim.world.grip_states()["limb_0"] == "gripped"  # it held where the map said
     finally:
         sim.stop()

@@ -58,7 +58,7 @@ def _balance(sol, feet) -> tuple[np.ndarray, np.ndarray]:
 def test_the_split_balances_the_robot_within_the_grips(description, stance) -> None:
     T = _wall_pose()
     feet = _feet(description, T, stance)
-    sol = solve_stance(description, T, feet)
+    sol = solve_stance(description, T, feet, distribution="torque")
     force, moment = _balance(sol, feet)
     np.testing.assert_allclose(force, 0.0, atol=1e-6)
     np.testing.assert_allclose(moment, 0.0, atol=1e-6)
@@ -81,7 +81,7 @@ def test_the_split_balances_the_robot_within_the_grips(description, stance) -> N
 def test_joints_carry_less_than_with_least_norm_forces(description, stance) -> None:
     T = _wall_pose()
     feet = _feet(description, T, stance)
-    torque = solve_stance(description, T, feet)
+    torque = solve_stance(description, T, feet, distribution="torque")
     least = solve_stance(description, T, feet, distribution="least_norm")
     assert _ratio(description, torque.joint_torques, stance) < 0.8 * _ratio(
         description, least.joint_torques, stance
@@ -97,7 +97,7 @@ def test_least_norm_shears_every_foot_up_the_slope_and_loads_the_yaws(descriptio
     for f in least.foot_forces_world.values():
         assert float(f @ up) == pytest.approx(20.6, abs=0.1)
     yaw_least = max(abs(least.joint_torques[f"{n}_yaw"]) for n in ALL)
-    torque = solve_stance(description, T, feet)
+    torque = solve_stance(description, T, feet, distribution="torque")
     yaw_torque = max(abs(torque.joint_torques[f"{n}_yaw"]) for n in ALL)
     assert yaw_torque < 0.5 * yaw_least
 
@@ -106,7 +106,7 @@ def test_a_weak_grip_is_given_less_and_the_others_take_it(description) -> None:
     T = _wall_pose()
     feet = _feet(description, T)
     weak = {"limb_0": (8.0, 0.5)}
-    sol = solve_stance(description, T, feet, grip_capacity=weak)
+    sol = solve_stance(description, T, feet, distribution="torque", grip_capacity=weak)
     normal = T[:3, 2]
     f0 = sol.foot_forces_world["limb_0"]
     assert -float(f0 @ normal) <= 8.0 + 1e-6
@@ -122,7 +122,8 @@ def test_a_weak_grip_is_given_less_and_the_others_take_it(description) -> None:
 def test_grips_too_weak_to_hold_are_reported(description) -> None:
     T = _wall_pose()
     feet = _feet(description, T)
-    sol = solve_stance(description, T, feet, grip_capacity=dict.fromkeys(ALL, (5.0, 0.1)))
+    sol = solve_stance(description, T, feet, distribution="torque",
+                       grip_capacity=dict.fromkeys(ALL, (5.0, 0.1)))
     assert not sol.within_capacity
     force, moment = _balance(sol, feet)  # still the statics of the robot
     np.testing.assert_allclose(force, 0.0, atol=1e-6)
@@ -135,4 +136,5 @@ def test_bad_arguments_are_refused(description) -> None:
     with pytest.raises(StaticsError, match="distribution"):
         solve_stance(description, T, feet, distribution="fancy")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="limb_1: grip capacity"):
-        solve_stance(description, T, feet, grip_capacity={"limb_1": (-1.0, 1.0)})
+        solve_stance(description, T, feet, distribution="torque",
+                     grip_capacity={"limb_1": (-1.0, 1.0)})
