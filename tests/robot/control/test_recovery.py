@@ -26,7 +26,7 @@ def _positions(description):
 
 
 def _view(description, open_limbs=(), faults=None):
-    grip = {limb: ("open" if limb in open_limbs else "gripped") for limb in LIMBS}
+    grip = {limb: ("open" if limb in open_limbs else "verified") for limb in LIMBS}
     return ControlView(0.0, _positions(description), np.asarray(wall_base_pose(description)),
                        grip, faults=faults or {})
 

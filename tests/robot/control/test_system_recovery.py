@@ -10,7 +10,8 @@ from robot.control import commands as cmd
 
 pytestmark = pytest.mark.slow
 
-ALL_GRIPPED = dict.fromkeys(cmd.LIMB_NAMES, "gripped")
+ALL_GRIPPED = dict.fromkeys(cmd.LIMB_NAMES, "gripped")  # the world's truth
+ALL_VERIFIED = dict.fromkeys(cmd.LIMB_NAMES, "verified")  # the robot's belief, pull-tested
 LIMB_2_PITCH1_ID = 32
 LIMB_1_PITCH1_ID = 22
 
@@ -25,7 +26,8 @@ def _swing_back_and_grip(sim, foot, settle, wait_until):
     assert result.accepted, result.message
     settle(sim, 15.0)
     assert sim.submit(cmd.Grip("limb_0")).accepted
-    wait_until(sim, lambda s: s.limbs["limb_0"].grip == "gripped", 10.0, "limb_0's grip")
+    wait_until(sim, lambda s: s.limbs["limb_0"].grip == "verified", 20.0,
+               "limb_0's grip and its pull test")
 
 
 def _reboot(sim, joint, wait_until):
@@ -46,7 +48,7 @@ def test_a_stance_overload_during_a_swing_is_left_by_regripping_then_rebooting(
     result = _reboot(sim, "limb_2_pitch1", wait_until)
     assert "limb_0, limb_1, limb_3 carry the load" in result.message
     state = wait_until(sim, lambda s: not s.faults, 5.0, "no fault")
-    assert {limb: x.grip for limb, x in state.limbs.items()} == ALL_GRIPPED
+    assert {limb: x.grip for limb, x in state.limbs.items()} == ALL_VERIFIED
     assert sim.world.grip_states() == ALL_GRIPPED and not sim.world.fallen
 
 
@@ -61,7 +63,7 @@ def test_a_stance_overload_during_a_swing_is_left_by_rebooting_then_regripping(
     assert "limb_1, limb_3 carry the load" in result.message
     _swing_back_and_grip(sim, foot, settle, wait_until)
     state = wait_until(sim, lambda s: not s.faults, 5.0, "no fault")
-    assert {limb: x.grip for limb, x in state.limbs.items()} == ALL_GRIPPED
+    assert {limb: x.grip for limb, x in state.limbs.items()} == ALL_VERIFIED
     assert sim.world.grip_states() == ALL_GRIPPED and not sim.world.fallen
 
 
@@ -92,5 +94,5 @@ def test_a_stance_overload_the_others_cannot_carry_is_rebooted_into_its_stance(
                    5.0, "the reboots to finish")
     _swing_back_and_grip(sim, foot, settle, wait_until)
     state = wait_until(sim, lambda s: not s.faults, 5.0, "no fault")
-    assert {limb: x.grip for limb, x in state.limbs.items()} == ALL_GRIPPED
+    assert {limb: x.grip for limb, x in state.limbs.items()} == ALL_VERIFIED
     assert sim.world.grip_states() == ALL_GRIPPED and not sim.world.fallen

@@ -11,6 +11,7 @@ import pytest
 from robot.control import ControlSettings, SafetyLimits
 from robot.control import commands as cmd
 from robot.simulated import simulated_system
+from tests.robot.control.conftest import verified_at_start
 from tests.robot.control.test_terrain_checks import block_terrain, scored, wall_points
 
 pytestmark = pytest.mark.slow
@@ -86,6 +87,7 @@ def test_a_base_move_onto_a_scanned_rock_is_refused(description):
     sim = simulated_system(description, block_terrain((0.0, 0.0), 0.06),
                            settings=ControlSettings())
     try:
+        verified_at_start(sim)
         normal = sim.state().T_world_base[:3, 2]
         refused = sim.submit(cmd.MoveBase(_v(-0.03 * normal)))
         assert refused.code == "terrain_clearance", refused.message
@@ -103,13 +105,14 @@ def test_the_release_override_never_skips_the_stability_check(description, relea
                              safety=SafetyLimits(min_stability_margin_m=0.05))
     sim = simulated_system(description, settings=strict)
     try:
+        verified_at_start(sim)
         release(sim, "limb_0")
         assert sim.submit(cmd.SelectSwingLimb("limb_2")).accepted
         refused = sim.submit(cmd.Release("limb_2", override=True))
         assert refused.code == "stability", refused.message
         assert "even with the override" in refused.message and "limb_1, limb_3" in refused.message
         time.sleep(0.3)
-        assert sim.state().limbs["limb_2"].grip == "gripped"
+        assert sim.state().limbs["limb_2"].grip == "verified"
         assert sim.world.grip_states()["limb_2"] == "gripped"
     finally:
         sim.stop()
@@ -119,7 +122,7 @@ def test_the_override_lets_go_where_two_grips_hold_and_never_where_they_do_not(s
     release(sim, "limb_0")
     assert sim.submit(cmd.SelectSwingLimb("limb_1")).accepted
     side = sim.submit(cmd.Release("limb_1", override=True))  # limb_2 + limb_3: one side
-    assert not side.accepted and side.code in {"stability", "torque_limit"}, side.message
+    assert side.code == "stability", side.message  # the torque check alone lets it go
     assert sim.submit(cmd.SelectSwingLimb("limb_2")).accepted
     diagonal = sim.submit(cmd.Release("limb_2", override=True))  # limb_1 + limb_3
     assert diagonal.accepted, diagonal.message

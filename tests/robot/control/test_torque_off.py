@@ -34,7 +34,7 @@ def hlc(description):
 @pytest.mark.parametrize("torque_nm", [None, 1.2, -0.4])
 def test_torque_off_while_hanging_is_refused_unless_a_person_holds_it(description, hlc,
                                                                       torque_nm):
-    view = _view(description, dict.fromkeys(LIMBS, "gripped"), torque_nm)
+    view = _view(description, dict.fromkeys(LIMBS, "verified"), torque_nm)
     refused = hlc.submit(cmd.TorqueOff(confirm=True), view)
     assert refused.code == "hanging" and "held_by_person=true" in refused.message
     assert "limb_0, limb_1, limb_2, limb_3" in refused.message
@@ -47,7 +47,7 @@ def test_torque_off_while_hanging_is_refused_unless_a_person_holds_it(descriptio
 def test_torque_off_of_a_supported_robot_needs_only_the_confirmation(description, hlc):
     off_the_wall = _view(description, dict.fromkeys(LIMBS, "open"), 1.5)
     assert hlc.submit(cmd.TorqueOff(confirm=True), off_the_wall).accepted
-    resting = _view(description, dict.fromkeys(LIMBS, "gripped"), 0.05)  # grips carry nothing
+    resting = _view(description, dict.fromkeys(LIMBS, "verified"), 0.05)  # grips carry nothing
     assert hlc.submit(cmd.TorqueOff(confirm=True), resting).accepted
     assert hlc.submit(cmd.TorqueOff(held_by_person=True), resting).code == "not_confirmed"
 
