@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import signal
 import subprocess
@@ -24,18 +23,14 @@ import sys
 import time
 from types import FrameType, TracebackType
 
+from _stats import percentile
+
 _stop = False
 
 
 def _on_sigterm(signum: int, frame: FrameType | None) -> None:
     global _stop  # noqa: PLW0603 (the signal handler's only way to end the loop)
     _stop = True
-
-
-def percentile(values: list[float], q: float) -> float:
-    """The q-quantile (0..1) of ``values`` (nearest rank)."""
-    ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, max(0, math.ceil(q * len(ordered)) - 1))]
 
 
 def null_loop(seconds: float, rate_hz: float) -> dict[str, float]:
@@ -61,8 +56,8 @@ def null_loop(seconds: float, rate_hz: float) -> dict[str, float]:
     pauses = [p for p in periods if p > 2 * period]
     return {
         "rate_hz": (len(starts) - 1) / (starts[-1] - starts[0]),
-        "jitter_p50_ms": percentile(jitter, 0.50) * 1e3,
-        "jitter_p99_ms": percentile(jitter, 0.99) * 1e3,
+        "jitter_p50_ms": percentile(jitter, 50) * 1e3,
+        "jitter_p99_ms": percentile(jitter, 99) * 1e3,
         "jitter_max_ms": max(jitter) * 1e3,
         "pauses": float(len(pauses)),
         "paused_fraction": sum(p - period for p in pauses) / (starts[-1] - starts[0]),

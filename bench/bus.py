@@ -23,7 +23,8 @@ import threading
 import time
 from pathlib import Path
 
-from _host import HostProbe, describe, percentile
+from _host import HostProbe, describe
+from _stats import percentile
 
 from robot.bus import BusThread, DynamixelBus, MotorSpec
 from robot.sim import EmulatedChain, Exchange
@@ -85,8 +86,8 @@ def run_cycles(port: str, seconds: float, rate_hz: float) -> dict[str, float]:
     return {
         "rate_hz": (len(starts) - 1) / (starts[-1] - starts[0]),
         "period_mean_ms": statistics.fmean(periods) * 1e3,
-        "jitter_p50_ms": percentile(jitter, 0.50) * 1e3,
-        "jitter_p99_ms": percentile(jitter, 0.99) * 1e3,
+        "jitter_p50_ms": percentile(jitter, 50) * 1e3,
+        "jitter_p99_ms": percentile(jitter, 99) * 1e3,
         "jitter_max_ms": max(jitter) * 1e3,
         "cycles": float(last.cycles - first.cycles),
         "comm_errors": float(last.comm_errors - first.comm_errors),

@@ -20,7 +20,6 @@ import argparse
 import math
 import os
 import socket
-import statistics
 import sys
 import tempfile
 import threading
@@ -30,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import uvicorn
 from _host import HostProbe, describe
+from _stats import percentile
 from fastapi import FastAPI
 
 from app import protocol as p
@@ -39,10 +39,6 @@ from robot.sim import EmulatedChain
 
 TOKEN = "bench-token-0000"
 UP = np.array([0.0, math.cos(math.radians(60.0)), math.sin(math.radians(60.0))])
-
-
-def _percentile(values: list[float], q: float) -> float:
-    return float(np.percentile(np.asarray(values), q))
 
 
 def _serve(settings: ServerSettings,
@@ -156,14 +152,14 @@ def main() -> int:
                   f"{loop_hz:.1f} Hz (set {robot_rate:g})")
             acks = command_to_ack(client, args.samples)
             print(f"command -> ack (select_swing_limb, n={len(acks)}): "
-                  f"p50 {1e3 * statistics.median(acks):.2f} ms, "
-                  f"p99 {1e3 * _percentile(acks, 99):.2f} ms")
+                  f"p50 {1e3 * percentile(acks, 50):.2f} ms, "
+                  f"p99 {1e3 * percentile(acks, 99):.2f} ms")
             with HostProbe() as probe:
                 bus = command_to_bus(client, app, args.samples)
             print(describe(probe.figures))
             print(f"command -> bus (jog_limb to Goal Position written, n={len(bus)}): "
-                  f"p50 {1e3 * statistics.median(bus):.2f} ms, "
-                  f"p99 {1e3 * _percentile(bus, 99):.2f} ms, max {1e3 * max(bus):.2f} ms")
+                  f"p50 {1e3 * percentile(bus, 50):.2f} ms, "
+                  f"p99 {1e3 * percentile(bus, 99):.2f} ms, max {1e3 * max(bus):.2f} ms")
             telemetry_hz, loop_hz = rates(watcher, app, args.seconds)
             print(f"after the jogs: telemetry {telemetry_hz:.1f} Hz, control loop {loop_hz:.1f} Hz")
             print(f"load average at the end: {os.getloadavg()[0]:.2f}")
