@@ -41,6 +41,7 @@ from typing import Annotated, Any, Literal
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 
 __all__ = [
+    "ACK_CODES",
     "CLIENT_TYPES",
     "CLOSE_REFUSED",
     "HEARTBEAT_TIMEOUT_S",
@@ -50,7 +51,9 @@ __all__ = [
     "MAX_BASE_STEP_M",
     "MAX_COORDINATE_M",
     "MAX_JOG_SPEED_M_S",
+    "PROTOCOL_ONLY_GRIP_STATES",
     "PROTOCOL_VERSION",
+    "ROBOT_REFUSAL_CODES",
     "UNIT_NORMAL_TOLERANCE",
     "Ack",
     "ClientMessage",
@@ -184,6 +187,28 @@ class RefusalCode(StrEnum):
     LEASE_TAKEN = "lease_taken"  # another client holds control
     ROBOT_UNAVAILABLE = "robot_unavailable"  # the robot system is not running
     BUSY = "busy"  # the command queue is full; nothing was enqueued
+    INTERNAL_ERROR = "internal_error"  # the server failed on the command (a bug); nothing moved
+
+
+# ---------------------------------------------------------------- api: one vocabulary (issue 13)
+# robot.control's own words, written out here because the protocol never imports ``robot``;
+# tests/app/test_vocabulary.py pins each to robot.control's, so neither side drifts alone.
+
+ROBOT_REFUSAL_CODES: frozenset[str] = frozenset({
+    "bad_command", "unknown_limb", "unknown_joint", "unreachable", "joint_limit", "torque_limit",
+    "stability", "too_few_grips", "limb_not_selected", "limb_gripping", "limb_not_gripping",
+    "too_fast", "busy", "fault", "not_confirmed", "torque_off", "not_running",
+})
+"""The refusal codes of robot.control's checks (``robot.control.commands.REFUSAL_CODES`` less
+``"ok"``), passed through in :attr:`Ack.code` and :attr:`FootholdPreview.code`."""
+
+ACK_CODES: frozenset[str] = frozenset(code.value for code in RefusalCode) | ROBOT_REFUSAL_CODES
+"""Every code a refused :class:`Ack` may carry: the server's :class:`RefusalCode` and the
+robot's :data:`ROBOT_REFUSAL_CODES`."""
+
+PROTOCOL_ONLY_GRIP_STATES: frozenset[str] = frozenset({"unknown"})
+"""Grip states the protocol has and robot.control does not: ``unknown`` is what the server sends
+for a state it cannot name (a newer robot). Every other :data:`GripState` is robot.control's."""
 
 
 class _Message(BaseModel):

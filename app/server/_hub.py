@@ -176,7 +176,7 @@ class ServerHub:
             self._dispatch(client, message, holds, now)
         except Exception as exc:  # a bug must not take the server down; say what happened
             logger.exception("command %s from %s failed", message.type, client.client_id)
-            self._ack(client, message.id, message.type, "internal_error",
+            self._ack(client, message.id, message.type, protocol.RefusalCode.INTERNAL_ERROR,
                       f"the server failed on this command: {type(exc).__name__}")
 
     def _dispatch(self, client: ClientSession, message: protocol.Command, holds: bool,
@@ -253,7 +253,7 @@ class ServerHub:
             logger.exception("preview %s failed", message.id)
             preview = protocol.FootholdPreview(
                 id=message.id, limb=message.limb, point_world_m=message.point_world_m,
-                reachable=False, feasible=False, code="internal_error",
+                reachable=False, feasible=False, code=protocol.RefusalCode.INTERNAL_ERROR.value,
                 message=f"the preview failed: {type(exc).__name__}: {exc}")
         self._record("/server/preview", client.client_id, preview.model_dump())
         if client.client_id in self.clients:

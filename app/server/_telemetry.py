@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import math
-from typing import Any, cast
+from typing import Any, cast, get_args
 
 from app import protocol
 from robot.control import FootholdPreview, RobotState
 
 __all__ = ["fault_reports", "preview_message", "telemetry_from_state"]
 
-_GRIP_STATES = frozenset({"open", "opening", "closing", "gripped", "slipping"})
+_GRIP_STATES: frozenset[str] = frozenset(get_args(protocol.GripState))
+"""What the wire can name; any other robot grip state goes out as ``unknown``."""
 
 
 def _finite_or_none(value: float | None) -> float | None:
