@@ -9,8 +9,6 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ._clusters import cluster_centroids
-
 logger = logging.getLogger(__name__)
 
 
@@ -59,19 +57,17 @@ class TerrainMap:
     @classmethod
     def from_json(cls, data: dict[str, Any], label: str = "") -> TerrainMap:
         """From the server's ``GET /api/terrain/map`` document (``points_m``, ``score``,
-        ``graspable``; no clusters: they are found here from the graspable points)."""
+        ``graspable``, ``clusters_m`` and ``voxel_size_m``: the scorer's own clusters and voxel,
+        never recomputed here)."""
         try:
             points = np.asarray(data["points_m"], dtype=np.float32).reshape(-1, 3)
-            graspable = np.asarray(data["graspable"], dtype=bool).reshape(-1)
-            voxel = float(data.get("voxel_size_m", 0.002))
-            stride = max(1, int(data.get("stride", 1)))
             return cls(
                 scan_points=points,
                 points=points,
                 score_percent=np.asarray(data["score"], dtype=np.float64).reshape(-1),
-                graspable=graspable,
-                clusters=cluster_centroids(points[graspable], link_m=4.0 * voxel * stride),
-                voxel_size_m=voxel,
+                graspable=np.asarray(data["graspable"], dtype=bool).reshape(-1),
+                clusters=np.asarray(data["clusters_m"], dtype=np.float32).reshape(-1, 3),
+                voxel_size_m=float(data["voxel_size_m"]),
                 label=label or str(data.get("name", "")),
             )
         except (KeyError, TypeError, ValueError) as exc:

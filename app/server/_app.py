@@ -9,6 +9,7 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
 
+import numpy as np
 from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
@@ -49,18 +50,20 @@ def _record_start(hub: ServerHub, robot: RobotLink, terrain: TerrainService) -> 
             "description": robot.description.model_dump(mode="json")})
     if robot.terrain is not None and robot.terrain_points_m is not None:
         scored = robot.terrain
-        terrain.latest = ScoredMap("simulated wall", scored.points_input, scored.score_float,
-                                   scored.graspable, dict(scored.seconds),
-                                   float(scored.voxel_size))
+        latest = ScoredMap("simulated wall", scored.points_input, scored.score_float,
+                           scored.graspable, dict(scored.seconds), float(scored.voxel_size),
+                           np.asarray(scored.clusters_input, dtype=np.float32).reshape(-1, 3))
+        terrain.latest = latest
         if recorder is not None:
             recorder.log("/terrain/points", point_cloud_message(robot.terrain_points_m))
             recorder.log("/terrain/scores", point_cloud_message(
                 scored.points_input, fields={"score": scored.score_float,
                                              "graspable": scored.graspable}))
-            recorder.log("/terrain/summary", {"name": "simulated wall",
-                                              "scan_points": len(robot.terrain_points_m),
-                                              "points": len(scored.points_input),
-                                              "graspable": int(scored.graspable.sum())})
+            recorder.log("/terrain/summary", {
+                "name": "simulated wall", "scan_points": len(robot.terrain_points_m),
+                "points": len(scored.points_input), "graspable": int(scored.graspable.sum()),
+                "voxel_size_m": latest.voxel_size_m,
+                "clusters_m": latest.clusters_m.round(5).tolist()})
 
 
 def create_app(settings: ServerSettings | None = None) -> FastAPI:

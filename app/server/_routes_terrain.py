@@ -24,6 +24,7 @@ def _map_json(scored: ScoredMap, max_points: int) -> dict[str, Any]:
         "points_m": scored.points_m[::step].round(5).tolist(),
         "score": scored.score[::step].round(3).tolist(),
         "graspable": scored.graspable[::step].tolist(),
+        "clusters_m": scored.clusters_m.round(5).tolist(),
         "seconds": scored.seconds,
     }
 

@@ -37,7 +37,8 @@ _NAME = re.compile(r"^[A-Za-z0-9_.\-]{1,100}$")
 
 @dataclass(frozen=True)
 class ScoredMap:
-    """A scored terrain: candidate points [m, scan frame], their score [%] and graspability."""
+    """A scored terrain: candidate points [m, scan frame], their score [%] and graspability,
+    and the graspable clusters' centroids ``clusters_m`` (C, 3) [m, scan frame], largest first."""
 
     name: str
     points_m: NDArray[np.float32]
@@ -45,6 +46,8 @@ class ScoredMap:
     graspable: NDArray[np.bool_]
     seconds: dict[str, float]
     voxel_size_m: float
+    clusters_m: NDArray[np.float32] = field(
+        default_factory=lambda: np.zeros((0, 3), dtype=np.float32))
 
 
 @dataclass
@@ -115,7 +118,8 @@ def _score_in_worker(path: str, gripper_name: str, out: Any) -> None:
         out.put(("done", np.asarray(scored.points_input, dtype=np.float32),
                  np.asarray(scored.score_float, dtype=np.float32),
                  np.asarray(scored.graspable, dtype=bool), dict(scored.seconds),
-                 float(scored.voxel_size)))
+                 float(scored.voxel_size),
+                 np.asarray(scored.clusters_input, dtype=np.float32).reshape(-1, 3)))
     except Exception as exc:  # sent to the parent, which reports it on the job
         out.put(("failed", f"{type(exc).__name__}: {exc}"))
 
@@ -215,8 +219,9 @@ class TerrainService:
                 job.state, job.message = "failed", str(item[1])
                 break
             else:
-                _, points, score, graspable, seconds, voxel = item
-                job.result = ScoredMap(job.name, points, score, graspable, seconds, voxel)
+                _, points, score, graspable, seconds, voxel, clusters = item
+                job.result = ScoredMap(job.name, points, score, graspable, seconds, voxel,
+                                       clusters)
                 job.state, job.progress, job.message = "done", 1.0, "scored"
                 self.latest = job.result
                 self._record(job.result)
@@ -238,4 +243,6 @@ class TerrainService:
                                      "graspable": scored.graspable.astype(np.float32)}))
         self._recorder.log("/terrain/summary", {
             "name": scored.name, "points": int(scored.points_m.shape[0]),
-            "graspable": int(scored.graspable.sum()), "seconds": scored.seconds})
+            "graspable": int(scored.graspable.sum()), "seconds": scored.seconds,
+            "voxel_size_m": scored.voxel_size_m,
+            "clusters_m": scored.clusters_m.round(5).tolist()})

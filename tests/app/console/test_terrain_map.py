@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.console._clusters import cluster_centroids
 from app.console._terrain_map import TerrainMap, surface_normal_at
 
 
@@ -38,27 +37,22 @@ def test_terrain_map_rejects_mismatched_arrays() -> None:
                    voxel_size_m=0.0)
 
 
-def test_from_json_reads_the_server_map_and_finds_clusters() -> None:
+def test_from_json_takes_the_servers_clusters_and_voxel() -> None:
     a = [[0.0, 0.0, 0.0], [0.002, 0.0, 0.0], [0.004, 0.0, 0.0]]
     b = [[0.3, 0.3, 0.0], [0.302, 0.3, 0.0]]
-    doc = {"name": "wall", "points": 6, "stride": 1,
+    clusters = [[0.002, 0, 0], [0.301, 0.3, 0]]
+    doc = {"name": "wall", "points": 6, "stride": 1, "voxel_size_m": 0.004,
            "points_m": a + b + [[0.1, 0.1, 0.0]], "score": [95, 96, 97, 91, 92, 10],
-           "graspable": [True] * 5 + [False], "seconds": {}}
+           "graspable": [True] * 5 + [False], "clusters_m": clusters, "seconds": {}}
     terrain = TerrainMap.from_json(doc)
     assert terrain.label == "wall" and len(terrain.points) == 6
-    np.testing.assert_allclose(terrain.clusters, [[0.002, 0, 0], [0.301, 0.3, 0]], atol=1e-6)
-    with pytest.raises(ValueError, match="not a scored terrain"):
-        TerrainMap.from_json({"points_m": [[0, 0, 0]]})
-
-
-def test_cluster_centroids_order_and_minimum() -> None:
-    pts = np.array([[0, 0, 0], [1, 0, 0], [1.05, 0, 0], [1.1, 0, 0]], dtype=float)
-    expected = np.array([[1.05, 0.0, 0.0], [0.0, 0.0, 0.0]])
-    np.testing.assert_allclose(cluster_centroids(pts, link_m=0.06), expected, atol=1e-6)
-    assert len(cluster_centroids(pts, link_m=0.06, min_points=2)) == 1
-    assert cluster_centroids(np.zeros((0, 3)), link_m=0.1).shape == (0, 3)
-    with pytest.raises(ValueError, match="link_m"):
-        cluster_centroids(pts, link_m=0)
+    np.testing.assert_allclose(terrain.clusters, clusters, atol=1e-6)
+    assert terrain.voxel_size_m == 0.004
+    no_clusters = TerrainMap.from_json({**doc, "clusters_m": []})
+    assert no_clusters.clusters.shape == (0, 3)  # the scorer found none: none are made up
+    for missing in ("clusters_m", "voxel_size_m", "points_m"):
+        with pytest.raises(ValueError, match="not a scored terrain"):
+            TerrainMap.from_json({k: v for k, v in doc.items() if k != missing})
 
 
 def test_surface_normal_points_out_of_a_tilted_plane() -> None:

@@ -71,6 +71,11 @@ def test_simulated_wall_map_is_there_at_start(
     assert 0 < len(document["points_m"]) <= 1000
     assert len(document["score"]) == len(document["graspable"]) == len(document["points_m"])
     assert any(document["graspable"])
+    # the scorer's own clusters and voxel, so the console never clusters again
+    scored = server.robot.terrain
+    np.testing.assert_allclose(document["clusters_m"], scored.clusters_input, atol=1e-5)
+    assert len(document["clusters_m"]) > 0
+    assert document["voxel_size_m"] == pytest.approx(float(scored.voxel_size))
 
 
 def test_upload_needs_the_token_and_scores_in_a_worker(shared_server: RunningServer,
