@@ -27,7 +27,6 @@ from app.server._recorder import SessionRecorder, point_cloud_message
 from app.server._robot_link import RobotLink
 from app.server._settings import ServerSettings
 from app.server._terrain import ScoredMap, TerrainService
-from robot.urdf import build_urdf
 
 __all__ = ["STATIC_DIR", "create_app"]
 
@@ -45,9 +44,7 @@ def _record_start(hub: ServerHub, robot: RobotLink, terrain: TerrainService) -> 
             "session_id": hub.session_id, "protocol_version": protocol.PROTOCOL_VERSION,
             "started_s": time.time(), "settings": settings.model_dump(mode="json",
                                                                       exclude={"token"})})
-        recorder.log("/robot/description", {
-            "urdf": build_urdf(robot.description),
-            "description": robot.description.model_dump(mode="json")})
+        recorder.log_robot(robot.description)
     if robot.terrain is not None and robot.terrain_points_m is not None:
         scored = robot.terrain
         latest = ScoredMap("simulated wall", scored.points_input, scored.score_float,

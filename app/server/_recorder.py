@@ -1,7 +1,10 @@
 """Every session to an MCAP file: commands, acknowledgements, telemetry, faults, terrain, robot.
 
 Messages are JSON with a JSON-schema per channel (what the ``mcap`` tools and Foxglove read);
-the terrain goes out as ``foxglove.PointCloud`` so Foxglove draws it. Writing happens in the
+the terrain goes out as ``foxglove.PointCloud`` and the robot as Foxglove draws it: the URDF on
+``/robot_description`` (``std_msgs/String``), and from every ``/telemetry`` snapshot the link
+frames on ``/tf`` (``foxglove.FrameTransforms``, from forward kinematics) and the joints on
+``/joint_states`` (``foxglove.JointStates``), computed in the writer thread. Writing happens in the
 recorder's own thread: :meth:`SessionRecorder.log` only enqueues, so the event loop and the
 control loop never wait on the disk. The chunk in progress is closed, flushed and fsynced at least
 every ``flush_interval_s``, so a crash loses at most that much and a cut file still plays.
@@ -27,8 +30,18 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, TypeAdapter
 
 from app import protocol
+from app.server._foxglove import (
+    FRAME_TRANSFORMS_SCHEMA,
+    JOINT_STATES_SCHEMA,
+    POINT_CLOUD_SCHEMA,
+    STRING_SCHEMA,
+    RobotFrames,
+    robot_description_message,
+)
+from robot import RobotDescription
+from robot.urdf import build_urdf
 
-__all__ = ["TOPICS", "SessionRecorder", "point_cloud_message"]
+__all__ = ["DERIVED_TOPICS", "TOPICS", "SessionRecorder", "point_cloud_message"]
 
 logger = logging.getLogger(__name__)
 
@@ -41,22 +54,6 @@ def _envelope(name: str, inner: dict[str, Any]) -> dict[str, Any]:
         "required": ["client", "message"],
     }
 
-
-_POINT_CLOUD_SCHEMA: dict[str, Any] = {
-    "title": "foxglove.PointCloud",
-    "type": "object",
-    "properties": {
-        "timestamp": {"type": "object", "properties": {"sec": {"type": "integer"},
-                                                       "nsec": {"type": "integer"}}},
-        "frame_id": {"type": "string"},
-        "pose": {"type": "object"},
-        "point_stride": {"type": "integer"},
-        "fields": {"type": "array", "items": {"type": "object", "properties": {
-            "name": {"type": "string"}, "offset": {"type": "integer"},
-            "type": {"type": "integer"}}}},
-        "data": {"type": "string", "contentEncoding": "base64"},
-    },
-}
 
 _OBJECT: dict[str, Any] = {"type": "object"}
 
@@ -88,11 +85,19 @@ TOPICS: dict[str, tuple[str, dict[str, Any]]] = {
         "properties": {"faults": {"type": "array",
                                   "items": protocol.FaultReport.model_json_schema()}},
     }),
-    "/terrain/points": ("foxglove.PointCloud", _POINT_CLOUD_SCHEMA),
-    "/terrain/scores": ("foxglove.PointCloud", _POINT_CLOUD_SCHEMA),
+    "/terrain/points": ("foxglove.PointCloud", POINT_CLOUD_SCHEMA),
+    "/terrain/scores": ("foxglove.PointCloud", POINT_CLOUD_SCHEMA),
     "/terrain/summary": ("limbero.TerrainSummary", _OBJECT),
+    # the robot as Foxglove draws it (app/server/_foxglove.py), derived from /telemetry
+    "/tf": ("foxglove.FrameTransforms", FRAME_TRANSFORMS_SCHEMA),
+    "/joint_states": ("foxglove.JointStates", JOINT_STATES_SCHEMA),
+    "/robot_description": ("std_msgs/String", STRING_SCHEMA),
 }
 """Every channel of a session file: topic -> (schema name, JSON schema)."""
+
+DERIVED_TOPICS: frozenset[str] = frozenset({"/tf", "/joint_states"})
+"""Written by the recorder itself from each ``/telemetry`` message once :meth:`SessionRecorder.
+log_robot` has named the robot; not for :meth:`SessionRecorder.log`."""
 
 _FLOAT32 = 7  # foxglove.NumericType.FLOAT32
 
@@ -154,8 +159,11 @@ class SessionRecorder:
         self._flush_interval_s = flush_interval_s
         self._queue: queue.Queue[_Entry | object] = queue.Queue(maxsize=max_queue)
         self._thread: threading.Thread | None = None
+        self._frames: RobotFrames | None = None
         self.dropped = 0
         self.written = 0
+        self.derive_failures = 0
+        """Telemetry messages no frames could be computed from (logged once)."""
 
     def start(self) -> None:
         """Create the file, write the header and the channels, start the writer thread."""
@@ -176,12 +184,25 @@ class SessionRecorder:
         self._thread.start()
         logger.info("recording session to %s", self.path)
 
+    def log_robot(self, description: RobotDescription, *,
+                  log_time_ns: int | None = None) -> None:
+        """Record the robot: its description and URDF (``/robot/description``), the URDF for
+        Foxglove (``/robot_description``), and from now on the frames and joint states of every
+        ``/telemetry`` message (``/tf``, ``/joint_states``)."""
+        urdf = build_urdf(description)
+        self._frames = RobotFrames(description)
+        self.log("/robot/description", {"urdf": urdf,
+                                        "description": description.model_dump(mode="json")},
+                 log_time_ns=log_time_ns)
+        self.log("/robot_description", robot_description_message(urdf), log_time_ns=log_time_ns)
+
     def log(self, topic: str, message: BaseModel | Mapping[str, Any] | str, *,
             log_time_ns: int | None = None) -> None:
         """Queue one message for ``topic`` (thread-safe, never blocks); a ``str`` is taken as
         the message's JSON text already encoded (telemetry is encoded once for all uses)."""
-        if topic not in TOPICS:
-            raise ValueError(f"unknown topic {topic!r}; topics: {', '.join(TOPICS)}")
+        if topic not in TOPICS or topic in DERIVED_TOPICS:
+            raise ValueError(f"unknown topic {topic!r}; topics: "
+                             f"{', '.join(t for t in TOPICS if t not in DERIVED_TOPICS)}")
         if isinstance(message, str):
             data = message.encode()
         elif isinstance(message, BaseModel):
@@ -204,6 +225,22 @@ class SessionRecorder:
         self._thread.join(timeout=10.0)
         self._thread = None
 
+    def _derive(self, frames: RobotFrames, entry: _Entry) -> list[tuple[str, bytes]]:
+        """The ``/tf`` and ``/joint_states`` messages of one telemetry entry (none, counted in
+        :attr:`derive_failures`, when the telemetry cannot be read)."""
+        try:
+            telemetry = json.loads(entry.data)
+            out = [("/tf", frames.transforms(telemetry, entry.log_time_ns)),
+                   ("/joint_states", frames.joint_states(telemetry, entry.log_time_ns))]
+            return [(topic, json.dumps(message, separators=(",", ":"), allow_nan=False).encode())
+                    for topic, message in out]
+        except (ValueError, KeyError, TypeError, IndexError) as exc:
+            self.derive_failures += 1
+            if self.derive_failures == 1:
+                logger.error("no robot frames from a telemetry message: %s: %s",
+                             type(exc).__name__, exc)
+            return []
+
     def _run(self, writer: Writer, stream: Any, channels: dict[str, int]) -> None:
         last_flush = time.monotonic()
         pending = False
@@ -223,6 +260,13 @@ class SessionRecorder:
                     writer.add_message(channels[item.topic], item.log_time_ns, item.data,
                                        item.log_time_ns, sequence=seq)
                     self.written += 1
+                    if item.topic == "/telemetry" and self._frames is not None:
+                        for topic, data in self._derive(self._frames, item):
+                            seq = sequence.get(topic, 0)
+                            sequence[topic] = seq + 1
+                            writer.add_message(channels[topic], item.log_time_ns, data,
+                                               item.log_time_ns, sequence=seq)
+                            self.written += 1
                     if not pending:
                         pending = True
                         last_flush = time.monotonic()
