@@ -89,6 +89,7 @@ __all__ = [
     "TorqueOn",
     "Welcome",
     "encode",
+    "json_schemas",
     "parse_client_message",
     "parse_server_message",
 ]
@@ -190,7 +191,7 @@ class RefusalCode(StrEnum):
     INTERNAL_ERROR = "internal_error"  # the server failed on the command (a bug); nothing moved
 
 
-# ---------------------------------------------------------------- api: one vocabulary (issue 13)
+# ------------------------------------------------------------- api: one vocabulary (issue 13)
 # robot.control's own words, written out here because the protocol never imports ``robot``;
 # tests/app/test_vocabulary.py pins each to robot.control's, so neither side drifts alone.
 
@@ -559,6 +560,18 @@ def parse_server_message(raw: str | bytes) -> Welcome | HelloRefused | LeaseStat
         _SERVER_ADAPTER.validate_json(raw)
     )
     return result
+
+
+# ------------------------------------------------------- api: the protocol described (issue 13)
+
+
+def json_schemas() -> dict[str, dict[str, Any]]:
+    """JSON Schema (2020-12) of the protocol, generated from the models: ``client`` for every
+    message a client may send (:data:`ClientMessage`, as the server validates it) and
+    ``server`` for every message the server sends (:data:`ServerMessage`, as it is encoded).
+    Each message is one ``oneOf`` branch, told apart by its ``type`` constant."""
+    return {"client": TypeAdapter(ClientMessage).json_schema(mode="validation"),
+            "server": TypeAdapter(ServerMessage).json_schema(mode="serialization")}
 
 
 def encode(message: BaseModel) -> str:

@@ -15,6 +15,7 @@ from fastapi.staticfiles import StaticFiles
 
 from app import protocol
 from app.server import (
+    _routes_protocol,
     _routes_recordings,
     _routes_robot,
     _routes_session,
@@ -34,6 +35,14 @@ logger = logging.getLogger(__name__)
 
 STATIC_DIR = Path(__file__).resolve().parents[2] / "static"
 """The status page (``static/index.html`` and its script), served at ``/``."""
+
+
+_API_DESCRIPTION = (
+    "The LIMBERO robot server. REST for status, settings, the robot description, terrain "
+    "scoring and recordings; routes that change the server need the control token as a bearer "
+    "token. The robot is commanded over the WebSocket `/ws`: JSON messages of `app/protocol.py`, "
+    "whose JSON Schema is served at `GET /api/protocol/schema`."
+)
 
 
 def _record_start(hub: ServerHub, robot: RobotLink, terrain: TerrainService) -> None:
@@ -104,13 +113,13 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
                 await asyncio.to_thread(recorder.stop)
 
     app = FastAPI(title="limbero robot server", version=str(protocol.PROTOCOL_VERSION),
-                  lifespan=lifespan)
+                  description=_API_DESCRIPTION, lifespan=lifespan)
     app.state.settings = settings
     app.state.hub = hub
     app.state.robot = robot
     app.state.terrain = terrain
     for module in (_routes_session, _routes_robot, _routes_settings, _routes_terrain,
-                   _routes_recordings, _routes_ws):
+                   _routes_recordings, _routes_protocol, _routes_ws):
         app.include_router(module.router)
     app.mount("/", StaticFiles(directory=STATIC_DIR, html=True), name="static")
     return app

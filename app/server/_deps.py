@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import Depends, Header, HTTPException, status
+from fastapi import Depends, HTTPException, status
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from starlette.requests import HTTPConnection
 
 from app.server._hub import ServerHub
@@ -42,11 +43,19 @@ TerrainDep = Annotated[TerrainService, Depends(_terrain)]
 RobotDep = Annotated[RobotLink, Depends(_robot)]
 
 
+_BEARER = HTTPBearer(
+    scheme_name="control token", auto_error=False,
+    description="The server's control token (printed at start), as `Authorization: Bearer "
+                "<token>`. The WebSocket sends it in its hello instead.")
+"""The bearer scheme as OpenAPI shows it; the check itself is :func:`_authorized`."""
+
+
 def _authorized(settings: SettingsDep,
-                authorization: Annotated[str | None, Header()] = None) -> None:
+                credentials: Annotated[HTTPAuthorizationCredentials | None,
+                                       Depends(_BEARER)] = None) -> None:
     """Routes that change the server need ``Authorization: Bearer <control token>``."""
-    scheme, _, token = (authorization or "").partition(" ")
-    if scheme.lower() != "bearer" or not token_matches(token, settings.token):
+    token = credentials.credentials if credentials is not None else ""
+    if credentials is None or not token_matches(token, settings.token):
         raise HTTPException(status.HTTP_401_UNAUTHORIZED,
                             detail="send 'Authorization: Bearer <control token>'",
                             headers={"WWW-Authenticate": "Bearer"})

@@ -8,13 +8,14 @@ from fastapi import APIRouter, HTTPException, status
 from fastapi.responses import FileResponse
 
 from app.server._deps import SettingsDep
+from app.server._models import RecordingEntry, error_responses
 
 __all__ = ["router"]
 
 router = APIRouter(prefix="/api/recordings", tags=["recordings"])
 
 
-@router.get("")
+@router.get("", response_model=list[RecordingEntry])
 def list_recordings(settings: SettingsDep) -> list[dict[str, Any]]:
     """Every ``.mcap`` file, newest first, with its size [bytes]."""
     folder = settings.recordings_dir
@@ -24,7 +25,10 @@ def list_recordings(settings: SettingsDep) -> list[dict[str, Any]]:
             for p in files]
 
 
-@router.get("/{name}", response_class=FileResponse)
+@router.get("/{name}", response_class=FileResponse, responses={
+    200: {"content": {"application/octet-stream": {"schema": {"type": "string",
+                                                              "format": "binary"}}},
+          "description": "The session file (MCAP)."}, **error_responses(404)})
 def download_recording(name: str, settings: SettingsDep) -> FileResponse:
     """One session file; only names from the listing are served."""
     folder = settings.recordings_dir

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 from fastapi import APIRouter
 from fastapi.responses import Response
 
 from app.server._deps import RobotDep
+from robot import RobotDescription
 from robot.urdf import build_urdf
 
 __all__ = ["router"]
@@ -15,14 +14,15 @@ __all__ = ["router"]
 router = APIRouter(prefix="/api/robot", tags=["robot"])
 
 
-@router.get("/description")
-def description(robot: RobotDep) -> dict[str, Any]:
+@router.get("/description", response_model=RobotDescription)
+def description(robot: RobotDep) -> RobotDescription:
     """The robot description (limbs, joints, grippers, bus, masses) as JSON."""
-    result: dict[str, Any] = robot.description.model_dump(mode="json")
-    return result
+    return robot.description
 
 
-@router.get("/urdf", response_class=Response)
+@router.get("/urdf", response_class=Response, responses={200: {
+    "content": {"application/xml": {"schema": {"type": "string"}}},
+    "description": "The URDF (XML text)."}})
 def urdf(robot: RobotDep) -> Response:
     """The URDF built from the description (primitive geometry)."""
     return Response(build_urdf(robot.description), media_type="application/xml")

@@ -8,13 +8,14 @@ from fastapi import APIRouter
 
 from app import protocol
 from app.server._deps import HubDep
+from app.server._models import StatusResponse
 
 __all__ = ["router"]
 
 router = APIRouter(prefix="/api", tags=["session"])
 
 
-@router.get("/status")
+@router.get("/status", response_model=StatusResponse)
 def status(hub: HubDep) -> dict[str, Any]:
     """Session, robot, lease, clients, faults and counters."""
     telemetry = hub.last_telemetry

@@ -7,6 +7,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, HTTPException, Query, Request, status
 
 from app.server._deps import AuthorizedDep, SettingsDep, TerrainDep
+from app.server._models import TerrainJobSummary, TerrainMapResponse, error_responses
 from app.server._terrain import ScoredMap, TerrainJob, TerrainService
 
 __all__ = ["router"]
@@ -36,7 +37,12 @@ def _job_or_404(terrain: TerrainService, job_id: str) -> TerrainJob:
         raise HTTPException(status.HTTP_404_NOT_FOUND, detail=str(exc.args[0])) from None
 
 
-@router.post("", status_code=status.HTTP_202_ACCEPTED)
+@router.post("", status_code=status.HTTP_202_ACCEPTED, response_model=TerrainJobSummary,
+             responses=error_responses(401, 413, 422), openapi_extra={"requestBody": {
+                 "required": True, "description": "The scan file's bytes (.pcd, .ply, .xyz, "
+                 ".csv or .npy, as ``filename`` says).",
+                 "content": {"application/octet-stream": {"schema": {"type": "string",
+                                                                     "format": "binary"}}}}})
 async def upload_scan(request: Request, terrain: TerrainDep, settings: SettingsDep,
                       _: AuthorizedDep,
                       filename: Annotated[str, Query(max_length=100)]) -> dict[str, Any]:
@@ -52,19 +58,20 @@ async def upload_scan(request: Request, terrain: TerrainDep, settings: SettingsD
     return job.summary()
 
 
-@router.get("/jobs")
+@router.get("/jobs", response_model=list[TerrainJobSummary])
 def list_jobs(terrain: TerrainDep) -> list[dict[str, Any]]:
     """Every scoring job of this session."""
     return [job.summary() for job in terrain.jobs()]
 
 
-@router.get("/jobs/{job_id}")
+@router.get("/jobs/{job_id}", response_model=TerrainJobSummary, responses=error_responses(404))
 def job_status(job_id: str, terrain: TerrainDep) -> dict[str, Any]:
     """One job's state and progress (0..1)."""
     return _job_or_404(terrain, job_id).summary()
 
 
-@router.get("/jobs/{job_id}/map")
+@router.get("/jobs/{job_id}/map", response_model=TerrainMapResponse,
+            responses=error_responses(404, 409, 422))
 def job_map(job_id: str, terrain: TerrainDep,
             max_points: Annotated[int, Query(ge=1, le=2_000_000)] = 200_000) -> dict[str, Any]:
     """The graspability map a finished job produced (thinned to ``max_points``)."""
@@ -75,7 +82,7 @@ def job_map(job_id: str, terrain: TerrainDep,
     return _map_json(job.result, max_points)
 
 
-@router.get("/map")
+@router.get("/map", response_model=TerrainMapResponse, responses=error_responses(404, 422))
 def latest_map(terrain: TerrainDep,
                max_points: Annotated[int, Query(ge=1, le=2_000_000)] = 200_000) -> dict[str, Any]:
     """The latest scored map (the simulated wall's at start, or the last upload's)."""
