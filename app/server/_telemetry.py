@@ -10,7 +10,8 @@ from robot.control import FootholdPreview, RobotState
 
 __all__ = ["fault_reports", "preview_message", "telemetry_from_state"]
 
-_GRIP_STATES = frozenset(protocol.GRIP_STATES)
+_GRIP_STATES: frozenset[str] = frozenset(protocol.GRIP_STATES)
+"""What the wire can name; any other robot grip state goes out as ``unknown``."""
 
 
 def _finite_or_none(value: float | None) -> float | None:
