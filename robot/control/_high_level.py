@@ -4,7 +4,10 @@ It sees the robot through a :class:`ControlView` (the latest estimate), checks a
 the safety rules on it, and if accepted installs a primitive: a swing (lift, transfer, descend,
 align), a jog, a grip, a release or a base move. Every tick :meth:`HighLevelController.step`
 runs the primitives and returns the goal of every servo. Requests that need the bus itself
-(torque, reboot) are queued in :attr:`HighLevelController.bus_requests` for the bus's thread.
+(torque, reboot) are queued for the bus's thread; the owner of the bus takes them with
+:meth:`HighLevelController.take_bus_requests` and hands news back with
+:meth:`~HighLevelController.report` and :meth:`~HighLevelController.request`, never by writing
+the controller's fields.
 Nothing here waits on hardware, so checks are synchronous and cheap.
 """
 
@@ -304,6 +307,20 @@ class HighLevelController:
             f"{test.limb} pull test {'passed: grip verified' if passed else 'failed: no hold'}"
             f" ({reason})"
         )
+
+    # ---- what the owner of the bus hands in and takes out -------------------------------
+    def request(self, request: BusRequest) -> None:
+        """Queue a request only the bus's thread may run (the owner's own, e.g. a re-arm)."""
+        self.bus_requests.append(request)
+
+    def take_bus_requests(self) -> list[BusRequest]:
+        """The queued bus requests, oldest first; the queue is empty afterwards."""
+        taken, self.bus_requests = self.bus_requests, []
+        return taken
+
+    def report(self, event: str) -> None:
+        """Make ``event`` (words an operator reads: a slip, a finished reboot) the last event."""
+        self.last_event = event
 
     def hold(self, measured: Mapping[str, ServoReading], servos: list[str] | None = None) -> None:
         """Make the present positions of ``servos`` (default all) their goals."""

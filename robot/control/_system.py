@@ -413,7 +413,7 @@ class RobotSystem:
                 )
             self._estimate = estimate
             for event in estimate.events:
-                self.controller.last_event = event
+                self.controller.report(event)
             for slip in estimate.slips:  # a slip or a fall: freeze and hold, grips closed
                 self.controller.freeze(slip, now)
             new = sorted(set(faults) - set(self._known_faults))
@@ -425,7 +425,7 @@ class RobotSystem:
                 )
             if BUS_FAULT in self._known_faults and BUS_FAULT not in faults and self.watchdog_s:
                 # the chain answers again; servos that heard nothing meanwhile stopped
-                self.controller.bus_requests.append(BusRequest("rearm"))
+                self.controller.request(BusRequest("rearm"))
             self._known_faults = faults
             limp = [name for name in faults if name in measured]
             follow = limp + (list(measured) if not self._torque_enabled else [])
@@ -459,8 +459,7 @@ class RobotSystem:
     # ---- bus requests --------------------------------------------------------------------
     def _start_requests(self) -> None:
         assert self._joints is not None
-        while self.controller.bus_requests:
-            request = self.controller.bus_requests.pop(0)
+        for request in self.controller.take_bus_requests():
             if request.kind == "reboot":
                 assert request.servo is not None
                 future = self._joints.reboot(request.servo)
@@ -487,13 +486,13 @@ class RobotSystem:
             retry = isinstance(error, BusError | ValueError)
             if retry and request.attempt < REQUEST_ATTEMPTS:
                 logger.info("%s of %s lost a reply (%s); trying again", request.kind, target, error)
-                self.controller.bus_requests.append(
+                self.controller.request(
                     BusRequest(request.kind, request.servo, request.attempt + 1)
                 )
                 continue
             if error is not None:
-                self.controller.last_event = f"{request.kind} of {target} failed: {error}"
-                logger.warning(self.controller.last_event)
+                self.controller.report(f"{request.kind} of {target} failed: {error}")
+                logger.warning("%s of %s failed: %s", request.kind, target, error)
                 if request.kind == "torque_on":
                     self._torque_enabled = False
                 continue
@@ -503,12 +502,12 @@ class RobotSystem:
             if request.kind == "rearm":  # housekeeping: the operator's last event stays
                 logger.info("servo watchdogs re-armed, goals resent")
                 continue
-            self.controller.last_event = f"{request.kind} of {target} done"
-            logger.info(self.controller.last_event)
+            self.controller.report(f"{request.kind} of {target} done")
+            logger.info("%s of %s done", request.kind, target)
             if request.kind == "reboot" and self.watchdog_s:
                 # the bus thread stood still while the servo booted: the others heard nothing
                 # and their watchdogs may have tripped
-                self.controller.bus_requests.append(BusRequest("rearm"))
+                self.controller.request(BusRequest("rearm"))
         self._pending = still
 
     # ---- snapshots -----------------------------------------------------------------------
