@@ -592,7 +592,13 @@ class HighLevelController:
 
     # ---- base motion ------------------------------------------------------------------------
     def _move_base(self, command: MoveBase, view: ControlView) -> CommandResult:
-        result = safety.first_refusal(self._can_move(view), self._idle())
+        displacement_world = np.array(command.displacement_world)
+        distance = float(np.linalg.norm(displacement_world))
+        # a move into the rock is refused for what it is, whatever else is going on
+        result = safety.first_refusal(
+            self._can_move(view), self.check_base_path(view.T_world_base, displacement_world),
+            self._idle(),
+        )
         if not result.accepted:
             return result
         if self.grippers:
@@ -606,11 +612,6 @@ class HighLevelController:
                 "too_few_grips",
                 f"the base moves only with all four grips verified by a pull test ({states})",
             )
-        displacement_world = np.array(command.displacement_world)
-        distance = float(np.linalg.norm(displacement_world))
-        clear = self.check_base_path(view.T_world_base, displacement_world)
-        if not clear.accepted:
-            return clear
         reach, plan = self.low_level.base_move(
             view.q_by_limb(self.description), view.T_world_base, displacement_world,
             command.duration_s or 0.0,

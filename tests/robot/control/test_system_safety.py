@@ -87,10 +87,11 @@ def test_a_base_move_onto_a_scanned_rock_is_refused(description):
     sim = simulated_system(description, block_terrain((0.0, 0.0), 0.06),
                            settings=ControlSettings())
     try:
-        verified_at_start(sim)
         normal = sim.state().T_world_base[:3, 2]
-        refused = sim.submit(cmd.MoveBase(_v(-0.03 * normal)))
+        refused = sim.submit(cmd.MoveBase(_v(-0.03 * normal)))  # checked before anything else
         assert refused.code == "terrain_clearance", refused.message
+        assert "within 0.5 cm of the rock" in refused.message
+        verified_at_start(sim)
         up = sim.state().T_world_base[:3, 0]
         result = sim.submit(cmd.MoveBase(_v(0.01 * up), duration_s=1.0))
         assert result.accepted, result.message  # along the wall, clear of the block
