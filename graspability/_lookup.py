@@ -110,6 +110,13 @@ class GraspabilityLookup:
             return None, None
         return float(self.score[idx].max()), bool(self.graspable[idx].any())
 
+    def heights_under(self, point: ArrayLike, radius_m: float) -> NDArray[np.float64]:
+        """Heights [m, along the wall normal] of the scored points within ``radius_m`` of
+        ``point`` in the wall plane."""
+        s, t, _ = self.wall.to_wall(np.asarray(point, dtype=float).reshape(3))
+        idx = self._tree_wall.query_ball_point([s, t], float(radius_m))
+        return np.asarray(self.height[idx], dtype=float)
+
     def height_under(self, point: ArrayLike, radius_m: float | None = None) -> float:
         """Surface height [m, along the wall normal] under ``point`` (see the module text)."""
         s, t, _ = self.wall.to_wall(np.asarray(point, dtype=float).reshape(3))

@@ -30,7 +30,7 @@ from robot.control import (
     simulated_system,
 )
 from robot.control import commands as robot_commands
-from robot.sim import ClimbingModel, EmulatedChain
+from robot.sim import ClimbingModel, EmulatedChain, WeakHolds
 
 __all__ = ["RobotLink"]
 
@@ -89,9 +89,11 @@ class RobotLink:
         start = self.settings.start_on_wall_m
         if start is None:
             start = self._standable_start() if self.terrain is not None else (0.0, 0.0)
+        weak = WeakHolds(self.settings.sim_weak_hold_seed, self.settings.sim_weak_hold_fraction)
         return simulated_system(self.description, self.terrain,
                                 incline_deg=self.settings.incline_deg,
-                                baudrate=self.settings.baudrate, start_on_wall_m=start)
+                                baudrate=self.settings.baudrate, start_on_wall_m=start,
+                                weak_holds=weak)
 
     def _standable_start(self) -> tuple[float, float]:
         """The place nearest the wall's origin where all four feet stand on scanned terrain

@@ -46,6 +46,12 @@ class ServerSettings(BaseSettings):
     flat_wall: bool = False
     """Simulate a flat wall where every grip holds (no terrain, no scoring at start)."""
     incline_deg: Annotated[float, Field(gt=0.0, le=90.0)] = 60.0
+    # -- world (#11): hidden weak holds of the simulated wall (robot.sim.WeakHolds)
+    sim_weak_hold_fraction: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
+    """Share of the simulated wall's 3 cm squares that are weak (brittle or slippery), hidden
+    from the map and the control (``LIMBERO_SIM_WEAK_HOLD_FRACTION``)."""
+    sim_weak_hold_seed: Annotated[int, Field(ge=0, le=2**31 - 1)] = 0
+    """Seed of the weak holds: the same seed, the same wall (``LIMBERO_SIM_WEAK_HOLD_SEED``)."""
     gripper: str = "limbero"
     telemetry_rate_hz: Annotated[float, Field(ge=1.0, le=200.0)] = 50.0
     heartbeat_timeout_s: Annotated[float, Field(gt=0.05, le=5.0)] = 0.5

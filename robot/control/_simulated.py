@@ -8,7 +8,7 @@ from typing import Any
 from robot._description import RobotDescription, load_robot_description
 from robot.control._settings import ControlSettings
 from robot.control._system import RobotSystem
-from robot.sim import ClimbingModel, EmulatedChain
+from robot.sim import ClimbingModel, EmulatedChain, WeakHolds
 
 logger = logging.getLogger(__name__)
 
@@ -69,17 +69,20 @@ def simulated_system(
     baudrate: int = 4_000_000,
     start_on_wall_m: tuple[float, float] = (0.0, 0.0),
     grasp_threshold: int = 90,
+    weak_holds: WeakHolds | None = None,
 ) -> SimulatedRobotSystem:
     """Start an emulated chain with a climbing model behind it; return a started system on it.
 
     The robot starts hand-placed at ``start_on_wall_m`` (base centre, [m] along W's x and
     up-slope) in its nominal stance with all four grippers closed on the rock. ``terrain`` (a
     scored terrain in W) decides where grips hold; None is a flat wall that holds everywhere.
+    ``weak_holds`` seeds hidden weak holds in the wall (``robot.sim.WeakHolds``).
     """
     description = description or load_robot_description()
     world = ClimbingModel(
         description, terrain=terrain, incline_deg=incline_deg,
         grasp_threshold=grasp_threshold, start_on_wall_m=start_on_wall_m,
+        weak_holds=weak_holds,
     )
     chain = EmulatedChain(
         description.motor_specs(), world, baudrate=baudrate,

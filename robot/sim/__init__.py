@@ -2,6 +2,15 @@
 
 from robot.sim._climbing import ClimbingModel
 from robot.sim._emulator import EmulatedChain, Exchange
+from robot.sim._grip_capacity import GripCapacity, GripCapacityModel, WeakHolds
 from robot.sim._load_model import LoadModel
 
-__all__ = ["ClimbingModel", "EmulatedChain", "Exchange", "LoadModel"]
+__all__ = [
+    "ClimbingModel",
+    "EmulatedChain",
+    "Exchange",
+    "GripCapacity",
+    "GripCapacityModel",
+    "LoadModel",
+    "WeakHolds",
+]

@@ -42,6 +42,13 @@ from robot.kinematics import (
     limb_inverse,
     rigid_fit,
 )
+from robot.sim._grip_capacity import (
+    MIN_HOLD_SCORE,
+    GripCapacity,
+    GripCapacityModel,
+    WeakHolds,
+)
+from robot.sim._start import START_SEARCH_RADIUS_M, start_footholds
 from robot.statics import solve_stance
 
 logger = logging.getLogger(__name__)
@@ -63,6 +70,10 @@ def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.eye(3) + vx + vx @ vx / (1.0 + c)
 
 
+_LOOKUPS: dict[tuple[int, float, float, int], tuple[Any, GraspabilityLookup]] = {}
+"""The last terrain's lookup (holding the terrain, so its id stays its own)."""
+
+
 class _Surface:
     """Where the rock is: the flat wall (holds everywhere), or a scored terrain's points (W)
     judged by the one rule of :class:`graspability.GraspabilityLookup`."""
@@ -76,11 +87,18 @@ class _Surface:
         self.lookup: GraspabilityLookup | None = None
         if terrain is None:
             return
+        key = (id(terrain), radius_m, wall.incline_deg, threshold)
+        cached = _LOOKUPS.get(key)
+        if cached is not None and cached[0] is terrain:
+            self.lookup = cached[1]
+            return
         try:
             self.lookup = GraspabilityLookup(terrain, radius_m, wall=wall,
                                              threshold_percent=threshold)
         except ValueError as exc:
             raise ConfigError(str(exc)) from exc
+        _LOOKUPS.clear()  # one terrain at a time: a server searching for a start reuses it
+        _LOOKUPS[key] = (terrain, self.lookup)
 
     def height_under(self, point_w: np.ndarray, radius_m: float) -> float:
         """Surface height [m, along n] under ``point_w`` (0 on the flat wall)."""
@@ -126,6 +144,9 @@ class ClimbingModel:
         statics_period_s: float = 0.005,
         bite_torque_nm: float = 1.0,
         gravity_m_s2: float = 9.81,
+        weak_holds: WeakHolds | None = None,
+        min_hold_score: float = MIN_HOLD_SCORE,
+        start_search_radius_m: float = START_SEARCH_RADIUS_M,
     ) -> None:
         if not 0.0 < incline_deg <= 90.0:
             raise ConfigError(f"incline_deg must be in (0, 90], got {incline_deg}")
@@ -145,6 +166,15 @@ class ClimbingModel:
         self.wall = WallFrame(self.incline_deg)
         self._surface = _Surface(self.wall, terrain, self.grasp_threshold,
                                  description.gripper.grasp_search_radius_m)
+        self.weak_holds = weak_holds
+        self.start_search_radius_m = float(start_search_radius_m)
+        self._capacity_model = {
+            limb.name: GripCapacityModel(
+                limb.gripper, self._surface.lookup, wall=self.wall, weak=weak_holds,
+                min_hold_score=min_hold_score,
+            )
+            for limb in description.limbs
+        }
         self._specs = description.motor_specs()
         self._limbs = description.limbs
         self._limb_by_name = {limb.name: limb for limb in self._limbs}
@@ -154,40 +184,41 @@ class ClimbingModel:
     # ---- start state ----------------------------------------------------------------------
     def _place(self, start_on_wall_m: tuple[float, float]) -> None:
         surface = self._surface
-        x_axis, up, n = surface.x_axis, surface.up_slope, surface.normal
+        n = surface.normal
         rotation = surface.wall.base_rotation  # base x up-slope, z out of the wall
-        centre = start_on_wall_m[0] * x_axis + start_on_wall_m[1] * up
         nominal_feet = {
             limb.name: limb_chain(limb, limb.nominal_stance.as_array()).foot_in_base
             for limb in self._limbs
         }
-        heights = {}
-        for limb in self._limbs:
-            foot = nominal_feet[limb.name]
-            planar = centre + rotation @ np.array([foot[0], foot[1], 0.0])
-            h = surface.height_under(planar, limb.gripper.grasp_search_radius_m)
-            if not math.isfinite(h):
-                raise ConfigError(
-                    f"no terrain under {limb.name}'s foot at the start location {start_on_wall_m}"
-                )
-            heights[limb.name] = (planar, h)
+        feet = start_footholds(self.description, surface.wall, surface.lookup, start_on_wall_m,
+                               search_radius_m=self.start_search_radius_m,
+                               capacity_n=lambda foot, name: self._capacity_model[name]
+                               .at(foot).force_n,
+                               min_capacity_n=0.5 * self.description.total_mass_kg
+                               * float(np.linalg.norm(self.gravity_world)))
+        centre = surface.wall.from_wall([start_on_wall_m[0], start_on_wall_m[1], 0.0])
         base_height = -float(np.mean([f[2] for f in nominal_feet.values()]))
-        origin = centre + (float(np.mean([h for _, h in heights.values()])) + base_height) * n
+        mean_height = float(np.mean([surface.wall.height(f) for f in feet.values()]))
+        origin = centre + (mean_height + base_height) * n
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = rotation, origin
         self._T = T
         self._q: dict[str, np.ndarray] = {}
         self._anchor: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         for limb in self._limbs:
-            planar, h = heights[limb.name]
-            foot_w = planar + h * n
+            foot_w = feet[limb.name]
             try:
                 q = limb_inverse(limb, rotation.T @ (foot_w - origin), np.array([0.0, 0.0, 1.0]))
             except UnreachableError as exc:
-                raise ConfigError(f"cannot place the robot at {start_on_wall_m}: {exc}") from exc
+                raise ConfigError(
+                    f"cannot place the robot at {start_on_wall_m}: {limb.name}: {exc}"
+                ) from exc
             self._q[limb.name] = q
             self._anchor[limb.name] = (foot_w, n.copy())
         self._grip: dict[str, GripTruth] = {limb.name: "gripped" for limb in self._limbs}
+        self._capacity: dict[str, GripCapacity] = {
+            name: self._capacity_model[name].at(a[0]) for name, a in self._anchor.items()
+        }
         self._closure = {limb.name: 1.0 for limb in self._limbs}
         self._feet_world = {name: a[0].copy() for name, a in self._anchor.items()}
         self._forces: dict[str, np.ndarray] = {}
@@ -237,6 +268,11 @@ class ClimbingModel:
         """Force [N, W] the terrain applies on each gripped foot, as of the last solve."""
         with self._lock:
             return {name: f.copy() for name, f in self._forces.items()}
+
+    def grip_capacities(self) -> dict[str, GripCapacity]:
+        """What each held grip can hold at its spot (truth: includes hidden weak holds)."""
+        with self._lock:
+            return dict(self._capacity)
 
     @property
     def fallen(self) -> bool:
@@ -314,6 +350,7 @@ class ClimbingModel:
                 logger.info("%s: gripper opened (%s -> open)", name, state)
                 self._grip[name] = "open"
                 self._anchor.pop(name, None)
+                self._capacity.pop(name, None)
                 changed = True
             elif state == "open" and closed:
                 feet = feet or self._current_feet()
@@ -324,13 +361,16 @@ class ClimbingModel:
                 if gap > grip.contact_tolerance_m:
                     logger.info("%s: closed %.4f m off the surface: holds nothing", name, gap)
                     self._grip[name] = "slipped"
-                elif not self._surface.graspable_at(foot_w):
-                    logger.info("%s: closed on ungraspable terrain: slips", name)
+                elif not (capacity := self._capacity_model[name].at(foot_w)).holds:
+                    logger.info("%s: closed on rock that cannot hold (score %s): slips",
+                                name, capacity.score)
                     self._grip[name] = "slipped"
                 else:
-                    logger.info("%s: gripped at %s", name, foot_w.round(4).tolist())
+                    logger.info("%s: gripped at %s (holds %.0f N / %.1f N·m)", name,
+                                foot_w.round(4).tolist(), capacity.force_n, capacity.moment_nm)
                     self._grip[name] = "gripped"
                     self._anchor[name] = (foot_w.copy(), normal_w.copy())
+                    self._capacity[name] = capacity
                 changed = True
         if not self._anchor and not self._fallen:
             logger.warning("no grip holds the robot: it has fallen")
@@ -422,20 +462,22 @@ class ClimbingModel:
                 for joint_name, value in zip(limb.joint_names, tau.tolist(), strict=True):
                     torques[joint_name] += value
                 forces[name] = force
-                grip = limb.gripper
-                if (
-                    float(np.linalg.norm(force)) > grip.holding_force_n
-                    or float(np.linalg.norm(moment)) > grip.holding_moment_nm
-                ):
-                    slipped.append(
-                        (name, float(np.linalg.norm(force)), float(np.linalg.norm(moment)))
-                    )
+                load_n = float(np.linalg.norm(force))
+                why = self._capacity[name].exceeded_by(load_n, float(np.linalg.norm(moment)))
+                if why is not None:
+                    slipped.append((name, why, load_n))
             if not slipped or self._hand_held:
                 break
-            for name, f, m in slipped:
-                logger.warning("%s slips: %.1f N / %.2f N·m beyond the grip's capacity", name, f, m)
+            for name, why, load_n in slipped:
+                logger.warning("%s slips: %s", name, why)
+                capacity = self._capacity[name]
+                broke = capacity.break_load_n is not None and load_n > capacity.break_load_n
+                if broke and self.weak_holds is not None:
+                    s_m, t_m, _ = self.wall.to_wall(self._anchor[name][0])
+                    self.weak_holds.break_at(float(s_m), float(t_m))
                 self._grip[name] = "slipped"
                 self._anchor.pop(name)
+                self._capacity.pop(name, None)
             if not self._anchor:
                 logger.warning("no grip holds the robot: it has fallen")
                 self._fallen = True
