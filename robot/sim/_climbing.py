@@ -1,25 +1,33 @@
 """The quasi-static climbing world behind the emulated chain: wall, grips, gravity and loads.
 
-Gripping feet are fixed to the terrain (position and palm normal; the passive palm yaw is free).
-The base pose follows from the gripping limbs' kinematics by a rigid fit of their FK feet to the
-anchored ones; swing feet move with the base. Gravity on base and limbs (least-norm statics over
-the gripping feet) plus the squeeze from any misfit of the closed chain (a spring of
-``grip_stiffness_n_m`` per foot) load the joints; the servo horns feel that load through their
-reducers. A gripper that closes (past ``grip_closed_fraction`` of its travel) while its palm
-touches the surface holds only where the terrain is graspable; otherwise it closes on nothing and
-is ``"slipped"``. The spines resist a gripper only while it closes further into the bite (that
-current rise is how the controller knows it bit); a gripper standing still carries nothing: its
-worm self-locks against the cable tension, so the motor needs no holding current (the paper's
-reason for the worm). A held foot whose force or moment exceeds the grip's capacity slips too.
-With no grip left the robot has fallen (it hangs on its safety rope: no more loads). A limb with
-any joint whose torque is off (cut, or an overloaded servo) is limp: its grip still anchors the
-foot but it carries no load, so the other stance limbs take its share (the paper's cascading
-overloads).
-The robot starts placed by hand: until every joint servo has had torque on, the hand holds it
-(no limb is limp, no grip slips), so switching the servos on one by one cannot drop it.
+Gripping feet are held by the rock (position and palm normal; the passive palm yaw is free).
+The servos are position-controlled springs (``robot.sim._compliance``): the base pose and the
+stance limbs' true joint angles settle where the joint springs (about the motors' positions),
+the grips and gravity balance, so the load sharing follows from stiffness and position errors,
+and a base move the limbs do not follow exactly squeezes the chain. Swing limbs hang from the
+base, deflected by their own weight. The horns feel the motors' torques through their
+reducers; where they really are (motor + deflection) is
+:meth:`ClimbingModel.present_horn_positions_rad`.
 
-Frames: the wall and a scored terrain's points are in the world frame W (docs/architecture.md):
-the wall passes through the origin, contains W's x axis, rises at ``incline_deg``.
+A gripper that closes (past ``grip_closed_fraction`` of its travel) while its palm touches the
+surface holds what the rock under the palm can hold (``robot.sim._grip_capacity``: nothing below
+a score of 50, up to 150 N / 10 N·m); otherwise it closes on nothing and is ``"slipped"``. The
+spines resist a gripper only while it closes further into the bite (that current rise is how
+the controller knows it bit); a gripper standing still carries nothing: its worm self-locks
+against the cable tension, so the motor needs no holding current (the paper's reason for the
+worm). A held foot whose force or moment exceeds its grip's capacity comes off the rock: the
+anchor is gone and the chain re-settles, which the encoders and currents show. A limb with any
+joint whose torque is off (cut, or an overloaded servo) is limp: its grip still holds the foot
+but it carries no load, so the other stance limbs take its share (the paper's cascading
+overloads). With no grip that carries the robot it falls onto its safety rope (an anchor
+``rope_anchor_up_m`` up-slope of the start, ``rope_slack_m`` of slack): the base slides down the
+wall and every limb hangs; a servo with torque off is then backdriven by its limb's weight.
+The robot starts placed by hand on graspable holds (``robot.sim._start``): until every joint
+servo has had torque on, the hand holds it (no limb is limp, no grip slips), so switching the
+servos on one by one cannot drop it.
+
+Frames: the wall and a scored terrain's points are in the world frame W
+(``graspability.WallFrame``).
 """
 
 from __future__ import annotations
@@ -27,6 +35,8 @@ from __future__ import annotations
 import logging
 import math
 import threading
+import time
+from collections import deque
 from collections.abc import Mapping
 from typing import Any, Literal
 
@@ -34,13 +44,17 @@ import numpy as np
 
 from graspability import GraspabilityLookup, WallFrame
 from robot._description import RobotDescription
-from robot.errors import ConfigError, StaticsError, UnreachableError
+from robot.errors import ConfigError, UnreachableError
 from robot.kinematics import (
-    foot_torques_for_chain,
-    gravity_torques_for_chain,
     limb_chain,
     limb_inverse,
-    rigid_fit,
+)
+from robot.sim._compliance import (
+    DEFAULT_P_GAIN,
+    ClosedChain,
+    JointSprings,
+    Settled,
+    horn_stiffness_nm_per_rad,
 )
 from robot.sim._grip_capacity import (
     MIN_HOLD_SCORE,
@@ -49,7 +63,6 @@ from robot.sim._grip_capacity import (
     WeakHolds,
 )
 from robot.sim._start import START_SEARCH_RADIUS_M, start_footholds
-from robot.statics import solve_stance
 
 logger = logging.getLogger(__name__)
 
@@ -57,18 +70,10 @@ GripTruth = Literal["gripped", "open", "slipped"]
 """Truth of one gripper: holding the rock, open, or closed without holding (missed or slipped)."""
 
 _TICKS_PER_RAD = 4096.0 / (2.0 * math.pi)
-_NORMAL_LEVER_M = 0.05  # a gripped palm's normal enters the rigid fit as a point this far out
 
 
-def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The smallest rotation taking unit vector ``a`` onto unit vector ``b``."""
-    v = np.cross(a, b)
-    c = float(a @ b)
-    if np.linalg.norm(v) < 1e-12:
-        return np.eye(3)  # parallel (antiparallel cannot happen for a held palm)
-    vx = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-    return np.eye(3) + vx + vx @ vx / (1.0 + c)
-
+_COLLAPSE_SOLVES = 3
+"""Solves in a row that do not settle before the chain counts as collapsing (a joint yields)."""
 
 _LOOKUPS: dict[tuple[int, float, float, int], tuple[Any, GraspabilityLookup]] = {}
 """The last terrain's lookup (holding the terrain, so its id stays its own)."""
@@ -126,7 +131,7 @@ class ClimbingModel:
     start_on_wall_m : where the robot is placed by hand: base centre's (x, up-slope) coordinates
         on the wall [m]; it starts in the nominal stance, all four feet gripped.
     grip_stiffness_n_m : spring [N/m] of a held foot against the closed chain's misfit.
-    statics_period_s : the statics are re-solved at most this often [s] while nothing changes
+    statics_period_s : the closed chain is re-settled at most this often [s] while nothing changes
         but the joint angles (quasi-static; a grip event re-solves at once).
     bite_torque_nm : horn torque [N·m] the spines resist with when the gripper closes on rock
         (the current rise that tells the estimator it bit); only while it is closing.
@@ -140,18 +145,22 @@ class ClimbingModel:
         grasp_threshold: int = 90,
         *,
         start_on_wall_m: tuple[float, float] = (0.0, 0.0),
-        grip_stiffness_n_m: float = 5000.0,
-        statics_period_s: float = 0.005,
+        grip_stiffness_n_m: float = 1.0e5,
+        statics_period_s: float = 0.01,
         bite_torque_nm: float = 1.0,
         gravity_m_s2: float = 9.81,
         weak_holds: WeakHolds | None = None,
         min_hold_score: float = MIN_HOLD_SCORE,
         start_search_radius_m: float = START_SEARCH_RADIUS_M,
+        rope_anchor_up_m: float = 0.3,
+        rope_slack_m: float = 0.15,
     ) -> None:
         if not 0.0 < incline_deg <= 90.0:
             raise ConfigError(f"incline_deg must be in (0, 90], got {incline_deg}")
         if not 0 <= grasp_threshold <= 100:
             raise ConfigError(f"grasp_threshold must be a percent in 0..100, got {grasp_threshold}")
+        if rope_anchor_up_m < 0 or rope_slack_m < 0:
+            raise ConfigError("rope_anchor_up_m and rope_slack_m must be >= 0")
         if grip_stiffness_n_m <= 0 or statics_period_s < 0 or bite_torque_nm < 0:
             raise ConfigError(
                 "grip_stiffness_n_m must be > 0, statics_period_s and bite_torque_nm >= 0"
@@ -179,6 +188,25 @@ class ClimbingModel:
         self._limbs = description.limbs
         self._limb_by_name = {limb.name: limb for limb in self._limbs}
         self._lock = threading.Lock()
+        self._default_horn_k = {
+            joint.id: horn_stiffness_nm_per_rad(
+                description.servo_model(joint.model).stall_torque_nm, DEFAULT_P_GAIN
+            )
+            for limb in description.limbs
+            for joint in limb.joints
+        }
+        self._joint_limits = {
+            limb.name: np.array([description.stall_torque_joint_nm(j.name) for j in limb.joints])
+            for limb in description.limbs
+        }
+        self._chain = ClosedChain(description, self.gravity_world,
+                                  grip_stiffness_n_m=self.grip_stiffness_n_m)
+        self.rope_anchor_up_m = float(rope_anchor_up_m)
+        self.rope_length_m = float(rope_anchor_up_m + rope_slack_m)
+        self.events: deque[str] = deque(maxlen=100)
+        """What happened in the world (slips, falls), newest last (truth)."""
+        self.solves = 0
+        self.solve_seconds = 0.0
         self._place(start_on_wall_m)
 
     # ---- start state ----------------------------------------------------------------------
@@ -228,8 +256,29 @@ class ClimbingModel:
         self._last_horns: dict[int, float] | None = None
         self._last_enabled: dict[int, bool] | None = None
         self._since_solve_s = math.inf
+        self._last_stiffness: dict[int, float] | None = None
+        self._unsettled = False
+        self._dirty = True
+        self._unsettled_solves = 0
         self._start_q = {name: q.copy() for name, q in self._q.items()}
         self._chains = {limb.name: limb_chain(limb, self._q[limb.name]) for limb in self._limbs}
+        self._springs = {
+            limb.name: JointSprings(
+                self._q[limb.name].copy(),
+                np.array([self._default_horn_k[j.id] * self._specs[j.name].reduction ** 2
+                          * self._specs[j.name].efficiency for j in limb.joints]),
+                self._joint_limits[limb.name],
+            )
+            for limb in self._limbs
+        }
+        self._motor_torques: dict[str, np.ndarray] = {}
+        self._moments: dict[str, np.ndarray] = {}
+        self._present_horns = {
+            joint.id: self._specs[joint.name].joint_to_horn(float(q))
+            for limb in self._limbs
+            for joint, q in zip(limb.joints, self._q[limb.name], strict=True)
+        }
+        self._rope_anchor = T[:3, 3] + self.rope_anchor_up_m * self.wall.up_slope
 
     def start_joint_positions(self) -> dict[str, np.ndarray]:
         """The ``(4,)`` joint angles [rad] per limb of the hand-placed start stance."""
@@ -269,6 +318,25 @@ class ClimbingModel:
         with self._lock:
             return {name: f.copy() for name, f in self._forces.items()}
 
+    def foot_moments_world(self) -> dict[str, np.ndarray]:
+        """Moment [N·m, W] the terrain applies on each gripped foot, as of the last solve."""
+        with self._lock:
+            return {name: m.copy() for name, m in self._moments.items()}
+
+    def joint_positions(self) -> dict[str, np.ndarray]:
+        """The true ``(4,)`` joint angles [rad] per limb (the servos' deflection included)."""
+        with self._lock:
+            return {name: q.copy() for name, q in self._q.items()}
+
+    def joint_torques(self) -> dict[str, float]:
+        """Torque [N·m] each joint's motor applies, by joint name, as of the last solve."""
+        with self._lock:
+            out: dict[str, float] = {}
+            for limb in self._limbs:
+                tau = self._motor_torques.get(limb.name, np.zeros(4))
+                out.update(zip(limb.joint_names, tau.tolist(), strict=True))
+            return out
+
     def grip_capacities(self) -> dict[str, GripCapacity]:
         """What each held grip can hold at its spot (truth: includes hidden weak holds)."""
         with self._lock:
@@ -286,48 +354,74 @@ class ClimbingModel:
         horn_positions_rad: Mapping[int, float],
         torque_enabled: Mapping[int, bool],
         dt_s: float,
+        *,
+        stiffness_nm_per_rad: Mapping[int, float] | None = None,
     ) -> dict[int, float]:
-        """External load [N·m] on each horn (the servo must produce the opposite to hold)."""
+        """External load [N·m] on each horn (the servo must produce the opposite to hold).
+
+        ``horn_positions_rad`` are the motors' positions (the springs' rest angles);
+        ``stiffness_nm_per_rad`` each servo's horn stiffness (default: the factory P gain).
+        :meth:`present_horn_positions_rad` then gives where the horns really are.
+        """
         with self._lock:
-            if self._fallen:
-                return {}
             self._since_solve_s += max(0.0, float(dt_s))
             horns = dict(horn_positions_rad)
             enabled = dict(torque_enabled)
-            moved = horns != self._last_horns or enabled != self._last_enabled
+            stiffness = dict(stiffness_nm_per_rad or {})
+            moved = (horns != self._last_horns or enabled != self._last_enabled
+                     or stiffness != self._last_stiffness)
             self._last_horns, self._last_enabled = horns, enabled
+            self._last_stiffness = stiffness
             before = dict(self._closure)
             if moved:
-                self._read_servos(horns)
+                self._read_servos(horns, enabled, stiffness)
             changed = self._update_grips()
-            if self._fallen:
-                return {}
-            if changed or (moved and self._since_solve_s >= self.statics_period_s):
+            self._dirty = self._dirty or moved  # a change waits for the period, never lost
+            if changed or self._unsettled or (
+                self._dirty and self._since_solve_s >= self.statics_period_s
+            ):
+                self._dirty = False
                 self._since_solve_s = 0.0
+                started = time.perf_counter()
                 self._loads = self._solve(enabled)
-                if self._fallen:
-                    return {}
+                self.solve_seconds += time.perf_counter() - started
+                self.solves += 1
             loads = dict(self._loads)
             for limb in self._limbs:  # the worm holds a gripper that is not closing
                 if self._closure[limb.name] <= before[limb.name] + 1e-9:
                     loads[limb.gripper_id] = 0.0
             return loads
 
-    def _read_servos(self, horns: Mapping[int, float]) -> None:
+    def present_horn_positions_rad(self) -> dict[int, float]:
+        """Where each joint servo's horn really is [rad]: the motor's position plus the
+        deflection its load causes (as of the last solve); grippers are not listed."""
+        with self._lock:
+            return dict(self._present_horns)
+
+    def _read_servos(self, horns: Mapping[int, float], enabled: Mapping[int, bool],
+                     stiffness: Mapping[int, float]) -> None:
         for limb in self._limbs:
-            q = self._q[limb.name].copy()
-            for k, joint in enumerate(limb.joints):
+            q = self._springs[limb.name].q_motor.copy()
+            k = np.zeros(4)
+            for j, joint in enumerate(limb.joints):
+                spec = self._specs[joint.name]
                 if joint.id in horns:
-                    q[k] = self._specs[joint.name].horn_to_joint(float(horns[joint.id]))
-            self._q[limb.name] = q
-            self._chains[limb.name] = limb_chain(limb, q)
+                    q[j] = spec.horn_to_joint(float(horns[joint.id]))
+                horn_k = stiffness.get(joint.id, self._default_horn_k[joint.id])
+                on = enabled.get(joint.id, True)
+                if self._hand_held and not on:
+                    horn_k = self._default_horn_k[joint.id]  # the hand holds the pose
+                elif not on:
+                    horn_k = 0.0
+                k[j] = horn_k * spec.reduction**2 * spec.efficiency
+            self._springs[limb.name] = JointSprings(q, k, self._joint_limits[limb.name])
             if limb.gripper_id in horns:
                 self._closure[limb.name] = limb.gripper.closure_fraction(
                     float(horns[limb.gripper_id])
                 )
 
     def _current_feet(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        """FK foot and palm normal of every limb in W at the current base pose."""
+        """FK foot and palm normal of every limb in W at the current base pose and angles."""
         rotation, origin = self._T[:3, :3], self._T[:3, 3]
         feet = {}
         for limb in self._limbs:
@@ -353,6 +447,10 @@ class ClimbingModel:
                 self._capacity.pop(name, None)
                 changed = True
             elif state == "open" and closed:
+                if self._fallen:
+                    self._grip[name] = "slipped"  # hanging on the rope, the palm is off the rock
+                    changed = True
+                    continue
                 feet = feet or self._current_feet()
                 foot_w, normal_w = feet[name]
                 gap = float(foot_w @ self._surface.normal) - self._surface.height_under(
@@ -372,131 +470,108 @@ class ClimbingModel:
                     self._anchor[name] = (foot_w.copy(), normal_w.copy())
                     self._capacity[name] = capacity
                 changed = True
-        if not self._anchor and not self._fallen:
-            logger.warning("no grip holds the robot: it has fallen")
-            self._fallen = True
         return changed
 
-    def _fit_base(self) -> None:
-        """Base pose from the anchored feet (rigid fit of their FK)."""
-        chains = self._chains
-        if len(self._anchor) >= 2:
-            src, dst = [], []
-            for name, (foot_w, normal_w) in self._anchor.items():
-                chain = chains[name]
-                src += [
-                    chain.foot_in_base,
-                    chain.foot_in_base + _NORMAL_LEVER_M * chain.palm_normal_in_base,
-                ]
-                dst += [foot_w, foot_w + _NORMAL_LEVER_M * normal_w]
-            fit = rigid_fit(np.array(src), np.array(dst))
-            rotation, origin = fit[:3, :3], fit[:3, 3]
-        else:
-            # one foot: its grip fixes position and palm normal; the palm yaw keeps the heading
-            ((name, (foot_w, normal_w)),) = self._anchor.items()
-            chain = chains[name]
-            prior = self._T[:3, :3]
-            rotation = _align(prior @ chain.palm_normal_in_base, normal_w) @ prior
-            origin = foot_w - rotation @ chain.foot_in_base
-        self._T = np.eye(4)
-        self._T[:3, :3], self._T[:3, 3] = rotation, origin
-
-    def _limp_limbs(self, torque_enabled: Mapping[int, bool]) -> set[str]:
+    def _limp_limbs(self) -> set[str]:
         """Limbs with a joint whose torque is off: they cannot push, their grip only anchors."""
-        return {
-            limb.name
-            for limb in self._limbs
-            if any(not torque_enabled.get(joint.id, True) for joint in limb.joints)
-        }
-
-    def _gravity_only(
-        self,
-    ) -> tuple[dict[str, float], dict[str, np.ndarray], dict[str, np.ndarray]]:
-        """Each limb's own weight, nothing pushing: the base rests on its limp limbs' grips."""
-        g_base = self._T[:3, :3].T @ self.gravity_world
-        torques: dict[str, float] = {}
-        for limb in self._limbs:
-            tau = gravity_torques_for_chain(limb, self._chains[limb.name], g_base)
-            torques.update(zip(limb.joint_names, tau.tolist(), strict=True))
-        return torques, {}, {}
+        return {name for name, spring in self._springs.items() if spring.limp}
 
     def _solve(self, torque_enabled: Mapping[int, bool]) -> dict[int, float]:
-        limp = self._limp_limbs(torque_enabled)
-        if self._hand_held:
-            if limp:
-                limp = set()  # the hand still holds it: no limb is asked to carry alone
-            else:
-                logger.info("every joint has torque on: the hand lets go of the robot")
-                self._hand_held = False
-        for _ in range(len(self._limbs) + 1):
-            self._fit_base()
-            rotation, origin = self._T[:3, :3], self._T[:3, 3]
-            support = {n: a[0] for n, a in self._anchor.items() if n not in limp}
-            if not support:
-                torques, stance_forces, stance_moments = self._gravity_only()
-            else:
-                try:
-                    solution = solve_stance(
-                        self.description,
-                        self._T,
-                        support,
-                        self.gravity_world,
-                        joint_positions=self._q,
-                    )
-                except StaticsError as exc:  # pragma: no cover - support is not empty here
-                    logger.warning("statics failed: %s", exc)
-                    return {}
-                torques = dict(solution.joint_torques)
-                stance_forces = solution.foot_forces_world
-                stance_moments = solution.foot_moments_world
-            forces: dict[str, np.ndarray] = {n: np.zeros(3) for n in self._anchor if n in limp}
-            slipped = []
-            for name, foot_w in support.items():
-                limb = self._limb_by_name[name]
-                chain = self._chains[name]
-                misfit = rotation @ chain.foot_in_base + origin - foot_w
-                squeeze = -self.grip_stiffness_n_m * misfit  # the rock pushes the foot back
-                force = stance_forces[name] + squeeze
-                moment = stance_moments[name]
-                tau = foot_torques_for_chain(chain, -(rotation.T @ squeeze))
-                for joint_name, value in zip(limb.joint_names, tau.tolist(), strict=True):
-                    torques[joint_name] += value
-                forces[name] = force
-                load_n = float(np.linalg.norm(force))
-                why = self._capacity[name].exceeded_by(load_n, float(np.linalg.norm(moment)))
-                if why is not None:
-                    slipped.append((name, why, load_n))
-            if not slipped or self._hand_held:
-                break
-            for name, why, load_n in slipped:
-                logger.warning("%s slips: %s", name, why)
-                capacity = self._capacity[name]
-                broke = capacity.break_load_n is not None and load_n > capacity.break_load_n
-                if broke and self.weak_holds is not None:
-                    s_m, t_m, _ = self.wall.to_wall(self._anchor[name][0])
-                    self.weak_holds.break_at(float(s_m), float(t_m))
-                self._grip[name] = "slipped"
-                self._anchor.pop(name)
-                self._capacity.pop(name, None)
-            if not self._anchor:
-                logger.warning("no grip holds the robot: it has fallen")
-                self._fallen = True
-                self._forces = {}
-                return {}
-        self._forces = forces
+        if self._hand_held and all(torque_enabled.get(j.id, True)
+                                   for limb in self._limbs for j in limb.joints):
+            logger.info("every joint has torque on: the hand lets go of the robot")
+            self._hand_held = False
+        limp = set() if self._hand_held else self._limp_limbs()
+        if not self._fallen:
+            for _ in range(len(self._limbs) + 1):
+                support = {n: a for n, a in self._anchor.items() if n not in limp}
+                if not support and not self._hand_held:
+                    self._fall("no grip carries the robot"
+                               + (f" (limp: {sorted(limp)})" if limp else ""))
+                    break
+                held = frozenset(n for n in self._anchor if n in limp)
+                settled = self._chain.settle(self._T, self._springs, support, self._q, held=held)
+                slipped = []
+                for name in support:
+                    force = settled.foot_forces[name]
+                    normal = support[name][1]
+                    moment = settled.foot_moments[name]
+                    tilt = moment - (moment @ normal) * normal  # none about the palm normal
+                    load_n = float(np.linalg.norm(force))
+                    why = self._capacity[name].exceeded_by(load_n, float(np.linalg.norm(tilt)))
+                    if why is not None:
+                        slipped.append((name, why, load_n))
+                self._unsettled_solves = 0 if settled.converged else self._unsettled_solves + 1
+                # an unsettled chain goes on settling next tick; one that will not settle is
+                # collapsing (a joint yields), and its grips feel what the collapse does
+                collapsing = self._unsettled_solves >= _COLLAPSE_SOLVES
+                if not slipped or self._hand_held or not (settled.converged or collapsing):
+                    self._accept(settled)
+                    self._unsettled = not settled.converged
+                    break
+                for name, why, load_n in slipped:
+                    self._slip(name, why, load_n)
+        if self._fallen:
+            self._accept(self._chain.settle(self._T, self._springs, {}, self._q))
+        return self._horn_loads(torque_enabled)
+
+    def _accept(self, settled: Settled) -> None:
+        self._T = settled.T_world_base
+        self._q = {name: q.copy() for name, q in settled.q.items()}
+        self._chains = dict(settled.chains)
+        self._motor_torques = settled.motor_torques
+        self._forces = {n: settled.foot_forces.get(n, np.zeros(3)) for n in self._anchor}
+        self._moments = {n: settled.foot_moments.get(n, np.zeros(3)) for n in self._anchor}
         for name, (foot_w, _) in self._current_feet().items():
             self._feet_world[name] = (
                 self._anchor[name][0].copy() if name in self._anchor else foot_w
             )
-        return self._horn_loads(torques, torque_enabled)
+        for limb in self._limbs:
+            for joint, q in zip(limb.joints, self._q[limb.name], strict=True):
+                self._present_horns[joint.id] = self._specs[joint.name].joint_to_horn(float(q))
 
-    def _horn_loads(
-        self, joint_torques: Mapping[str, float], torque_enabled: Mapping[int, bool]
-    ) -> dict[int, float]:
+    def _slip(self, name: str, why: str, load_n: float) -> None:
+        """A grip loaded past its capacity lets go: the foot comes off the rock."""
+        logger.warning("%s slips: %s", name, why)
+        capacity = self._capacity[name]
+        if capacity.break_load_n is not None and load_n > capacity.break_load_n:
+            if self.weak_holds is not None:
+                s_m, t_m, _ = self.wall.to_wall(self._anchor[name][0])
+                self.weak_holds.break_at(float(s_m), float(t_m))
+        self._grip[name] = "slipped"
+        self._anchor.pop(name)
+        self._capacity.pop(name, None)
+        self.events.append(f"{name} slipped: {why}")
+
+    def _fall(self, why: str) -> None:
+        """Nothing holds the robot: it drops onto its safety rope and hangs there."""
+        logger.warning("the robot falls onto its safety rope: %s", why)
+        self._fallen = True
+        for name in list(self._anchor):
+            self._grip[name] = "slipped"  # torn off the rock as the body drops
+            self._anchor.pop(name)
+            self._capacity.pop(name, None)
+        origin = self._T[:3, 3]
+        offset = origin - self._rope_anchor
+        in_plane = offset - (offset @ self.wall.normal) * self.wall.normal
+        length = float(np.linalg.norm(in_plane))
+        if length < self.rope_length_m:
+            direction = in_plane / length if length > 1e-9 else -self.wall.up_slope
+            T = self._T.copy()
+            T[:3, 3] = (self._rope_anchor + self.rope_length_m * direction
+                        + (offset @ self.wall.normal) * self.wall.normal)
+            self._T = T
+        self.events.append(f"fell onto the safety rope: {why}")
+
+    def _horn_loads(self, torque_enabled: Mapping[int, bool]) -> dict[int, float]:
         loads: dict[int, float] = {}
-        for name, tau in joint_torques.items():
-            spec = self._specs[name]
-            loads[spec.id] = -spec.joint_torque_to_horn(tau)
+        for limb in self._limbs:
+            tau = self._motor_torques.get(limb.name, np.zeros(4))
+            for joint, value in zip(limb.joints, tau.tolist(), strict=True):
+                if self._hand_held and not torque_enabled.get(joint.id, True):
+                    loads[joint.id] = 0.0  # the hand carries what this servo cannot
+                    continue
+                loads[joint.id] = -self._specs[joint.name].joint_torque_to_horn(value)
         bite_from = 0.8
         for limb in self._limbs:
             grip = limb.gripper
@@ -513,6 +588,8 @@ class ClimbingModel:
         return loads
 
     def _near_surface(self, name: str) -> bool:
+        if self._fallen:
+            return False
         foot_w = self._feet_world[name]
         grip = self._limb_by_name[name].gripper
         tol, radius = grip.contact_tolerance_m, grip.grasp_search_radius_m

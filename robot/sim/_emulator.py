@@ -1,10 +1,13 @@
 """An emulated Dynamixel daisy chain behind a pseudo-terminal, driven by the real dynamixel-sdk.
 
 ``start()`` opens a pty in raw mode and returns the slave device path; ``PortHandler`` opens it
-exactly as it opens a U2D2. One thread reads instruction packets from the master side, advances
-the servos' physics by the elapsed time (sub-steps of at most ``max_step_s``, asking the load
-model once per sub-step), and writes the status packets back. Nothing sleeps to imitate the wire:
-the simulated wire time of every exchange (bits / baud + return delays) is recorded instead.
+exactly as it opens a U2D2. One thread reads instruction packets from the master side and
+answers them; another advances the servos' physics by the elapsed time (sub-steps of at most
+``max_step_s``, asking the load model once per sub-step, at most ``max_physics_per_wake_s`` of
+simulated time and about ``max_physics_wall_s`` of CPU per wake-up: on a busy host the
+simulated time lags, reported by ``sim_lag_s()``, instead of a reply waiting on the physics).
+Nothing sleeps to imitate the wire: the simulated wire time of every exchange (bits / baud +
+return delays) is recorded instead.
 """
 
 from __future__ import annotations
@@ -20,8 +23,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from robot.bus._motor import MotorSpec
-from robot.bus._tables import model_table
-from robot.sim._load_model import LoadModel
+from robot.bus._tables import RAD_PER_TICK, model_table
+from robot.sim._load_model import CompliantLoadModel, LoadModel
 from robot.sim._protocol2 import (
     BROADCAST_ID,
     BULK_READ,
@@ -71,6 +74,12 @@ class EmulatedChain:
     overload_fraction, overload_time_s : a servo whose |current| stays above this fraction of its
         stall current for this long [s] latches an overload and cuts torque.
     max_step_s : longest physics sub-step [s].
+    max_physics_per_wake_s : most simulated time one wake-up of the thread integrates [s]; the
+        rest waits as lag (``sim_lag_s()``), so a loaded host slows the simulation instead of
+        keeping replies waiting.
+    max_physics_wall_s : CPU time [s] after which a wake-up starts no further sub-step (one
+        started sub-step, e.g. a closed-chain solve, always finishes).
+    max_lag_s : largest lag kept [s]; beyond it simulated time is dropped (``physics_stats()``).
     """
 
     def __init__(
@@ -83,6 +92,9 @@ class EmulatedChain:
         overload_time_s: float = 0.5,
         max_step_s: float = 0.002,
         initial_positions_tick: Mapping[int, float] | None = None,
+        max_physics_per_wake_s: float = 0.02,
+        max_physics_wall_s: float = 0.002,
+        max_lag_s: float = 1.0,
     ) -> None:
         models = self._normalise(servos)
         if not models:
@@ -91,6 +103,8 @@ class EmulatedChain:
             raise ValueError(f"baudrate must be > 0, got {baudrate}")
         if max_step_s <= 0:
             raise ValueError(f"max_step_s must be > 0, got {max_step_s}")
+        if max_physics_per_wake_s < max_step_s or max_lag_s < 0:
+            raise ValueError("max_physics_per_wake_s must be >= max_step_s and max_lag_s >= 0")
         start = initial_positions_tick or {}
         self.servos: dict[int, EmulatedServo] = {
             sid: EmulatedServo(
@@ -117,8 +131,18 @@ class EmulatedChain:
         self._wake_r: int | None = None
         self._wake_w: int | None = None
         self._thread: threading.Thread | None = None
+        self._physics_thread: threading.Thread | None = None
         self._running = False
         self._last_physics = time.monotonic()
+        self.max_physics_per_wake_s = max_physics_per_wake_s
+        self.max_lag_s = max_lag_s
+        self.max_physics_wall_s = max_physics_wall_s
+        self._lag_s = 0.0
+        self.sim_time_s = 0.0
+        self.dropped_s = 0.0
+        self.physics_wakes = 0
+        self.physics_seconds = 0.0
+        self.max_physics_wake_s = 0.0
         self.device_path = ""
 
     @staticmethod
@@ -160,6 +184,9 @@ class EmulatedChain:
         self._last_physics = time.monotonic()
         self._thread = threading.Thread(target=self._serve, name="emulated-chain", daemon=True)
         self._thread.start()
+        self._physics_thread = threading.Thread(target=self._physics_loop,
+                                                name="emulated-physics", daemon=True)
+        self._physics_thread.start()
         logger.info("emulated chain of %d servos on %s", len(self.servos), self.device_path)
         return self.device_path
 
@@ -172,6 +199,9 @@ class EmulatedChain:
             os.write(self._wake_w, b"x")
         if self._thread is not None:
             self._thread.join(timeout=2.0)
+        if self._physics_thread is not None:
+            self._physics_thread.join(timeout=2.0)
+            self._physics_thread = None
         for fd in (self._master, self._slave, self._wake_r, self._wake_w):
             if fd is not None:
                 os.close(fd)
@@ -287,10 +317,6 @@ class EmulatedChain:
                     time.sleep(0.001)
             replies: list[bytes] = []
             with self._lock:
-                try:
-                    self._advance_physics()
-                except Exception:  # a broken load model must not silence the whole chain
-                    logger.exception("physics step failed; servos keep their last state")
                 for packet in self._parser.feed(data) if data else []:
                     try:
                         replies.append(self._handle(packet))
@@ -299,6 +325,16 @@ class EmulatedChain:
             out = b"".join(replies)
             if out:
                 self._write(master, out)
+
+    def _physics_loop(self) -> None:
+        """The physics' own thread: the serving thread only answers packets, so a slow world
+        solve never keeps a reply waiting (beyond the interpreter's thread switch)."""
+        while self._running:
+            time.sleep(self.max_step_s)
+            try:
+                self._advance_physics()
+            except Exception:  # a broken load model must not silence the whole chain
+                logger.exception("physics step failed; servos keep their last state")
 
     def _write(self, master: int, data: bytes) -> None:
         view = memoryview(data)
@@ -312,22 +348,79 @@ class EmulatedChain:
                 return
 
     def _advance_physics(self) -> None:
-        now = time.monotonic()
-        elapsed = now - self._last_physics
-        self._last_physics = now
-        elapsed = min(elapsed, 0.5)  # a stalled process must not integrate seconds at once
-        while elapsed > 1e-6:
-            dt = min(elapsed, self.max_step_s)
-            elapsed -= dt
+        """Advance the servos by the wall time since the last wake-up, in sub-steps of at most
+        ``max_step_s``, but by at most ``max_physics_per_wake_s`` of simulated time per
+        wake-up: on a busy host the simulated time falls behind the wall clock instead of one
+        wake-up integrating a long backlog (and keeping the replies waiting). The backlog is
+        the lag; past ``max_lag_s`` the excess is dropped (the servos skip that time) and
+        counted, so the lag stays bounded and honest."""
+        with self._lock:
+            now = time.monotonic()
+            self._lag_s += max(0.0, now - self._last_physics)
+            self._last_physics = now
+            if self._lag_s > self.max_lag_s:
+                self.dropped_s += self._lag_s - self.max_lag_s
+                self._lag_s = self.max_lag_s
+            budget = min(self._lag_s, self.max_physics_per_wake_s)
+            self._lag_s -= budget
+        started = time.perf_counter()
+        model = self.load_model
+        while budget > 1e-6:
+            if time.perf_counter() - started > self.max_physics_wall_s:
+                with self._lock:
+                    self._lag_s += budget  # out of CPU time for this wake-up: the rest waits
+                break
+            dt = min(budget, self.max_step_s)
+            budget -= dt
+            with self._lock:  # a snapshot of the servos; the world runs outside the lock
+                servos = dict(self.servos)
+                motors = {i: s.horn_position_rad for i, s in servos.items()}
+                enabled = {i: s.torque_enabled for i, s in servos.items()}
+                stiffness = {i: s.horn_stiffness_nm_per_rad for i, s in servos.items()}
             loads: Mapping[int, float] = {}
-            if self.load_model is not None:
-                loads = self.load_model.horn_torques(
-                    {i: s.horn_position_rad for i, s in self.servos.items()},
-                    {i: s.torque_enabled for i, s in self.servos.items()},
-                    dt,
-                )
-            for sid, servo in self.servos.items():
-                servo.step(dt, float(loads.get(sid, 0.0)))
+            present: Mapping[int, float] = {}
+            if isinstance(model, CompliantLoadModel):
+                loads = model.horn_torques(motors, enabled, dt, stiffness_nm_per_rad=stiffness)
+                present = model.present_horn_positions_rad()
+            elif model is not None:
+                loads = model.horn_torques(motors, enabled, dt)
+            with self._lock:
+                for sid, horn in present.items():
+                    servo = servos.get(sid)
+                    if servo is not None and servo.torque_enabled:
+                        servo.deflection_tick = (horn - motors[sid]) / RAD_PER_TICK
+                for sid, servo in servos.items():
+                    servo.step(dt, float(loads.get(sid, 0.0)))
+                self.sim_time_s += dt
+        spent = time.perf_counter() - started
+        with self._lock:
+            self.physics_wakes += 1
+            self.physics_seconds += spent
+            self.max_physics_wake_s = max(self.max_physics_wake_s, spent)
+
+    def sim_lag_s(self) -> float:
+        """How far the simulated time is behind the wall clock [s] (bounded by ``max_lag_s``)."""
+        with self._lock:
+            return self._lag_s
+
+    def physics_stats(self) -> dict[str, float]:
+        """Simulated time, lag and dropped time [s], wake-ups and the physics' CPU cost [s]."""
+        with self._lock:
+            wakes = max(1, self.physics_wakes)
+            return {
+                "sim_time_s": self.sim_time_s,
+                "lag_s": self._lag_s,
+                "dropped_s": self.dropped_s,
+                "wakes": float(self.physics_wakes),
+                "mean_wake_s": self.physics_seconds / wakes,
+                "max_wake_s": self.max_physics_wake_s,
+            }
+
+    def supply_power_w(self) -> float:
+        """Truth: the chain's draw from the 12 V supply [W], servo by servo (I^2 R winding loss,
+        mechanical power, standby; ``EmulatedServo.supply_power_w``)."""
+        with self._lock:
+            return sum(servo.supply_power_w() for servo in self.servos.values())
 
     def _reply(
         self, servo: EmulatedServo, error: int, params: bytes = b"", *, reply_id: int | None = None

@@ -25,7 +25,8 @@ face): the map cannot see them. With :class:`WeakHolds` (``seed``, ``fraction``)
 into ``cell_m`` squares; each square is weak with probability ``fraction`` (decided by the seed
 alone, so the same seed gives the same wall). A weak square is either *brittle* (it holds its
 normal capacity until the load reaches its break load, 15-60 N, then the rock breaks: the grip
-slips and that square never holds again) or *slippery* (its capacity is 15-35 % of normal).
+slips and nothing within ``cell_m`` of where it broke holds again) or *slippery* (its capacity
+is 15-35 % of normal).
 The control cannot read them: they live in the world (``robot.sim``), which the control never
 imports; only the truth channel reports a weak hold once a grip stands on it.
 """
@@ -89,7 +90,7 @@ class WeakHolds:
     seed: int = 0
     fraction: float = 0.0
     cell_m: float = 0.03
-    broken: set[tuple[int, int]] = field(default_factory=set, compare=False, hash=False)
+    broken: list[tuple[float, float]] = field(default_factory=list, compare=False, hash=False)
 
     def __post_init__(self) -> None:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
@@ -107,7 +108,7 @@ class WeakHolds:
         """``(kind, value)`` at (s, t): value is the break load [N] of a brittle hold, the
         capacity factor of a slippery one, 1 for a sound one, 0 for a broken one."""
         i, j = self.cell(s_m, t_m)
-        if (i, j) in self.broken:
+        if any(math.hypot(s_m - s, t_m - t) < self.cell_m for s, t in self.broken):
             return "broken", 0.0
         if self.fraction <= 0.0:
             return "sound", 1.0
@@ -120,8 +121,8 @@ class WeakHolds:
         return "slippery", 0.15 + 0.20 * float(value)
 
     def break_at(self, s_m: float, t_m: float) -> None:
-        """The rock of the square at (s, t) broke: it never holds again."""
-        self.broken.add(self.cell(s_m, t_m))
+        """The rock at (s, t) broke: nothing within ``cell_m`` of it holds again."""
+        self.broken.append((float(s_m), float(t_m)))
 
 
 class GripCapacityModel:

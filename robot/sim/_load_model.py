@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 
 class LoadModel(Protocol):
@@ -24,4 +24,29 @@ class LoadModel(Protocol):
         ``horn_positions_rad`` is each servo's present horn angle [rad, 0 at tick 2048]; IDs absent
         from the result carry no load. ``dt_s`` is the time since the previous call [s].
         """
+        ...
+
+
+@runtime_checkable
+class CompliantLoadModel(Protocol):
+    """A load model that treats the servos as springs (``robot.sim.ClimbingModel``).
+
+    The emulator passes each servo's horn stiffness (from its Position P Gain; 0 with torque
+    off) and the motors' positions, and reads back where the horns really are, so Present
+    Position shows the deflection under load.
+    """
+
+    def horn_torques(
+        self,
+        horn_positions_rad: Mapping[int, float],
+        torque_enabled: Mapping[int, bool],
+        dt_s: float,
+        *,
+        stiffness_nm_per_rad: Mapping[int, float] | None = None,
+    ) -> dict[int, float]:
+        """:meth:`LoadModel.horn_torques`; ``horn_positions_rad`` are the motors' positions."""
+        ...
+
+    def present_horn_positions_rad(self) -> Mapping[int, float]:
+        """Each listed servo's true horn angle [rad]: motor position plus deflection."""
         ...

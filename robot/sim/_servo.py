@@ -39,6 +39,14 @@ STALL_RISE_C = 70.0
 STALL_RAMP_S = 0.2
 INPUT_VOLTAGE_V = 12.0
 INPUT_VOLTAGE_BIT = 1 << 0
+#: Standby current [A] of an X-series servo (the XM430's data sheet figure, used for both models).
+STANDBY_CURRENT_A = 0.04
+#: A horn with torque off is backdriven through its gear train: it slips past a static friction
+#: of this fraction of the stall torque, then moves at (load - friction) / damping, the damping
+#: being this fraction of stall torque / no-load speed [N·m·s/rad].
+BACKDRIVE_FRICTION = 0.02
+BACKDRIVE_DAMPING = 0.1
+PWM_FULL = 885.0
 
 _GOALS = ("Goal_Position", "Goal_Velocity", "Goal_Current", "Goal_PWM")
 
@@ -73,6 +81,8 @@ class EmulatedServo:
         self.temperature_c = AMBIENT_C
         self.input_voltage_v = INPUT_VOLTAGE_V
         self.load_torque_nm = 0.0
+        self.deflection_tick = 0.0
+        """Horn minus motor position [ticks]: the position loop's spring under load."""
         self.stalled = False
         self.unplugged = False
         self._stall_current_a = 0.0
@@ -122,7 +132,7 @@ class EmulatedServo:
     def refresh_present(self) -> None:
         """Write the motor's state into the Present_* registers before a read."""
         rpm_units = self.velocity_tick_s * RAD_PER_TICK / RAD_S_PER_VELOCITY_UNIT
-        self.set("Present_Position", round(self.position_tick))
+        self.set("Present_Position", round(self.position_tick + self.deflection_tick))
         self.set("Position_Trajectory", round(self.position_tick))
         self.set("Present_Velocity", round(rpm_units))
         self.set("Velocity_Trajectory", round(rpm_units))
@@ -170,8 +180,7 @@ class EmulatedServo:
         for reg, raw in values:
             self.set(reg.name, raw)
             if reg.name == "Torque_Enable" and raw == 0:
-                self.velocity_tick_s = 0.0
-                self._stall_current_a = 0.0
+                self._release_spring()
         return self.error_byte()
 
     def _check_value(self, reg: Register, raw: int) -> int:
@@ -185,6 +194,32 @@ class EmulatedServo:
             return ERR_RESULT_FAIL
         return 0
 
+    def _release_spring(self) -> None:
+        """Torque off: the position loop lets go, the horn stays where the load had put it."""
+        self.position_tick += self.deflection_tick
+        self.deflection_tick = 0.0
+        self.velocity_tick_s = 0.0
+        self._stall_current_a = 0.0
+
+    @property
+    def horn_stiffness_nm_per_rad(self) -> float:
+        """The position loop's spring [N·m/rad at the horn]: stall torque x (P gain / 128) / 885
+        per tick (see ``robot.sim._compliance``); 0 with torque off or outside position modes."""
+        if not self.torque_enabled or self.get("Operating_Mode") not in (3, 4, 5):
+            return 0.0
+        kpp = self.get("Position_P_Gain") / 128.0
+        return self.model.stall_torque_nm * kpp / PWM_FULL * self._ticks_per_rad
+
+    def supply_power_w(self) -> float:
+        """What this servo draws from the supply [W]: winding loss I^2 R (R = rated voltage /
+        stall current), the mechanical power it delivers (none recovered when driven back), and
+        its standby draw."""
+        resistance = INPUT_VOLTAGE_V / self.model.stall_current_a
+        omega = self.velocity_tick_s / self._ticks_per_rad
+        mechanical = max(0.0, self._kt * self.current_a * omega)
+        standby = STANDBY_CURRENT_A * self.input_voltage_v
+        return self.current_a**2 * resistance + mechanical + standby
+
     # ---- events --------------------------------------------------------------------------
     def instruction_received(self) -> None:
         """An instruction addressed this servo: feed its bus watchdog."""
@@ -193,6 +228,7 @@ class EmulatedServo:
     def reboot(self) -> None:
         """REBOOT: RAM back to defaults (goal = present position, torque off), EEPROM kept,
         hardware error cleared, the multi-turn count lost."""
+        self._release_spring()
         self.position_tick = math.fmod(self.position_tick, TICKS_PER_REV)
         if self.position_tick < 0:
             self.position_tick += TICKS_PER_REV
@@ -209,8 +245,7 @@ class EmulatedServo:
         self.set("Hardware_Error_Status", self.hardware_error | bits)
         if bits & self.get("Shutdown"):
             self.set("Torque_Enable", 0)
-            self.velocity_tick_s = 0.0
-            self._stall_current_a = 0.0
+            self._release_spring()
 
     # ---- physics -------------------------------------------------------------------------
     def _max_speed_tick_s(self) -> float:
@@ -230,7 +265,7 @@ class EmulatedServo:
         self.load_torque_nm = load_torque_nm
         self._step_watchdog(dt_s)
         if not self.torque_enabled:
-            self.velocity_tick_s = 0.0
+            self._step_backdrive(dt_s)
             self.current_a = 0.0
         else:
             self._step_motion(dt_s)
@@ -244,6 +279,19 @@ class EmulatedServo:
             self.set("Goal_Position", round(self.position_tick))
             self.set("Goal_Velocity", 0)
             self.velocity_tick_s = 0.0
+
+    def _step_backdrive(self, dt_s: float) -> None:
+        """Torque off: an external load past the gear train's friction turns the horn."""
+        self.deflection_tick = 0.0
+        friction = BACKDRIVE_FRICTION * self.model.stall_torque_nm
+        load = self.load_torque_nm
+        if self.stalled or abs(load) <= friction:
+            self.velocity_tick_s = 0.0
+            return
+        damping = BACKDRIVE_DAMPING * self.model.stall_torque_nm / self.model.no_load_speed_rad_s
+        omega = (load - math.copysign(friction, load)) / damping
+        self.velocity_tick_s = omega * self._ticks_per_rad
+        self.position_tick += self.velocity_tick_s * dt_s
 
     def _step_motion(self, dt_s: float) -> None:
         mode = self.get("Operating_Mode")
@@ -319,5 +367,10 @@ class EmulatedServo:
 
     @property
     def horn_position_rad(self) -> float:
-        """Present horn angle [rad, 0 at tick 2048]."""
+        """The motor's position [rad, 0 at tick 2048]: where the horn would be unloaded."""
         return (self.position_tick - 2048.0) * RAD_PER_TICK
+
+    @property
+    def present_horn_rad(self) -> float:
+        """Present horn angle [rad, 0 at tick 2048]: the motor's position plus its deflection."""
+        return (self.position_tick + self.deflection_tick - 2048.0) * RAD_PER_TICK

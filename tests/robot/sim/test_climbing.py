@@ -20,9 +20,14 @@ from graspability import (
 )
 from robot import ConfigError, RobotDescription, load_robot_description
 from robot.bus import DynamixelBus
-from robot.kinematics import limb_forward, limb_inverse
+from robot.kinematics import (
+    foot_torques_for_chain,
+    gravity_torques_for_chain,
+    limb_chain,
+    limb_forward,
+    limb_inverse,
+)
 from robot.sim import ClimbingModel, EmulatedChain
-from robot.statics import solve_stance
 
 _DESCRIPTION = load_robot_description()
 _DT = 0.01  # longer than statics_period_s: every call re-solves
@@ -73,6 +78,15 @@ def _set_gripper(horns: dict[int, float], limb: str, closure: float) -> None:
     horns[_DESCRIPTION.limb(limb).gripper_id] = _DESCRIPTION.gripper.horn_for_closure(closure)
 
 
+def _settle(model: ClimbingModel, horns: dict[int, float], enabled: dict[int, bool] | None = None,
+            ticks: int = 10) -> dict[int, float]:
+    """Call the model for a few ticks: a big change settles over several (quasi-statics)."""
+    loads: dict[int, float] = {}
+    for _ in range(ticks):
+        loads = model.horn_torques(horns, enabled or _enabled(), _DT)
+    return loads
+
+
 def _q(model: ClimbingModel, limb: str) -> np.ndarray:
     return model.start_joint_positions()[limb]
 
@@ -91,21 +105,24 @@ def test_starts_placed_on_the_wall_all_gripped(description: RobotDescription) ->
     np.testing.assert_allclose(list(model.start_positions_tick().values()), 2048.0, atol=1e-3)
 
 
-def test_loads_are_the_statics_through_the_reducers(description: RobotDescription) -> None:
+def test_loads_balance_gravity_through_the_reducers(description: RobotDescription) -> None:
     model = ClimbingModel(description)
     loads = model.horn_torques(_horns(model), _enabled(), _DT)
-    feet = model.foot_positions_world()
-    T = model.base_pose_world()
-    expected = solve_stance(
-        description, T, feet, model.gravity_world, joint_positions=model.start_joint_positions()
-    )
-    specs = description.motor_specs()
-    for name in description.joint_names:
-        # the servo must produce the opposite of the external load to hold the joint
-        held = specs[name].horn_torque_to_joint(-loads[specs[name].id])
-        assert held == pytest.approx(expected.joint_torques[name], abs=1e-6)
     total = sum(model.foot_forces_world().values())
-    np.testing.assert_allclose(total, -description.total_mass_kg * model.gravity_world, atol=1e-6)
+    np.testing.assert_allclose(total, -description.total_mass_kg * model.gravity_world, atol=1e-3)
+    # every joint holds what its foot's force and moment and its limb's weight ask (J^T f)
+    T = model.base_pose_world()
+    g_base = T[:3, :3].T @ model.gravity_world
+    forces, moments = model.foot_forces_world(), model.foot_moments_world()
+    specs = description.motor_specs()
+    for limb in description.limbs:
+        chain = limb_chain(limb, model.joint_positions()[limb.name])
+        tau = gravity_torques_for_chain(limb, chain, g_base) + foot_torques_for_chain(
+            chain, -(T[:3, :3].T @ forces[limb.name]), -(T[:3, :3].T @ moments[limb.name])
+        )
+        for joint, want in zip(limb.joints, tau, strict=True):
+            held = specs[joint.name].horn_torque_to_joint(-loads[joint.id])
+            assert held == pytest.approx(float(want), abs=0.02)
     assert abs(loads[specs["limb_1_pitch1"].id]) > 0.05  # gravity really loads the pitch joints
 
 
@@ -129,7 +146,8 @@ def test_opening_a_gripper_frees_that_foot_and_the_others_carry_the_weight(
     foot_before = model.foot_positions_world()["limb_0"]
     _set_joint(horns, "limb_0_pitch1", float(q[1]) + 0.3)
     model.horn_torques(horns, _enabled(), _DT)
-    np.testing.assert_allclose(model.base_pose_world(), base_before, atol=1e-9)
+    # the base barely moves (the three compliant stance limbs re-share the load)
+    np.testing.assert_allclose(model.base_pose_world(), base_before, atol=0.02)
     foot_after = model.foot_positions_world()["limb_0"]
     _, _, n = wall_axes(60.0)
     assert float((foot_after - foot_before) @ n) > 0.03
@@ -151,15 +169,16 @@ def test_stance_limbs_move_the_base(description: RobotDescription) -> None:
         expected_lift = (
             limb_forward(limb, q).foot_in_base[2] - limb_forward(limb, new_q).foot_in_base[2]
         )
-    model.horn_torques(horns, _enabled(), _DT)
+    _settle(model, horns)
     after = model.base_pose_world()
-    np.testing.assert_allclose(after[:3, :3], before[:3, :3], atol=1e-9)
+    np.testing.assert_allclose(after[:3, :3], before[:3, :3], atol=1e-3)
     moved = after[:3, 3] - before[:3, 3]
-    np.testing.assert_allclose(moved, expected_lift * before[:3, 2], atol=1e-9)
+    # the kinematic lift, less the servos' deflection under the changed load (about 1 mm)
+    np.testing.assert_allclose(moved, expected_lift * before[:3, 2], atol=2e-3)
     assert expected_lift > 0.005
     for name, foot in model.foot_positions_world().items():
         assert model.grip_states()[name] == "gripped"
-        assert float(foot @ before[:3, 2]) == pytest.approx(0.0, abs=1e-9)  # feet did not move
+        assert float(foot @ wall_axes(60.0)[2]) == pytest.approx(0.0, abs=1e-9)  # feet stay
 
 
 def test_one_limb_alone_squeezes_the_closed_chain(description: RobotDescription) -> None:
@@ -173,10 +192,12 @@ def test_one_limb_alone_squeezes_the_closed_chain(description: RobotDescription)
     squeezed = np.linalg.norm(model.foot_forces_world()["limb_0"])
     assert squeezed > relaxed + 5.0
     assert model.grip_states()["limb_0"] == "gripped"
-    # a big misfit pulls the foot out of its grip
+    # a big misfit saturates the servo (it yields at its stall torque, and would overload)
     _set_joint(horns, "limb_0_pitch1", float(q[1]) - 0.3)
-    model.horn_torques(horns, _enabled(), _DT)
-    assert model.grip_states()["limb_0"] == "slipped"
+    _settle(model, horns)
+    limit = description.stall_torque_joint_nm("limb_0_pitch1")
+    assert abs(model.joint_torques()["limb_0_pitch1"]) == pytest.approx(limit, rel=1e-6)
+    assert np.linalg.norm(model.foot_forces_world()["limb_0"]) > squeezed + 50.0
     assert not model.fallen
 
 
@@ -217,7 +238,7 @@ def test_grips_hold_only_on_graspable_terrain(description: RobotDescription) -> 
     foot0 = model.foot_positions_world()["limb_0"]
     x_axis, up, _ = wall_axes(60.0)
     bad = (float(foot0 @ x_axis), float(foot0 @ up) + 0.04)
-    model = ClimbingModel(description, terrain=_scored_wall(bad, 0.02))
+    model = ClimbingModel(description, terrain=_scored_wall(bad, 0.03))
     horns = _horns(model)
     _set_gripper(horns, "limb_0", 0.0)
     model.horn_torques(horns, _enabled(), _DT)
@@ -253,9 +274,10 @@ def test_overloaded_grips_slip_until_it_falls(description: RobotDescription) -> 
     )
     model = ClimbingModel(weak)
     # the 95 N robot cannot hang on four 20 N grips: they let go one after another
-    assert model.horn_torques(_horns(model), _enabled(), _DT) == {}
+    _settle(model, _horns(model))
     assert model.fallen
     assert set(model.grip_states().values()) == {"slipped"}
+    assert model.foot_forces_world() == {}
 
 
 def test_one_grip_cannot_hold_the_moment(description: RobotDescription) -> None:
@@ -263,8 +285,8 @@ def test_one_grip_cannot_hold_the_moment(description: RobotDescription) -> None:
     horns = _horns(model)
     for limb in ("limb_0", "limb_1", "limb_2"):
         _set_gripper(horns, limb, 0.0)
-    assert model.horn_torques(horns, _enabled(), _DT) == {}
-    assert model.fallen
+    _settle(model, horns)
+    assert model.fallen and model.grip_states()["limb_3"] == "slipped"
 
 
 def test_two_diagonal_grips_hold(description: RobotDescription) -> None:
@@ -318,8 +340,9 @@ def test_switching_torque_on_servo_by_servo_does_not_drop_it(
     # now held by the grips alone: a limp limb hands its load on, one grip cannot hold it all
     for limb in ("limb_1", "limb_2", "limb_3"):
         enabled[description.limb(limb).joints[1].id] = False
-    model.horn_torques(horns, enabled, _DT)
+    _settle(model, horns, enabled)
     assert model.grip_states()["limb_0"] == "slipped"
+    assert model.fallen  # nothing carries it: it hangs on its safety rope
 
 
 def test_thread_safe_under_concurrent_reads(description: RobotDescription) -> None:
@@ -398,21 +421,21 @@ def test_gravity_currents_reach_the_bus_through_the_real_sdk(
     finally:
         chain.stop()
     assert model.grip_states() == {f"limb_{i}": "gripped" for i in range(4)}
-    expected = solve_stance(
-        description,
-        model.base_pose_world(),
-        model.foot_positions_world(),
-        model.gravity_world,
-        joint_positions=model.start_joint_positions(),
-    )
+    truth_q = model.joint_positions()
+    truth_tau = model.joint_torques()
+    deflected = 0
     for limb in description.limbs:
         start_q = model.start_joint_positions()[limb.name]
-        for joint, q in zip(limb.joints, start_q, strict=True):
-            assert positions[joint.name] == pytest.approx(float(q), abs=0.01)
-    for name in ("limb_0_yaw", "limb_1_pitch1", "limb_2_pitch2", "limb_3_wrist"):
+        for k, joint in enumerate(limb.joints):
+            # Present Position is the horn: the motor's position plus the spring's deflection
+            assert positions[joint.name] == pytest.approx(float(truth_q[limb.name][k]),
+                                                          abs=0.004)
+            deflected += abs(float(truth_q[limb.name][k] - start_q[k])) > 0.002
+    assert deflected >= 4  # the loaded joints visibly give under the robot's weight
+    for name in ("limb_0_pitch1", "limb_1_pitch2", "limb_2_pitch2", "limb_3_pitch1"):
         joint = description.joint(name)
         kt = description.servo_model(joint.model).torque_per_amp_nm
-        want_a = expected.joint_torques[name] / (joint.reduction * joint.efficiency * kt)
+        want_a = truth_tau[name] / (joint.reduction * joint.efficiency * kt)
         assert abs(want_a) > 0.02
         # 2.69 mA per count; positive current pushes the joint positive
         assert currents[name] == pytest.approx(want_a, abs=0.01 + 0.05 * abs(want_a))
@@ -424,27 +447,19 @@ def test_a_limp_limb_hands_its_load_to_the_others(description: RobotDescription)
     model.horn_torques(horns, _enabled(), _DT)  # all torque on: the hand has let go
     enabled = _enabled()
     enabled[description.joint("limb_1_pitch1").id] = False  # e.g. an overloaded servo cut torque
-    loads = model.horn_torques(horns, enabled, _DT)
+    loads = _settle(model, horns, enabled)
     assert model.grip_states()["limb_1"] == "gripped"  # the worm-geared grip still holds
     forces = model.foot_forces_world()
     np.testing.assert_allclose(forces["limb_1"], 0.0)
     np.testing.assert_allclose(
-        sum(forces.values()), -description.total_mass_kg * model.gravity_world, atol=1e-6
+        sum(forces.values()), -description.total_mass_kg * model.gravity_world, atol=1e-3
     )
-    feet = model.foot_positions_world()
-    three = solve_stance(
-        description,
-        model.base_pose_world(),
-        {n: feet[n] for n in ("limb_0", "limb_2", "limb_3")},
-        model.gravity_world,
-        joint_positions=model.start_joint_positions(),
-    )
-    specs = description.motor_specs()
-    for name in ("limb_1_pitch2", "limb_2_pitch1", "limb_3_yaw"):
-        held = specs[name].horn_torque_to_joint(-loads[specs[name].id])
-        assert held == pytest.approx(three.joint_torques[name], abs=1e-6)
+    # the limp limb's joints carry nothing; the three others hold the robot
+    for joint in description.limb(1).joints:
+        assert loads[joint.id] == 0.0
+    assert abs(loads[description.joint("limb_2_pitch1").id]) > 0.05
     # torque back on: limb_1 carries its share again
-    model.horn_torques(horns, _enabled(), _DT)
+    _settle(model, horns)
     assert np.linalg.norm(model.foot_forces_world()["limb_1"]) > 10.0
 
 

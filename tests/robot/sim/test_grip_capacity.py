@@ -45,12 +45,12 @@ def _regrip(model: ClimbingModel, horns: dict[int, float], limb: str) -> None:
 
 
 def _on(score: int) -> tuple[ClimbingModel, dict[int, float]]:
-    """A model standing on score-100 rock; limb_0 then steps 4 cm up-slope onto a 2 cm disc
+    """A model standing on score-100 rock; limb_0 then steps 4 cm up-slope onto a 3 cm disc
     scoring ``score`` and closes there."""
     probe = ClimbingModel(_DESCRIPTION)
     foot0 = probe.foot_positions_world()["limb_0"]
     s0, t0, _ = _WALL.to_wall(foot0)
-    terrain = _wall_scoring(lambda s, t: score if np.hypot(s - s0, t - t0 - 0.04) < 0.02 else 100)
+    terrain = _wall_scoring(lambda s, t: score if np.hypot(s - s0, t - t0 - 0.04) < 0.03 else 100)
     model = ClimbingModel(_DESCRIPTION, terrain=terrain)
     horns = model.start_horn_positions_rad()
     model.horn_torques(horns, _enabled(), _DT)
