@@ -54,7 +54,12 @@ from robot.control.commands import (
     TorqueOn,
 )
 from robot.errors import UnreachableError
-from robot.kinematics import foot_torques_for_chain, limb_chain, limb_forward
+from robot.kinematics import (
+    foot_torques_for_chain,
+    gravity_torques_for_chain,
+    limb_chain,
+    limb_forward,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -273,9 +278,15 @@ class HighLevelController:
                 [foot_torques_for_chain(c, e, np.zeros(3)) for e in np.eye(3)]
             )
 
+        gravity_base = view.T_world_base[:3, :3].T @ np.asarray(self.settings.gravity_world)
+
+        def own_weight(q: FloatArray) -> FloatArray:
+            return np.asarray(gravity_torques_for_chain(spec, limb_chain(spec, q), gravity_base))
+
         self.motion = PullTestPrimitive(
             limb, controller.joint_names, solve=controller.solve, feet_base=feet_base,
-            push_map=push_map, reference=reference, foot_base=chain.foot_in_base,
+            push_map=push_map, own_weight=own_weight, reference=reference,
+            foot_base=chain.foot_in_base,
             normal_base=chain.palm_normal_in_base, start_s=view.now_s,
             settings=self.settings.pull_test,
         )

@@ -12,11 +12,11 @@ force by least squares); a grip that holds nothing lets the foot follow its goal
   forward kinematics relative to the other closed feet (so a base that gives a little does not
   count), moved no more than its goal did;
 - **failed**: the foot followed its goal to ``max_displacement_m`` while the load stayed under
-  the target ("foot moved 6.0 mm, load rose 0.4 N of 15 N"), or the load fell away during the
+  the target ("foot moved 8.0 mm, load rose 0.4 N of 8 N"), or the load fell away during the
   test (the grip let go under it).
 
 Either way the goal then returns to where it started (phase ``unloading``) and the primitive
-ends. The load is small (15 N against the 150 N a good grip holds) and lasts about a second,
+ends. The load is small (8 N against the 150 N a good grip holds) and lasts about a second,
 so the other grips carry the reaction within their margins. Pure code: the clock and the
 servo readings in, goals out.
 """
@@ -59,8 +59,8 @@ class PullTestSettings:
     the grip let go.
     """
 
-    target_force_n: float = 15.0
-    max_displacement_m: float = 0.006
+    target_force_n: float = 8.0
+    max_displacement_m: float = 0.008
     steps: int = 4
     step_s: float = 0.15
     baseline_s: float = 0.1
@@ -109,6 +109,7 @@ class PullTestPrimitive(Primitive):
         solve: Callable[[FloatArray, FloatArray], FloatArray],
         feet_base: Callable[[Mapping[str, ServoReading]], Mapping[str, FloatArray]],
         push_map: Callable[[FloatArray], FloatArray],
+        own_weight: Callable[[FloatArray], FloatArray] | None = None,
         reference: Sequence[str],
         foot_base: FloatArray,
         normal_base: FloatArray,
@@ -122,6 +123,7 @@ class PullTestPrimitive(Primitive):
         self._solve = solve
         self._feet_base = feet_base
         self._push_map = push_map
+        self._own_weight = own_weight
         self.reference = tuple(reference)
         self.foot_start_base = np.asarray(foot_base, dtype=float).copy()
         normal = np.asarray(normal_base, dtype=float)
@@ -158,7 +160,10 @@ class PullTestPrimitive(Primitive):
         assert self._tau0 is not None and self._q0 is not None
         q = np.array([measured[j].position_rad for j in self.servos])
         push_map = self._push_map(q)
-        force, *_ = np.linalg.lstsq(push_map, self._torques(measured) - self._tau0, rcond=None)
+        change = self._torques(measured) - self._tau0
+        if self._own_weight is not None:  # the limb's own weight acts differently as it moves
+            change = change - (self._own_weight(q) - self._own_weight(self._q0))
+        force, *_ = np.linalg.lstsq(push_map, change, rcond=None)
         return float(force @ self.direction_base)
 
     # ---- the primitive --------------------------------------------------------------------

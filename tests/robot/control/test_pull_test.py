@@ -91,7 +91,7 @@ def test_a_holding_grip_passes_with_the_load_it_showed(description):
     foot = _Foot(description, grip_n_m=20000.0)
     test, peak, goals = _run(foot)
     assert test.result is not None and test.result[0], test.detail
-    assert test.force_n >= 15.0 and test.moved_m < 0.002
+    assert test.force_n >= 8.0 and test.moved_m < 0.002
     assert peak < 30.0  # it stops loading once the target is shown
     q = np.array([goals[j] for j in foot.limb.joint_names])
     assert np.allclose(q, foot.q0, atol=1e-9)  # unloaded: back to the start
@@ -102,12 +102,13 @@ def test_a_grip_on_nothing_fails_as_no_hold(description):
     test, _, _ = _run(foot)
     assert test.result is not None and not test.result[0]
     reason = test.result[1]
-    assert "no hold" in reason and "foot moved 6.0 mm" in reason and "load 0.0 N" in reason
+    assert "no hold" in reason and "foot moved 8.0 mm" in reason and "load 0.0 N" in reason
 
 
 def test_a_grip_that_breaks_under_the_pull_fails(description):
     foot = _Foot(description, grip_n_m=20000.0, breaks_at_n=10.0)
-    test, _, _ = _run(foot, settings=PullTestSettings(target_force_n=15.0, steps=8))
+    settings = PullTestSettings(target_force_n=15.0, max_displacement_m=0.006, steps=8)
+    test, _, _ = _run(foot, settings=settings)
     assert test.result is not None and not test.result[0]
     assert "let go" in test.result[1] or "slid" in test.result[1] or "no hold" in test.result[1]
 
