@@ -9,7 +9,8 @@ A verified grip that lets go shows in three ways the hardware can see:
 - the **base pose jumps**: the estimate of the base moves by more than a step ever does.
 
 ``SlipDetector`` watches each verified limb's load against its own recent peak (a drop to under
-``unload_fraction`` of it, by at least ``min_unload_nm``, held for ``confirm_ticks`` ticks) and its
+``unload_fraction`` of it, by at least ``min_unload_nm``, held for ``confirm_ticks`` fresh
+readings; each load is the median of the last five) and its
 drift (over ``drift_m``), and the base's motion over ``jump_window_s``. Limbs under a pull test or
 moving are exempt (their loads change on purpose) and their history restarts.
 """
@@ -26,6 +27,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 logger = logging.getLogger(__name__)
+
+_MEDIAN_OF = 5
+"""Loads are the median of this many readings (a garbled reply is not a slip)."""
 
 FloatArray = NDArray[np.float64]
 
@@ -61,6 +65,7 @@ class SlipDetector:
     def __init__(self, settings: SlipSettings | None = None) -> None:
         self.settings = settings or SlipSettings()
         self._history: dict[str, deque[tuple[float, float]]] = {}
+        self._raw: dict[str, deque[float]] = {}
         self._low_ticks: dict[str, int] = {}
         self._exempt_until: dict[str, float] = {}
         self._reported: set[str] = set()  # once per slip, until the limb leaves the watch
@@ -69,6 +74,7 @@ class SlipDetector:
     def forget(self, limb: str) -> None:
         """Start ``limb``'s history afresh (it opened, or its load changes on purpose)."""
         self._history.pop(limb, None)
+        self._raw.pop(limb, None)
         self._low_ticks.pop(limb, None)
         self._reported.discard(limb)
 
@@ -91,12 +97,15 @@ class SlipDetector:
         for limb in list(self._history) + list(self._reported):
             if limb not in loads_nm:
                 self.forget(limb)
-        for limb, load in loads_nm.items():
+        for limb, reading in loads_nm.items():
             if limb in self._reported:
                 continue
-            if self._exempt_until.get(limb, -math.inf) > now_s or not math.isfinite(load):
+            if self._exempt_until.get(limb, -math.inf) > now_s or not math.isfinite(reading):
                 self.forget(limb)
                 continue
+            raw = self._raw.setdefault(limb, deque(maxlen=_MEDIAN_OF))
+            raw.append(reading)
+            load = float(np.median(raw))  # one garbled reading is neither a peak nor a drop
             history = self._history.setdefault(limb, deque())
             history.append((now_s, load))
             while history and history[0][0] < now_s - cfg.window_s:

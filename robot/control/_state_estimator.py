@@ -112,6 +112,7 @@ class StateEstimator:
         self._candidates: dict[str, FloatArray] = {}
         self._applied: dict[str, int] = {}
         self._gravity = np.asarray(settings.gravity_world, dtype=float)
+        self._last_stamp = 0.0
 
     @property
     def grip(self) -> dict[str, GripState]:
@@ -183,8 +184,12 @@ class StateEstimator:
         loads = self._loads(measured, chains)
         counted = [limb for limb in LIMB_NAMES if self.beliefs[limb].state in COUNTED_STATES]
         exempt = set(busy) | {limb for limb in LIMB_NAMES if limb not in counted}
-        for slip in self.slips.update(now_s, {k: loads[k] for k in counted if k in loads},
-                                      drift, self.pose.T_world_base[:3, 3], exempt):
+        stamp = max((r.stamp_s for r in measured.values()), default=0.0)
+        fresh = stamp == 0.0 or stamp > self._last_stamp  # only new readings are evidence
+        self._last_stamp = max(self._last_stamp, stamp)
+        found = self.slips.update(now_s, {k: loads[k] for k in counted if k in loads}, drift,
+                                  self.pose.T_world_base[:3, 3], exempt) if fresh else []
+        for slip in found:
             message = self._slip_words(slip, counted)
             slips.append(message)
             events.append(message)
