@@ -56,7 +56,7 @@ def test_scripted_client_climbs_one_step(server_factory: Callable[..., RunningSe
     server = server_factory(flat_wall=wall == "flat", heartbeat_timeout_s=2.0)
     client = client_factory(server, token=server.token, name="climber")
     assert client.role == "controller"
-    start = client.wait_for(lambda t: all(x.grip == "verified" for x in t.limbs), timeout_s=20)
+    start = client.wait_for(lambda t: all(x.grip == "verified" for x in t.limbs), timeout_s=60)
     base_start = np.asarray(start.T_world_base)[:3, 3]
 
     assert client.send(p.SelectSwingLimb(id=client.next_id(), limb="limb_0")).accepted

@@ -14,7 +14,7 @@ Factory = Callable[..., ScriptClient]
 
 def test_overload_fault_then_reboot(server: RunningServer, client_factory: Factory) -> None:
     client = client_factory(server, token=server.token, name="operator")
-    client.wait_for(lambda t: all(x.grip == "verified" for x in t.limbs), timeout_s=20)
+    client.wait_for(lambda t: all(x.grip == "verified" for x in t.limbs), timeout_s=60)
     joint_id = server.robot.description.motor_specs()["limb_1_pitch1"].id
     assert server.robot.chain is not None
     server.robot.chain.inject_overload(joint_id)

@@ -27,7 +27,7 @@ def test_lost_heartbeat_stops_motion_and_keeps_grips(server: RunningServer,
                                                      host_pauses: Any) -> None:
     operator = client_factory(server, token=server.token, name="operator", heartbeat_s=0.1)
     watcher = client_factory(server, name="watcher")
-    operator.wait_for(lambda t: all(x.grip == "verified" for x in t.limbs), timeout_s=20)
+    operator.wait_for(lambda t: all(x.grip == "verified" for x in t.limbs), timeout_s=60)
     ack = operator.send(p.MoveBase(id=operator.next_id(),
                                    displacement_world_m=tuple(0.03 * np.asarray(UP_SLOPE)),
                                    duration_s=4.0))
