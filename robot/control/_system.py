@@ -16,6 +16,7 @@ import logging
 import math
 import threading
 import time
+from collections import deque
 from concurrent.futures import Future
 from typing import Any
 
@@ -48,7 +49,7 @@ from robot.control._snapshot import (
 )
 from robot.control._state import FootholdPreview, RobotState
 from robot.control._state_estimator import Estimate, StateEstimator
-from robot.control._terrain import GraspabilityLookup, KnownSurface
+from robot.control._terrain import KnownSurface
 from robot.control.commands import CommandResult, SetFoothold
 from robot.kinematics import limb_forward
 
@@ -64,6 +65,10 @@ BUS_FAULT = "bus"
 
 MAX_SKIPPED_SNAPSHOTS = 10
 """Consecutive snapshots with positions beyond where the robot can be that are ignored."""
+
+LOAD_WINDOW_S = 0.5
+"""The checks see each joint's peak measured torque over this long [s] (torque off counts a
+grip as unloaded only if it stayed so; shorter after start, the load is taken as unknown)."""
 
 
 def wall_base_pose(description: RobotDescription, incline_deg: float = 60.0) -> FloatArray:
@@ -126,11 +131,6 @@ class RobotSystem:
         self.rate_hz = rate_hz
         self.settings = settings or ControlSettings()
         self.terrain = terrain
-        self._lookup = (
-            GraspabilityLookup(terrain, description.gripper.grasp_search_radius_m)
-            if terrain is not None
-            else None
-        )
         initial = (
             wall_base_pose(description, incline_deg)
             if initial_T_world_base is None
@@ -150,6 +150,7 @@ class RobotSystem:
         self.surface = KnownSurface(
             incline_deg, terrain, palm_radius_m=description.gripper.grasp_search_radius_m
         )
+        self._lookup = self.surface.lookup
         self.controller = HighLevelController(
             description, self.settings, self.predictor, self.surface
         )
@@ -179,6 +180,7 @@ class RobotSystem:
         self._known_faults: dict[str, tuple[str, ...]] = {}
         self._loop_error: BaseException | None = None
         self._skipped = 0
+        self._torque_history: deque[tuple[float, dict[str, float]]] = deque()
 
     # ---- lifecycle -----------------------------------------------------------------------
     def start(self) -> None:
@@ -431,6 +433,9 @@ class RobotSystem:
                 now, {n: r.position_rad for n, r in measured.items()},
                 estimate.T_world_base, estimate.grip, faults, self._torque_enabled,
             )
+            self._torque_history.append((now, dict(states.torques_nm)))
+            while now - self._torque_history[0][0] > 2 * LOAD_WINDOW_S:
+                self._torque_history.popleft()
             if not first:
                 self.controller.after_estimate(self._view)  # e.g. start a queued pull test
             goals = self.controller.step(now, measured)
@@ -511,7 +516,23 @@ class RobotSystem:
         if self._view is None:
             raise RuntimeError("no estimate yet")
         view = self._view
+        now = time.monotonic()
         return ControlView(
-            time.monotonic(), view.positions_rad, view.T_world_base, view.grip, view.faults,
-            view.torque_enabled,
+            now, view.positions_rad, view.T_world_base, view.grip, view.faults,
+            view.torque_enabled, self._peak_torques(now),
         )
+
+    def _peak_torques(self, now: float) -> dict[str, float]:
+        """Each joint's measured torque [N·m] of largest magnitude over the last
+        :data:`LOAD_WINDOW_S`; empty (unknown) until the loop has run that long."""
+        history = self._torque_history
+        if not history or now - history[0][0] < LOAD_WINDOW_S:
+            return {}
+        peak: dict[str, float] = {}
+        for when, torques in history:
+            if now - when > LOAD_WINDOW_S:
+                continue
+            for name, tau in torques.items():
+                if abs(tau) >= abs(peak.get(name, 0.0)):
+                    peak[name] = tau
+        return peak

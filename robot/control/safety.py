@@ -159,8 +159,10 @@ def check_release(
 
     Refused when ``limb`` is not gripping, when no grip would remain (always), when fewer than
     ``limits.min_grips`` would remain (unless ``override``), and when the stance left behind
-    would be less stable than ``limits.min_stability_margin_m`` (``margin_without_m`` [m]; not
-    defined below three grips, where only ``override`` permits the release).
+    would be less stable than ``limits.min_stability_margin_m`` (``margin_without_m`` [m]).
+    The override never skips the stability check: below three grips ``margin_without_m`` is
+    the margin of the line (or point) of the grips that remain (``robot/control/_support.py``),
+    so the override lets go only where the remaining grips still keep the robot on the wall.
     """
     if limb not in gripping:
         return CommandResult.refuse(
@@ -179,8 +181,16 @@ def check_release(
                 f"({', '.join(remaining)}); at least {limits.min_grips} are required "
                 "unless you override",
             )
+        held = check_stability(
+            margin_without_m, limits.min_stability_margin_m,
+            f"even with the override, {len(remaining)} grip(s) ({', '.join(remaining)}) would "
+            "not keep the robot on the wall without " + limb,
+        )
+        if not held.accepted:
+            return held
         return CommandResult.ok(
-            f"release {limb} overridden: {len(remaining)} grip(s) remain ({', '.join(remaining)})"
+            f"release {limb} overridden: {len(remaining)} grip(s) remain ({', '.join(remaining)}), "
+            f"stability margin {100 * margin_without_m:.1f} cm"
         )
     stable = check_stability(
         margin_without_m, limits.min_stability_margin_m, f"without {limb}'s grip"
@@ -188,40 +198,6 @@ def check_release(
     if not stable.accepted:
         return stable
     return CommandResult.ok(f"release {limb}: {', '.join(remaining)} keep the robot stable")
-
-
-def check_reboot(
-    joint: str,
-    faulted: Mapping[str, object],
-    gripping: Collection[str],
-    margin_without_m: float,
-    limits: SafetyLimits,
-) -> CommandResult:
-    """The recovery rule: reboot a servo only while the other limbs carry its limb's load.
-
-    The other three limbs must all grip and keep the stance stable without this limb
-    (``margin_without_m`` [m]). A servo that is not faulted is not rebooted.
-    """
-    try:
-        limb = limb_of(joint)
-    except ValueError as exc:
-        return CommandResult.refuse("unknown_joint", str(exc))
-    if joint not in faulted:
-        return CommandResult.refuse("bad_command", f"{joint} is not faulted; nothing to recover")
-    others = [name for name in LIMB_NAMES if name != limb]
-    loose = [name for name in others if name not in gripping]
-    if loose:
-        return CommandResult.refuse(
-            "too_few_grips",
-            f"cannot reboot {joint}: {', '.join(loose)} not gripping, so the other limbs do "
-            f"not carry {limb}'s load",
-        )
-    stable = check_stability(
-        margin_without_m, limits.min_stability_margin_m, f"cannot reboot {joint}; without {limb}"
-    )
-    if not stable.accepted:
-        return stable
-    return CommandResult.ok(f"rebooting {joint}: {', '.join(others)} carry the load")
 
 
 def check_no_faults(faulted: Mapping[str, Iterable[str]]) -> CommandResult:

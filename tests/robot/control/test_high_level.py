@@ -83,11 +83,6 @@ def test_release_needs_selection_then_respects_the_grip_rules(description, hlc):
     assert hlc.intent["limb_0"] == "open" and "limb_0" in hlc.grippers
 
 
-@pytest.mark.xfail(
-    reason="with the wrist's 3.5:1 reducer two grips no longer overload a wrist, and the "
-    "override still skips the stability check (issue #11, branch safety fixes check_release)",
-    strict=False,
-)
 def test_release_refused_with_three_grips_unless_overridden(description, hlc):
     positions = _positions(description)
     grip = {**dict.fromkeys(LIMBS, "verified"), "limb_0": "open"}
@@ -218,7 +213,7 @@ def test_torque_off_needs_confirmation(description, hlc):
     view = _view(description, _positions(description))
     assert hlc.submit(cmd.TorqueOff(), view).code == "not_confirmed"
     assert hlc.bus_requests == []
-    assert hlc.submit(cmd.TorqueOff(confirm=True), view).accepted
+    assert hlc.submit(cmd.TorqueOff(confirm=True, held_by_person=True), view).accepted
     assert hlc.bus_requests == [BusRequest("torque_off")]
 
 
@@ -229,10 +224,12 @@ def test_faults_stop_motion_commands_and_reboot_needs_the_others_gripping(descri
     assert hlc.submit(cmd.MoveBase((0, 0.01, 0)), view).code == "fault"
     assert hlc.submit(cmd.RebootJoint("limb_1_pitch1"), view).accepted
     assert hlc.bus_requests == [BusRequest("reboot", "limb_1_pitch1")]
-    loose = {**dict.fromkeys(LIMBS, "verified"), "limb_3": "open"}
+    # the faulted limb swings (open) and only limb_0 and limb_3 (the front pair) grip: they do
+    # not carry the robot, limb_2 must grip first (docs/architecture.md, "Ways back")
+    loose = {**dict.fromkeys(LIMBS, "verified"), "limb_1": "open", "limb_2": "open"}
     refused = hlc.submit(cmd.RebootJoint("limb_1_pitch1"), _view(description, positions, loose,
                                                                   faults=faults))
-    assert refused.code == "too_few_grips" and "limb_3" in refused.message
+    assert refused.code == "too_few_grips" and "grip limb_2 first" in refused.message
     assert hlc.submit(cmd.RebootJoint("limb_1_gripper"), view).code == "bad_command"
 
 

@@ -8,9 +8,10 @@ import time
 import numpy as np
 import pytest
 
-from robot.control import ControlSettings
+from robot.control import ControlSettings, SafetyLimits
 from robot.control import commands as cmd
 from robot.simulated import simulated_system
+from tests.robot.control.conftest import verified_at_start
 from tests.robot.control.test_terrain_checks import block_terrain, scored, wall_points
 
 pytestmark = pytest.mark.slow
@@ -86,6 +87,7 @@ def test_a_base_move_onto_a_scanned_rock_is_refused(description):
     sim = simulated_system(description, block_terrain((0.0, 0.0), 0.06),
                            settings=ControlSettings())
     try:
+        verified_at_start(sim)
         normal = sim.state().T_world_base[:3, 2]
         refused = sim.submit(cmd.MoveBase(_v(-0.03 * normal)))
         assert refused.code == "terrain_clearance", refused.message
@@ -94,3 +96,49 @@ def test_a_base_move_onto_a_scanned_rock_is_refused(description):
         assert result.accepted, result.message  # along the wall, clear of the block
     finally:
         sim.stop()
+
+
+def test_the_release_override_never_skips_the_stability_check(description, release):
+    """Two diagonal grips keep a 3.8 cm margin at the nominal stance: under a 5 cm requirement
+    the override is refused (today it lets go on the torque check alone)."""
+    strict = ControlSettings(release_closure=0.8,
+                             safety=SafetyLimits(min_stability_margin_m=0.05))
+    sim = simulated_system(description, settings=strict)
+    try:
+        verified_at_start(sim)
+        release(sim, "limb_0")
+        assert sim.submit(cmd.SelectSwingLimb("limb_2")).accepted
+        refused = sim.submit(cmd.Release("limb_2", override=True))
+        assert refused.code == "stability", refused.message
+        assert "even with the override" in refused.message and "limb_1, limb_3" in refused.message
+        time.sleep(0.3)
+        assert sim.state().limbs["limb_2"].grip == "verified"
+        assert sim.world.grip_states()["limb_2"] == "gripped"
+    finally:
+        sim.stop()
+
+
+def test_the_override_lets_go_where_two_grips_hold_and_never_where_they_do_not(sim, release):
+    release(sim, "limb_0")
+    assert sim.submit(cmd.SelectSwingLimb("limb_1")).accepted
+    side = sim.submit(cmd.Release("limb_1", override=True))  # limb_2 + limb_3: one side
+    assert side.code == "stability", side.message  # the torque check alone lets it go
+    assert sim.submit(cmd.SelectSwingLimb("limb_2")).accepted
+    diagonal = sim.submit(cmd.Release("limb_2", override=True))  # limb_1 + limb_3
+    assert diagonal.accepted, diagonal.message
+    assert "2 grip(s) remain" in diagonal.message and "stability margin" in diagonal.message
+
+
+def test_torque_off_while_hanging_is_refused_on_the_measured_loads(sim, wait_until):
+    time.sleep(1.0)  # a full window of measured joint torques: the stance limbs carry ~2 N·m
+    assert max(abs(j.torque_nm) for j in sim.state().joints.values()) > 1.0
+    refused = sim.submit(cmd.TorqueOff(confirm=True))
+    assert refused.code == "hanging", refused.message
+    assert "limb_0, limb_1, limb_2, limb_3 grip and carry its weight" in refused.message
+    time.sleep(0.2)
+    assert sim.state().torque_enabled
+    with pytest.raises(ValueError, match="held_by_person must be true or false"):
+        cmd.TorqueOff(confirm=True, held_by_person=1)  # type: ignore[arg-type]
+    held = sim.submit(cmd.TorqueOff(confirm=True, held_by_person=True))
+    assert held.accepted, held.message
+    wait_until(sim, lambda s: not s.torque_enabled, 3.0, "torque off")
