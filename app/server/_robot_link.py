@@ -22,7 +22,7 @@ from app.server._settings import ServerSettings
 from app.server._telemetry import preview_message
 from app.server._terrain import assess_from_viewpoint, load_scan
 from robot import RobotDescription, RobotError, load_robot_description
-from robot.control import CommandResult, RobotState, RobotSystem
+from robot.control import CommandResult, ControlSettings, RobotState, RobotSystem
 from robot.control import commands as robot_commands
 from robot.sim import ClimbingModel, EmulatedChain, WeakHolds
 from robot.simulated import SimulatedRobotSystem, simulated_system
@@ -85,10 +85,11 @@ class RobotLink:
         if start is None:
             start = self._standable_start() if self.terrain is not None else (0.0, 0.0)
         weak = WeakHolds(self.settings.sim_weak_hold_seed, self.settings.sim_weak_hold_fraction)
+        control = ControlSettings(release_closure=self.settings.sim_release_closure)
         return simulated_system(self.description, self.terrain,
                                 incline_deg=self.settings.incline_deg,
                                 baudrate=self.settings.baudrate, start_on_wall_m=start,
-                                weak_holds=weak)
+                                weak_holds=weak, settings=control)
 
     def _standable_start(self) -> tuple[float, float]:
         """The place nearest the wall's origin where all four feet stand on scanned terrain

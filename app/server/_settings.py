@@ -52,6 +52,10 @@ class ServerSettings(BaseSettings):
     from the map and the control (``LIMBERO_SIM_WEAK_HOLD_FRACTION``)."""
     sim_weak_hold_seed: Annotated[int, Field(ge=0, le=2**31 - 1)] = 0
     """Seed of the weak holds: the same seed, the same wall (``LIMBERO_SIM_WEAK_HOLD_SEED``)."""
+    # -- belief (#11): how far a simulated robot's release opens its grippers
+    sim_release_closure: Annotated[float, Field(ge=0.0, lt=1.0)] = 0.0
+    """Closure a release opens the simulated grippers to (0 all the way, 5 horn turns, ~7 s;
+    0.8 just past where the spines hold, for long scripted climbs)."""
     gripper: str = "limbero"
     telemetry_rate_hz: Annotated[float, Field(ge=1.0, le=200.0)] = 50.0
     heartbeat_timeout_s: Annotated[float, Field(gt=0.05, le=5.0)] = 0.5

@@ -135,6 +135,25 @@ def shared_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RunningS
 
 
 @pytest.fixture(scope="module")
+def module_server_factory(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> Iterator[Callable[..., RunningServer]]:
+    """Servers shared by one module's tests: ``get(name, **overrides)`` starts the server
+    ``name`` on first use and returns the same one after; all stop at the module's end."""
+    started: dict[str, RunningServer] = {}
+
+    def get(name: str, **overrides: Any) -> RunningServer:
+        if name not in started:
+            started[name] = start_server(tmp_path_factory.mktemp(name), **overrides)
+        return started[name]
+
+    yield get
+    for running in started.values():
+        if running.thread.is_alive():
+            running.stop()
+
+
+@pytest.fixture(scope="module")
 def patient_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RunningServer]:
     """A module's server with a 5 s heartbeat timeout, for long runs of commands that are not
     about the link (a loaded host may stall a client's heartbeat thread for over 0.5 s)."""

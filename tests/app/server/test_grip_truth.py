@@ -1,0 +1,275 @@
+"""Belief against truth through the real server and bus on the emulated chain (issue #11).
+
+The robot's control sees only servo readings; the simulated world (``robot.sim``) is the truth,
+read here white-box from the server's simulated system (``world.grip_states()``). One server
+per wall, shared by the tests of this module:
+
+- on the scored synthetic field, a grip on rock scoring below 50 bites (the palm touches) but
+  its pull test fails: it is never counted as holding, and a release that would then leave too
+  little verified support is refused with the reason;
+- on a flat wall with seeded hidden weak holds, a hold that fails mid-climb is detected: the
+  robot freezes with every other grip closed, and the slip is in telemetry and the recording;
+- on a sound flat wall, over a scripted climb of 20 limb steps, belief and truth agree on every
+  grip after each pull test (the disagreements before it are counted), and standing on four
+  grips the supply power is in the paper's 5-30 W band with its peaks during the base moves.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import httpx
+import numpy as np
+import pytest
+
+from app import protocol as p
+from app.recording import read_session
+from app.server import ScriptClient
+
+RunningServer = Any  # conftest.RunningServer (conftest modules cannot be imported)
+
+pytestmark = pytest.mark.slow
+
+INCLINE = math.radians(60.0)
+UP_SLOPE = np.array([0.0, math.cos(INCLINE), math.sin(INCLINE)])
+NORMAL = np.array([0.0, -math.sin(INCLINE), math.cos(INCLINE)])
+GAIT = ("limb_1", "limb_0", "limb_2", "limb_3")
+HOLDING = "verified"
+
+
+def _limb(t: p.Telemetry, limb: str) -> p.LimbTelemetry:
+    return next(x for x in t.limbs if x.limb == limb)
+
+
+def _idle(t: p.Telemetry) -> bool:
+    return t.primitive is None
+
+
+def _world(server: RunningServer) -> Any:
+    return server.robot._system.world  # the truth: read by the test, never by the control
+
+
+@dataclass
+class ClimbLog:
+    """What a scripted climb saw: per step, belief against truth and the power by phase."""
+
+    steps: int = 0
+    agree_after: int = 0
+    disagree_after: list[str] = field(default_factory=list)
+    disagree_before: int = 0
+    power_w: dict[str, list[float]] = field(default_factory=dict)
+
+    def note_power(self, phase: str, t: p.Telemetry) -> None:
+        if t.power_total_w is not None:
+            self.power_w.setdefault(phase, []).append(t.power_total_w)
+
+
+def _watch(client: ScriptClient, log: ClimbLog, phase: str,
+           until: Callable[[p.Telemetry], bool], timeout_s: float) -> p.Telemetry:
+    """Wait for ``until`` while noting the power of every frame under ``phase``."""
+    deadline = time.monotonic() + timeout_s
+    frame = client.latest()
+    seq = -1
+    while time.monotonic() < deadline:
+        frame = client.latest()
+        if frame.seq != seq:
+            seq = frame.seq
+            log.note_power(phase, frame)
+            if until(frame):
+                return frame
+        time.sleep(0.02)
+    raise AssertionError(f"timed out in {phase}: {frame.last_event!r}, primitive "
+                         f"{frame.primitive}, limbs {[(x.limb, x.grip) for x in frame.limbs]}")
+
+
+def _step_limb(client: ScriptClient, server: RunningServer, log: ClimbLog, limb: str,
+               distance_m: float = 0.03) -> p.Telemetry:
+    """Release, swing ``distance_m`` up-slope, grip; compare belief and truth around the pull
+    test. Returns the telemetry after the pull test."""
+    assert client.send(p.SelectSwingLimb(id=client.next_id(), limb=limb)).accepted
+    ack = client.send(p.Release(id=client.next_id(), limb=limb))
+    assert ack.accepted, ack
+    released = _watch(client, log, "release",
+                      lambda t: _limb(t, limb).grip == "open" and _idle(t), 60)
+    foot = np.asarray(_limb(released, limb).foot_world_m)
+    chosen = None
+    for d in (distance_m, 0.02, 0.04, 0.01):
+        target = foot + d * UP_SLOPE
+        preview = client.preview(p.PreviewFoothold(
+            id=client.next_id(), limb=limb, point_world_m=tuple(target),
+            normal_world=tuple(NORMAL)))
+        if preview.feasible:
+            chosen = target
+            break
+    assert chosen is not None, f"no feasible foothold up-slope of {limb}"
+    ack = client.send(p.SetFoothold(id=client.next_id(), limb=limb,
+                                    point_world_m=tuple(chosen), normal_world=tuple(NORMAL)))
+    assert ack.accepted, ack
+    _watch(client, log, "swing", lambda t: t.primitive is not None, 10)
+    _watch(client, log, "swing", _idle, 60)
+    assert client.send(p.Grip(id=client.next_id(), limb=limb)).accepted
+    closed = _watch(client, log, "grip",
+                    lambda t: _limb(t, limb).grip in ("unverified", "slipped"), 60)
+    truth = _world(server).grip_states()
+    provisional = _limb(closed, limb).bite in ("weak", "firm")  # what the bite alone says
+    log.disagree_before += int(provisional != (truth[limb] == "gripped"))
+    done = _watch(client, log, "pull_test",
+                  lambda t: _limb(t, limb).grip in ("verified", "slipped") and _idle(t), 60)
+    truth = _world(server).grip_states()
+    log.steps += 1
+    for x in done.limbs:
+        if (x.grip == HOLDING) == (truth[x.limb] == "gripped"):
+            log.agree_after += 1
+        else:
+            log.disagree_after.append(f"step {log.steps} {x.limb}: {x.grip} / {truth[x.limb]}")
+    return done
+
+
+def _move_base(client: ScriptClient, log: ClimbLog, distance_m: float = 0.03) -> p.Telemetry:
+    ack = client.send(p.MoveBase(id=client.next_id(),
+                                 displacement_world_m=tuple(distance_m * UP_SLOPE)))
+    assert ack.accepted, ack
+    _watch(client, log, "move_base", lambda t: t.primitive is not None, 10)
+    return _watch(client, log, "move_base", _idle, 60)
+
+
+def _connect(client_factory: Callable[..., ScriptClient], server: RunningServer) -> ScriptClient:
+    client = client_factory(server, token=server.token, name="grip-truth")
+    assert client.role == "controller"
+    client.wait_for(lambda t: all(x.grip == HOLDING for x in t.limbs) and _idle(t),
+                    timeout_s=90)
+    return client
+
+
+def test_a_grip_below_50_is_never_counted_and_the_release_it_would_need_is_refused(
+    module_server_factory: Callable[..., RunningServer], client_factory: Callable[..., ScriptClient]
+) -> None:
+    server = module_server_factory("field", flat_wall=False, sim_release_closure=0.8,
+                                   heartbeat_timeout_s=5.0)
+    client = _connect(client_factory, server)
+    log = ClimbLog()
+    limb = "limb_0"
+    assert client.send(p.SelectSwingLimb(id=client.next_id(), limb=limb)).accepted
+    assert client.send(p.Release(id=client.next_id(), limb=limb)).accepted
+    released = _watch(client, log, "release",
+                      lambda t: _limb(t, limb).grip == "open" and _idle(t), 60)
+    foot = np.asarray(_limb(released, limb).foot_world_m)
+    terrain = httpx.get(f"{server.http_url}/api/terrain/map", timeout=30).json()
+    points = np.asarray(terrain["points_m"], dtype=float)
+    score = np.asarray(terrain["score"], dtype=float)
+    offset = points - foot
+    near = (np.linalg.norm(offset, axis=1) < 0.06) & (score < 50)
+    chosen = None
+    for point in points[near][np.argsort(np.linalg.norm(offset[near], axis=1))][:60]:
+        preview = client.preview(p.PreviewFoothold(
+            id=client.next_id(), limb=limb, point_world_m=tuple(point),
+            normal_world=tuple(NORMAL)))
+        if preview.feasible and preview.graspability_score is not None \
+                and preview.graspability_score < 50:
+            chosen = point
+            break
+    assert chosen is not None, "no reachable foothold scoring below 50 within 6 cm"
+    assert client.send(p.SetFoothold(id=client.next_id(), limb=limb,
+                                     point_world_m=tuple(chosen),
+                                     normal_world=tuple(NORMAL))).accepted
+    _watch(client, log, "swing", lambda t: t.primitive is not None, 10)
+    _watch(client, log, "swing", _idle, 60)
+    assert client.send(p.Grip(id=client.next_id(), limb=limb)).accepted
+    counted: list[str] = []
+
+    def settled(t: p.Telemetry) -> bool:
+        counted.append(_limb(t, limb).grip)
+        return _limb(t, limb).grip == "slipped" and _idle(t)
+
+    done = client.wait_for(settled, timeout_s=60)
+    assert HOLDING not in counted  # never, in any frame, counted as holding
+    assert _world(server).grip_states()[limb] != "gripped"  # the world agrees: no hold
+    reason = _limb(done, limb).grip_reason
+    assert "closed on nothing" in reason or "pull test failed" in reason, reason
+    assert done.stability_margin_m is None or done.stability_margin_m > 0  # three others hold
+    # a release of another limb would leave two verified grips: refused, saying why
+    assert client.send(p.SelectSwingLimb(id=client.next_id(), limb="limb_1")).accepted
+    refused = client.send(p.Release(id=client.next_id(), limb="limb_1"))
+    assert not refused.accepted and refused.code in ("too_few_grips", "stability"), refused
+    assert "limb_2" in refused.message and "limb_3" in refused.message
+    assert _limb(client.latest(), "limb_1").grip == HOLDING  # nothing moved
+
+
+def test_a_weak_hold_that_fails_mid_climb_is_detected_and_the_robot_holds(
+    module_server_factory: Callable[..., RunningServer], client_factory: Callable[..., ScriptClient]
+) -> None:
+    server = module_server_factory("weak", flat_wall=True, sim_release_closure=0.8,
+                                   heartbeat_timeout_s=5.0, sim_weak_hold_fraction=0.35,
+                                   sim_weak_hold_seed=7)
+    client = _connect(client_factory, server)
+    log = ClimbLog()
+    detected = None
+    for step in range(16):
+        limb = GAIT[step % 4]
+        try:
+            _step_limb(client, server, log, limb)
+            if step % 4 == 3:
+                _move_base(client, log)
+        except AssertionError:
+            pass  # a refusal or a stop because a grip let go: look at what the robot says
+        frame = client.latest()
+        slipped = [f for f in frame.faults if f.code == "grip_slipped"]
+        if slipped:
+            detected = (frame, slipped[0])
+            break
+        for x in frame.limbs:  # a hold that failed its pull test: place that limb again
+            if x.grip == "slipped" and _idle(frame):
+                try:
+                    _step_limb(client, server, log, x.limb, distance_m=0.05)
+                except AssertionError:
+                    pass
+    assert detected is not None, "no hold failed in 16 steps (seed 7, 35 % weak holds)"
+    frame, fault = detected
+    failed = fault.source
+    assert "grip slipped" in fault.message and "re-grip" in fault.message
+    time.sleep(0.5)
+    after = client.latest()
+    assert after.primitive is None  # frozen: nothing moves
+    assert _limb(after, failed).grip == "slipped"
+    for x in after.limbs:
+        if x.limb != failed:
+            assert x.grip != "open", (x.limb, x.grip)  # every other grip stays closed
+    truth = _world(server).grip_states()
+    assert truth[failed] == "slipped"
+    server.stop()
+    topics = {}
+    for topic, _, message in read_session(server.session_file()):
+        if topic == "/telemetry" and any(f.get("code") == "grip_slipped"
+                                         for f in message.get("faults", ())):
+            topics["telemetry"] = True
+    assert topics.get("telemetry"), "the slip is not in the recording"
+
+
+def test_belief_and_truth_agree_after_every_pull_test_over_twenty_steps(
+    module_server_factory: Callable[..., RunningServer], client_factory: Callable[..., ScriptClient]
+) -> None:
+    server = module_server_factory("sound", flat_wall=True, sim_release_closure=0.8,
+                                   heartbeat_timeout_s=5.0)
+    client = _connect(client_factory, server)
+    log = ClimbLog()
+    _watch(client, log, "stand", lambda t: len(log.power_w.get("stand", ())) > 50, 30)
+    for step in range(20):
+        _step_limb(client, server, log, GAIT[step % 4])
+        if step % 4 == 3:
+            _move_base(client, log)
+    assert log.steps == 20
+    assert log.disagree_after == [], log.disagree_after
+    assert log.agree_after == 20 * 4
+    print(f"belief/truth: {log.agree_after} grip checks agree after the pull tests, "
+          f"{log.disagree_before} disagreed before them")
+    stand = np.array(log.power_w["stand"])
+    assert 5.0 <= float(np.median(stand)) <= 30.0, stand
+    base = np.array(log.power_w["move_base"])
+    swing = np.array(log.power_w["swing"])
+    # the peaks of a gait cycle come while the base moves (the stance pushes it up)
+    assert float(base.max()) > float(np.median(stand))
+    assert float(base.max()) >= float(swing.max()), (base.max(), swing.max())
