@@ -1,5 +1,9 @@
 """How the stance feet share the robot's weight: the split that loads the joints least.
 
+Two splits, both relative to each joint's torque limit: the quadratic one (the sum of squared
+relative loads; the default prediction, see :func:`split_loads_quadratic`) and the minimax one
+below, which also bounds every grip's capacity (used when the quadratic split would break one).
+
 Three or four grips hold the robot with more unknowns (a force and a moment per foot) than the
 six equations of equilibrium; the split the statics return decides every torque prediction.
 Least-norm forces ignore the joints and put ~20 N of up-slope shear on every foot, loading the
@@ -192,6 +196,82 @@ def split_loads(
     forces = [x[6 * k : 6 * k + 3].copy() for k in range(n)]
     moments = [x[6 * k + 3 : 6 * k + 6].copy() for k in range(n)]
     return LoadSplit(forces, moments, best, within)
+
+
+def _equilibrium(
+    feet: Sequence[FootLoadModel], com_world: FloatArray, weight_world: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """``E x = b``: force and moment balance about the centre of mass, no palm-yaw moment."""
+    n = len(feet)
+    a_eq = np.zeros((6 + n, 6 * n))
+    b_eq = np.zeros(6 + n)
+    b_eq[:3] = -np.asarray(weight_world, dtype=float)
+    for k, foot in enumerate(feet):
+        a_eq[:3, 6 * k : 6 * k + 3] = np.eye(3)
+        a_eq[3:6, 6 * k : 6 * k + 3] = _skew(foot.position_world - com_world)
+        a_eq[3:6, 6 * k + 3 : 6 * k + 6] = np.eye(3)
+        a_eq[6 + k, 6 * k + 3 : 6 * k + 6] = foot.palm_normal_world
+    return a_eq, b_eq
+
+
+def _within_capacity(foot: FootLoadModel, force: FloatArray, moment: FloatArray) -> bool:
+    normal = foot.palm_normal_world / np.linalg.norm(foot.palm_normal_world)
+    t1, t2 = _tangents(normal)
+    tol = 1e-6
+    shear = foot.capacity_n / math.sqrt(2.0) + tol
+    tilt = foot.capacity_nm / math.sqrt(2.0) + tol
+    return bool(
+        -float(force @ normal) <= foot.capacity_n + tol
+        and float(force @ normal) <= COMPRESSION_FACTOR * foot.capacity_n + tol
+        and abs(float(force @ t1)) <= shear and abs(float(force @ t2)) <= shear
+        and abs(float(moment @ t1)) <= tilt and abs(float(moment @ t2)) <= tilt
+    )
+
+
+def split_loads_quadratic(
+    feet: Sequence[FootLoadModel],
+    com_world: FloatArray,
+    weight_world: FloatArray,
+    *,
+    regularisation: float = 1e-6,
+) -> LoadSplit | None:
+    """The split minimising ``sum_j (tau_j / limit_j)^2`` over the stance joints (equilibrium
+    as equality constraints, solved in closed form from the KKT system, ~0.1 ms).
+
+    A compliant closed chain with no pre-stress settles where ``sum tau_j^2 / k_j`` is least
+    (``k_j`` the joint's stiffness); servo stiffness grows with the reducer much as the torque
+    limit does, so this is the prediction nearest to what the servos then carry. Returns None
+    when the robot cannot be balanced or the split breaks a grip's capacity (the caller then
+    takes the linear program, which bounds the capacities).
+    """
+    n = len(feet)
+    if n == 0:
+        return None
+    a_eq, b_eq = _equilibrium(feet, com_world, weight_world)
+    rows = []
+    consts = []
+    for k, foot in enumerate(feet):
+        for j in range(4):
+            row = np.zeros(6 * n)
+            row[6 * k : 6 * k + 6] = foot.torque_map[j] / foot.limits_nm[j]
+            rows.append(row)
+            consts.append(float(foot.gravity_torques[j] / foot.limits_nm[j]))
+    a = np.array(rows)
+    g = np.array(consts)
+    hessian = a.T @ a + regularisation * np.eye(6 * n)
+    kkt = np.block([[hessian, a_eq.T], [a_eq, np.zeros((a_eq.shape[0], a_eq.shape[0]))]])
+    rhs = np.concatenate([-a.T @ g, b_eq])
+    solution, *_ = np.linalg.lstsq(kkt, rhs, rcond=None)
+    x = solution[: 6 * n]
+    if float(np.linalg.norm(a_eq @ x - b_eq)) > 1e-6 * max(1.0, float(np.linalg.norm(b_eq))):
+        return None
+    forces = [x[6 * k : 6 * k + 3].copy() for k in range(n)]
+    moments = [x[6 * k + 3 : 6 * k + 6].copy() for k in range(n)]
+    if not all(_within_capacity(f, fo, mo) for f, fo, mo in zip(feet, forces, moments,
+                                                                  strict=True)):
+        return None
+    ratio = float(np.max(np.abs(a @ x + g)))
+    return LoadSplit(forces, moments, ratio, True)
 
 
 def grip_capacities(

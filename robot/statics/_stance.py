@@ -3,12 +3,14 @@
 Quasi-static equilibrium of the whole robot: the terrain's reactions at the stance feet balance
 gravity on the base and on every limb link. The system is under-determined with three or more
 feet. ``distribution="torque"`` returns the split that loads the joints least relative to their
-limits, within each grip's capacity (:mod:`robot.statics._distribution`): the one prediction of
-foot forces the control's torque margins, overload predictions and refusals rest on (a linear
-program, ~3 ms). The default ``"least_norm"`` keeps the old least-norm forces (grip moments only
-when point forces cannot balance, never about the palm normal: the passive palm yaw is free),
-cheap enough for the simulated world's 5 ms physics tick; it is also the fallback when no split
-balances the robot.
+limits (the least sum of squared ``tau_j / limit_j``, closed form), within each grip's capacity
+(else the minimax linear program that bounds them; :mod:`robot.statics._distribution`): the one
+prediction of foot forces the control's torque margins, overload predictions and refusals rest
+on. ``"minimax"`` is the linear program alone (the largest ``tau_j / limit_j``, ~3 ms). The
+default ``"least_norm"`` keeps the old least-norm forces (grip moments only when point forces
+cannot balance, never about the palm normal: the passive palm yaw is free), cheap enough for
+the simulated world's 5 ms physics tick; it is also the fallback when no split balances the
+robot.
 """
 
 from __future__ import annotations
@@ -30,7 +32,12 @@ from robot.kinematics import (
     limb_inverse,
 )
 from robot.statics._com import robot_com_world
-from robot.statics._distribution import FootLoadModel, grip_capacities, split_loads
+from robot.statics._distribution import (
+    FootLoadModel,
+    grip_capacities,
+    split_loads,
+    split_loads_quadratic,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -91,7 +98,7 @@ def solve_stance(
     *,
     joint_positions: Mapping[str, object] | None = None,
     stance_normals_world: Mapping[str, object] | None = None,
-    distribution: Literal["torque", "least_norm"] = "least_norm",
+    distribution: Literal["torque", "minimax", "least_norm"] = "least_norm",
     grip_capacity: Mapping[str, tuple[float, float]] | None = None,
 ) -> StanceSolution:
     """Foot forces and joint torques that hold the robot at ``T_world_base`` (4x4, W <- B).
@@ -105,8 +112,10 @@ def solve_stance(
     to its grip's (pull [N], moment [N·m]) capacity, default the gripper's rated
     ``holding_force_n`` / ``holding_moment_nm``.
     """
-    if distribution not in ("torque", "least_norm"):
-        raise StaticsError(f"distribution must be 'torque' or 'least_norm', got {distribution!r}")
+    if distribution not in ("torque", "minimax", "least_norm"):
+        raise StaticsError(
+            f"distribution must be 'torque', 'minimax' or 'least_norm', got {distribution!r}"
+        )
     T = _check_pose(T_world_base)
     if not stance_feet_world:
         raise StaticsError("no stance foot: at least one gripping foot is needed to hold the robot")
@@ -143,10 +152,11 @@ def solve_stance(
     chains = {limb.name: limb_chain(limb, q_by_limb[limb.name]) for limb in description.limbs}
     com, total_mass = robot_com_world(description, T, q_by_limb, chains=chains)
     names = list(feet)
-    if distribution == "torque":
+    if distribution in ("torque", "minimax"):
         split = _torque_split(description, names=names, feet=feet, chains=chains,
                               rotation=rotation, com=com, weight_world=total_mass * g,
-                              g_base=g_base, grip_capacity=grip_capacity)
+                              g_base=g_base, grip_capacity=grip_capacity,
+                              quadratic=distribution == "torque")
         if split is not None:
             forces_t, moments_t, ratio, within = split
             torques_t = _joint_torques(description, chains=chains, g_base=g_base,
@@ -233,6 +243,7 @@ def _torque_split(
     weight_world: np.ndarray,
     g_base: np.ndarray,
     grip_capacity: Mapping[str, tuple[float, float]] | None,
+    quadratic: bool,
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], float, bool] | None:
     """The torque-aware split over the stance feet, or None when none balances the robot."""
     capacity = grip_capacities(names, description.gripper.holding_force_n,
@@ -255,7 +266,9 @@ def _torque_split(
             capacity_n=capacity[name][0],
             capacity_nm=capacity[name][1],
         ))
-    split = split_loads(models, com, weight_world)
+    split = split_loads_quadratic(models, com, weight_world) if quadratic else None
+    if split is None:
+        split = split_loads(models, com, weight_world)
     if split is None:
         return None
     forces = dict(zip(names, split.forces_world, strict=True))

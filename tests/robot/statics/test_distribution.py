@@ -130,6 +130,26 @@ def test_grips_too_weak_to_hold_are_reported(description) -> None:
     np.testing.assert_allclose(moment, 0.0, atol=1e-6)
 
 
+@pytest.mark.parametrize("stance", [ALL, ("limb_1", "limb_2", "limb_3")])
+def test_the_quadratic_split_has_the_least_sum_of_squared_relative_loads(description,
+                                                                          stance) -> None:
+    """Any other balancing split (the minimax one, least-norm) loads the joints more in sum."""
+    T = _wall_pose()
+    feet = _feet(description, T, stance)
+
+    def squares(sol) -> float:
+        return sum((tau / description.stall_torque_joint_nm(name)) ** 2
+                   for name, tau in sol.joint_torques.items()
+                   if name.rsplit("_", 1)[0] in stance)
+
+    quadratic = solve_stance(description, T, feet, distribution="torque")
+    for other in ("minimax", "least_norm"):
+        rival = solve_stance(description, T, feet, distribution=other)  # type: ignore[arg-type]
+        assert squares(quadratic) < squares(rival)
+    yaw = max(abs(quadratic.joint_torques[f"{n}_yaw"]) for n in stance)
+    assert yaw < 1.0  # the unreduced yaw joints are left almost unloaded
+
+
 def test_bad_arguments_are_refused(description) -> None:
     T = _wall_pose()
     feet = _feet(description, T)
