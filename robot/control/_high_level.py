@@ -301,7 +301,7 @@ class HighLevelController:
             normal_base=chain.palm_normal_in_base, start_s=view.now_s,
             settings=self.settings.pull_test,
         )
-        self.last_event = f"pull test of {limb} started"
+        logger.info("pull test of %s started", limb)
 
     def _pull_finished(self, test: PullTestPrimitive) -> None:
         assert test.limb is not None
@@ -311,10 +311,10 @@ class HighLevelController:
         passed, reason = test.result
         self._pull_serial += 1
         self.pull_results[test.limb] = PullOutcome(self._pull_serial, passed, reason)
-        self.last_event = (
-            f"{test.limb} pull test {'passed: grip verified' if passed else 'failed: no hold'}"
-            f" ({reason})"
-        )
+        if passed:  # news only when it went wrong; the limb's telemetry says it passed
+            logger.info("%s pull test passed: %s", test.limb, reason)
+        else:
+            self.last_event = f"{test.limb} pull test failed: no hold ({reason})"
 
     def hold(self, measured: Mapping[str, ServoReading], servos: list[str] | None = None) -> None:
         """Make the present positions of ``servos`` (default all) their goals."""

@@ -174,8 +174,8 @@ class StateEstimator:
             if outcome is not None and self._applied.get(limb) != outcome.serial:
                 self._applied[limb] = outcome.serial
                 belief.pull_result(outcome.passed, outcome.reason)
-                events.append(f"{limb} pull test {'passed' if outcome.passed else 'failed'}: "
-                              f"{outcome.reason}")
+                if not outcome.passed:
+                    events.append(f"{limb} pull test failed: {outcome.reason}")
             self._follow(limb, previous, belief, feet_base, events)
         anchors = self.pose.anchors
         drift = dict(fit.drift_m)
@@ -248,8 +248,6 @@ class StateEstimator:
         if state == "slipped" and previous == "closing":
             events.append(f"{limb} {belief.reason}")
             logger.warning(events[-1])
-        if state == "unverified" and previous == "closing":
-            events.append(f"{limb}: {belief.reason}")
 
     def _loads(
         self, measured: Mapping[str, ServoReading], chains: Mapping[str, LimbChain]

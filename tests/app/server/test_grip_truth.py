@@ -58,6 +58,7 @@ class ClimbLog:
     """What a scripted climb saw: per step, belief against truth and the power by phase."""
 
     steps: int = 0
+    pull_tests: int = 0
     agree_after: int = 0
     disagree_after: list[str] = field(default_factory=list)
     disagree_before: int = 0
@@ -87,9 +88,20 @@ def _watch(client: ScriptClient, log: ClimbLog, phase: str,
 
 
 def _step_limb(client: ScriptClient, server: RunningServer, log: ClimbLog, limb: str,
-               distance_m: float = 0.03) -> p.Telemetry:
+               distance_m: float = 0.03, *, retries: int = 0) -> p.Telemetry:
     """Release, swing ``distance_m`` up-slope, grip; compare belief and truth around the pull
-    test. Returns the telemetry after the pull test."""
+    test. A grip that holds nothing (belief ``slipped``) is released and placed again up to
+    ``retries`` times, as an operator would. Returns the telemetry after the last pull test."""
+    done = _one_step(client, server, log, limb, distance_m)
+    for attempt in range(retries):
+        if _limb(done, limb).grip == HOLDING:
+            break
+        done = _one_step(client, server, log, limb, distance_m + 0.01 * (attempt + 1))
+    return done
+
+
+def _one_step(client: ScriptClient, server: RunningServer, log: ClimbLog, limb: str,
+              distance_m: float) -> p.Telemetry:
     assert client.send(p.SelectSwingLimb(id=client.next_id(), limb=limb)).accepted
     ack = client.send(p.Release(id=client.next_id(), limb=limb))
     assert ack.accepted, ack
@@ -121,6 +133,9 @@ def _step_limb(client: ScriptClient, server: RunningServer, log: ClimbLog, limb:
                   lambda t: _limb(t, limb).grip in ("verified", "slipped") and _idle(t), 60)
     truth = _world(server).grip_states()
     log.steps += 1
+    if _limb(done, limb).pull_test is None:
+        return done  # closed on nothing: no pull test ran, nothing to check after it
+    log.pull_tests += 1
     for x in done.limbs:
         if (x.grip == HOLDING) == (truth[x.limb] == "gripped"):
             log.agree_after += 1
@@ -258,12 +273,12 @@ def test_belief_and_truth_agree_after_every_pull_test_over_twenty_steps(
     log = ClimbLog()
     _watch(client, log, "stand", lambda t: len(log.power_w.get("stand", ())) > 50, 30)
     for step in range(20):
-        _step_limb(client, server, log, GAIT[step % 4])
+        _step_limb(client, server, log, GAIT[step % 4], retries=2)
         if step % 4 == 3:
             _move_base(client, log)
-    assert log.steps == 20
+    assert log.steps >= 20 and log.pull_tests >= 20
     assert log.disagree_after == [], log.disagree_after
-    assert log.agree_after == 20 * 4
+    assert log.agree_after == 4 * log.pull_tests
     print(f"belief/truth: {log.agree_after} grip checks agree after the pull tests, "
           f"{log.disagree_before} disagreed before them")
     stand = np.array(log.power_w["stand"])

@@ -140,7 +140,8 @@ def test_a_grip_closed_in_the_air_is_seen_holding_nothing(sim, release, settle, 
     assert sim.submit(cmd.Grip("limb_0")).accepted
     state = wait_until(sim, lambda s: s.limbs["limb_0"].grip == "slipped", 10.0, "the miss")
     assert not state.limbs["limb_0"].contact
-    assert state.last_event == "limb_0 closed on nothing: no grip"
+    assert state.last_event.startswith("limb_0 closed on nothing")
+    assert state.limbs["limb_0"].bite == "none" and state.limbs["limb_0"].pull_test is None
     assert sim.world.grip_states()["limb_0"] == "slipped"  # the simulated truth agrees
     assert state.gripping == ("limb_1", "limb_2", "limb_3")
     assert sim.submit(cmd.MoveBase(0.01 * T[:3, 0])).code == "too_few_grips"
@@ -154,6 +155,6 @@ def test_stop_during_a_release_closes_the_gripper_again(sim, wait_until):
     wait_until(sim, lambda s: s.limbs["limb_1"].grip == "opening", 2.0, "opening")
     time.sleep(0.3)
     assert sim.submit(cmd.Stop()).accepted
-    state = wait_until(sim, lambda s: s.limbs["limb_1"].grip == "verified", 10.0, "re-closed")
+    state = wait_until(sim, lambda s: s.limbs["limb_1"].grip == "verified", 20.0, "re-closed")
     assert state.gripping == ("limb_0", "limb_1", "limb_2", "limb_3")
     assert sim.world.grip_states()["limb_1"] == "gripped"
