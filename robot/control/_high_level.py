@@ -227,6 +227,8 @@ class HighLevelController:
             self.pull_queue.pop(0)  # opened, closed on nothing, or verified meanwhile
             return
         result = self._pull_ready(limb, view)
+        if result.code in ("fault", "torque_off", "busy"):
+            return  # wait until the robot is healthy and idle again
         self.pull_queue.pop(0)
         if not result.accepted:
             self.last_event = f"{limb}'s pull test cannot run: {result.message}"
@@ -322,13 +324,17 @@ class HighLevelController:
             if name in measured:
                 self.goals[name] = measured[name].position_rad
 
-    def freeze(self, reason: str, now_s: float | None = None) -> None:
+    def freeze(self, reason: str, now_s: float | None = None, *,
+               keep_pull_tests: bool = False) -> None:
         """Stop all motion where it is and keep the grips: closing grippers finish closing, and
         a gripper still opening closes again (from ``now_s`` [s]; without a time it stops)."""
-        self.pull_queue.clear()
+        if not keep_pull_tests:  # an operator's stop or a slip: nothing starts by itself
+            self.pull_queue.clear()
         if isinstance(self.motion, PullTestPrimitive) and now_s is not None:
             logger.info("stopping the pull test of %s: %s", self.motion.limb, reason)
             self.motion.abort(reason, now_s)  # it unloads the foot, then ends
+            if keep_pull_tests and self.motion.limb is not None:
+                self.pull_queue.insert(0, self.motion.limb)  # again once recovered
         elif self.motion is not None:
             logger.info("stopping %s: %s", self.motion.name, reason)
             self.motion = None

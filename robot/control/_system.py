@@ -421,7 +421,7 @@ class RobotSystem:
                 self.controller.freeze(
                     "servo fault on " + ", ".join(f"{n} ({', '.join(faults[n])})" for n in new)
                     + ": motion stopped",
-                    now,
+                    now, keep_pull_tests=True,  # queued pull tests wait for the recovery
                 )
             if BUS_FAULT in self._known_faults and BUS_FAULT not in faults and self.watchdog_s:
                 # the chain answers again; servos that heard nothing meanwhile stopped
