@@ -38,6 +38,10 @@ logger = logging.getLogger(__name__)
 FloatArray = NDArray[np.float64]
 
 
+_SAMPLES = 3
+"""Fresh readings a load step is judged on (their median)."""
+
+
 @dataclass(frozen=True)
 class PullOutcome:
     """A finished pull test: ``serial`` grows per test, so each verdict is applied once."""
@@ -143,6 +147,8 @@ class PullTestPrimitive(Primitive):
         self._rel0: FloatArray | None = None
         self._step = 0
         self._step_issued_s = start_s
+        self._samples: list[tuple[float, float]] = []
+        self._last_stamp = -math.inf
         self._unload_from_s: float | None = None
         self._unload_q: FloatArray | None = None
 
@@ -192,12 +198,20 @@ class PullTestPrimitive(Primitive):
                 return self._next_step(now_s)
             return self._goals(self._q_goal)
         self.phase = "loading"
-        if stamp < self._step_issued_s + cfg.step_s:
+        if stamp < self._step_issued_s + cfg.step_s or stamp <= self._last_stamp:
             return self._goals(self._q_goal)
-        self.force_n = self._pull_force(measured)
-        self.peak_force_n = max(self.peak_force_n, self.force_n)
+        self._last_stamp = stamp
         assert self._rel0 is not None
-        self.moved_m = float(np.linalg.norm(self._relative_foot(measured) - self._rel0))
+        self._samples.append((
+            self._pull_force(measured),
+            float(np.linalg.norm(self._relative_foot(measured) - self._rel0)),
+        ))
+        if len(self._samples) < _SAMPLES:
+            return self._goals(self._q_goal)
+        # the median of a few fresh readings: one garbled reply decides nothing
+        self.force_n = float(np.median([f for f, _ in self._samples]))
+        self.moved_m = float(np.median([m for _, m in self._samples]))
+        self.peak_force_n = max(self.peak_force_n, self.force_n)
         self.detail = (
             f"step {self._step}/{cfg.steps}: goal {1000 * self.commanded_m:.1f} mm, "
             f"foot {1000 * self.moved_m:.1f} mm, load {_newtons(self.force_n)} N "
@@ -213,6 +227,7 @@ class PullTestPrimitive(Primitive):
         cfg = self.settings
         self._step += 1
         self._step_issued_s = now_s
+        self._samples = []
         self.phase = "loading"
         self.commanded_m = cfg.max_displacement_m * self._step / cfg.steps
         target = self.foot_start_base + self.commanded_m * self.direction_base

@@ -71,7 +71,8 @@ class _Foot:
         return np.column_stack([foot_torques_for_chain(chain, e) for e in np.eye(3)])
 
 
-def _run(foot: _Foot, *, stale_after_s: float | None = None, settings=None):
+def _run(foot: _Foot, *, stale_after_s: float | None = None, settings=None,
+         garbled_at_s: float | None = None):
     test = PullTestPrimitive(
         "limb_0", foot.limb.joint_names, solve=foot.solve, feet_base=foot.feet_base,
         push_map=foot.push_map, reference=OTHERS, foot_base=foot.foot0,
@@ -81,7 +82,11 @@ def _run(foot: _Foot, *, stale_after_s: float | None = None, settings=None):
     t, peak = 0.0, 0.0
     while not test.finished and t < 20.0:
         stamp = t if stale_after_s is None else min(t, stale_after_s)
-        goals.update(test.step(t, foot.readings(goals, stamp)))
+        readings = foot.readings(goals, stamp)
+        if garbled_at_s is not None and abs(t - garbled_at_s) < 0.0025:  # one bad reply
+            readings = {n: ServoReading(r.position_rad + 0.3, r.current_a, -r.torque_nm,
+                                        r.stamp_s) for n, r in readings.items()}
+        goals.update(test.step(t, readings))
         peak = max(peak, foot.force_n)
         t += 0.005
     return test, peak, goals
@@ -95,6 +100,13 @@ def test_a_holding_grip_passes_with_the_load_it_showed(description):
     assert peak < 30.0  # it stops loading once the target is shown
     q = np.array([goals[j] for j in foot.limb.joint_names])
     assert np.allclose(q, foot.q0, atol=1e-9)  # unloaded: back to the start
+
+
+@pytest.mark.parametrize("at_s", [0.25, 0.40, 0.55])
+def test_one_garbled_reading_decides_nothing(description, at_s):
+    foot = _Foot(description, grip_n_m=20000.0)
+    test, _, _ = _run(foot, garbled_at_s=at_s)
+    assert test.result is not None and test.result[0], test.detail
 
 
 def test_a_grip_on_nothing_fails_as_no_hold(description):
