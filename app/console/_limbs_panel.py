@@ -13,6 +13,9 @@ LIMB_LABELS: dict[str, str] = {
 GRIP_WORDS: dict[str, str] = {
     "gripped": "**gripping**", "closing": "closing…", "opening": "opening…",
     "open": "open", "slipping": "**SLIPPING**", "unknown": "unknown",
+    # grip belief (branch belief, #11)
+    "verified": "**verified**", "unverified": "unverified (pull test…)",
+    "slipped": "**SLIPPED**",
 }
 
 

@@ -25,6 +25,8 @@ UNSTABLE_RGB = (230, 30, 30)
 GRIP_RGB: dict[str, tuple[int, int, int]] = {
     "gripped": (0, 170, 60), "closing": (240, 170, 0), "opening": (240, 170, 0),
     "open": (120, 120, 120), "slipping": (230, 30, 30), "unknown": (160, 60, 200),
+    # grip belief (branch belief, #11): the robot's vocabulary now
+    "verified": (0, 170, 60), "unverified": (240, 210, 0), "slipped": (230, 30, 30),
 }
 
 
@@ -116,7 +118,8 @@ class RobotView:
     ) -> None:
         gripping = [
             limb for limb in telemetry.limbs
-            if limb.foot_world_m is not None and limb.grip in {"gripped", "slipping"}
+            if limb.foot_world_m is not None
+            and limb.grip in {"gripped", "slipping", "verified", "unverified"}
         ]
         margin = telemetry.stability_margin_m
         stable = margin is not None and margin > 0.0

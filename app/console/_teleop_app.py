@@ -333,7 +333,7 @@ class TeleopApp:
         self._show_reach(telemetry)
         self.footholds.mark_initial({
             limb.limb: limb.foot_world_m for limb in telemetry.limbs
-            if limb.foot_world_m is not None and limb.grip == "gripped"
+            if limb.foot_world_m is not None and limb.grip in ("gripped", "verified")
         })
         if not self._framed and self.terrain.terrain is None and telemetry.T_world_base:
             self.terrain.look_at_base(telemetry.T_world_base)
