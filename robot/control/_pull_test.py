@@ -3,7 +3,7 @@
 A closed gripper that bit may still hold nothing (poor rock, a flake, spines on a bare edge):
 the current rise only says the spines met something. The pull test asks the grip to carry a
 little: the limb's foot goal moves out along a pull direction (out of the rock, along the palm
-normal) in ``steps`` increments up to ``max_displacement_m``, each held for ``step_s``. A grip
+normal) in ``steps`` increments up to ``max_displacement_m`` (2 mm steps to 12 mm), each held for ``step_s``. A grip
 that holds keeps the foot where it is, so the position error of the limb's servos builds a
 force on the rock that the joints' measured torques show (``J^T f``, estimated back to a foot
 force by least squares); a grip that holds nothing lets the foot follow its goal with no load.
@@ -12,7 +12,7 @@ force by least squares); a grip that holds nothing lets the foot follow its goal
   forward kinematics relative to the other closed feet (so a base that gives a little does not
   count), moved no more than its goal did;
 - **failed**: the foot followed its goal to ``max_displacement_m`` while the load stayed under
-  the target ("foot moved 8.0 mm, load rose 0.4 N of 8 N"), or the load fell away during the
+  the target ("foot moved 12.0 mm, load rose 0.4 N of 8 N"), or the load fell away during the
   test (the grip let go under it).
 
 Either way the goal then returns to where it started (phase ``unloading``) and the primitive
@@ -64,8 +64,8 @@ class PullTestSettings:
     """
 
     target_force_n: float = 8.0
-    max_displacement_m: float = 0.008
-    steps: int = 4
+    max_displacement_m: float = 0.012
+    steps: int = 6
     step_s: float = 0.15
     baseline_s: float = 0.1
     unload_s: float = 0.25

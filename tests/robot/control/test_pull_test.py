@@ -114,7 +114,7 @@ def test_a_grip_on_nothing_fails_as_no_hold(description):
     test, _, _ = _run(foot)
     assert test.result is not None and not test.result[0]
     reason = test.result[1]
-    assert "no hold" in reason and "foot moved 8.0 mm" in reason and "load 0.0 N" in reason
+    assert "no hold" in reason and "foot moved 12.0 mm" in reason and "load 0.0 N" in reason
 
 
 def test_a_grip_that_breaks_under_the_pull_fails(description):
