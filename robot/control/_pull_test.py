@@ -3,10 +3,11 @@
 A closed gripper that bit may still hold nothing (poor rock, a flake, spines on a bare edge):
 the current rise only says the spines met something. The pull test asks the grip to carry a
 little: the limb's foot goal moves out along a pull direction (out of the rock, along the palm
-normal) in ``steps`` increments up to ``max_displacement_m`` (2 mm steps to 12 mm), each held for ``step_s``. A grip
-that holds keeps the foot where it is, so the position error of the limb's servos builds a
-force on the rock that the joints' measured torques show (``J^T f``, estimated back to a foot
-force by least squares); a grip that holds nothing lets the foot follow its goal with no load.
+normal) in ``steps`` increments up to ``max_displacement_m`` (2 mm steps to 12 mm), each held
+for ``step_s``. A grip that holds keeps the foot where it is, so the position error of the
+limb's servos builds a force on the rock that the joints' measured torques show (``J^T f``,
+estimated back to a foot force by least squares); a grip that holds nothing lets the foot
+follow its goal with no load.
 
 - **passed**: the estimated pull force reached ``target_force_n`` and the foot, measured by
   forward kinematics relative to the other closed feet (so a base that gives a little does not

@@ -132,13 +132,16 @@ class StateEstimator:
                 for limb in self.description.limbs}
 
     def start(self, measured: Mapping[str, ServoReading], now_s: float = 0.0) -> Estimate:
-        """First estimate: closed grippers are unverified (placed by hand), none anchored."""
+        """First estimate: closed grippers are unverified until their start-up pull tests, but
+        their feet fix the base at the pose the robot was placed in (a grip that then fails
+        its pull test is let go of)."""
         chains = self._chains(self._joint_angles(measured))
-        self.pose.reset(self._initial_T, {})
+        placed = {}
         for limb in LIMB_NAMES:
             state = self.beliefs[limb].start(measured[f"{limb}_gripper"].position_rad)
             if state in CLOSED_STATES:
-                self._candidates[limb] = self._world(chains[limb].foot_in_base)
+                placed[limb] = chains[limb].foot_in_base
+        self.pose.reset(self._initial_T, placed)
         return self.update(measured, dict.fromkeys(LIMB_NAMES), now_s=now_s)
 
     def _world(self, point_base: FloatArray) -> FloatArray:
@@ -235,7 +238,8 @@ class StateEstimator:
             return
         if state == "verified":
             self._candidates.pop(limb, None)
-            self.pose.anchor(limb, feet_base[limb])
+            if limb not in self.pose.anchors:  # a placed foot keeps its start anchor
+                self.pose.anchor(limb, feet_base[limb])
             self.alerts.pop(limb, None)
         elif state == "unverified":
             self._candidates[limb] = self._world(feet_base[limb])
