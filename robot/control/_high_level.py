@@ -167,6 +167,7 @@ class HighLevelController:
         self.pull_queue: list[str] = []
         self.pull_results: dict[str, PullOutcome] = {}
         self._pull_serial = 0
+        self._pull_not_before_s = -math.inf
         gripper = description.gripper
         self._closed_rad = gripper.closed_joint_rad
         self.open_rad = (
@@ -203,8 +204,11 @@ class HighLevelController:
         return dict(self.goals)
 
     # ---- pull tests ------------------------------------------------------------------------
-    def queue_pull_tests(self, limbs: list[str]) -> None:
-        """Pull-test these limbs by themselves, one at a time, as soon as nothing else moves."""
+    def queue_pull_tests(self, limbs: list[str], *, not_before_s: float | None = None) -> None:
+        """Pull-test these limbs by themselves, one at a time, as soon as nothing else moves
+        (and not before ``not_before_s`` [s]: the start lets the readings settle first)."""
+        if not_before_s is not None:
+            self._pull_not_before_s = not_before_s
         for limb in limbs:
             if limb not in self.pull_queue:
                 self.pull_queue.append(limb)
@@ -218,7 +222,7 @@ class HighLevelController:
 
     def after_estimate(self, view: ControlView) -> None:
         """Start the next queued pull test once nothing moves and its grip waits for one."""
-        if not self.pull_queue or self.motion is not None:
+        if not self.pull_queue or self.motion is not None or view.now_s < self._pull_not_before_s:
             return
         limb = self.pull_queue[0]
         if limb in self.grippers:

@@ -41,6 +41,8 @@ FloatArray = NDArray[np.float64]
 
 _SAMPLES = 3
 """Fresh readings a load step is judged on (their median)."""
+_IMPLAUSIBLE_FACTOR = 5.0
+"""A foot 'moved' this many times the test's reach is a reading error, not a slide."""
 
 
 @dataclass(frozen=True)
@@ -203,10 +205,10 @@ class PullTestPrimitive(Primitive):
             return self._goals(self._q_goal)
         self._last_stamp = stamp
         assert self._rel0 is not None
-        self._samples.append((
-            self._pull_force(measured),
-            float(np.linalg.norm(self._relative_foot(measured) - self._rel0)),
-        ))
+        moved = float(np.linalg.norm(self._relative_foot(measured) - self._rel0))
+        if moved > _IMPLAUSIBLE_FACTOR * cfg.max_displacement_m:
+            return self._goals(self._q_goal)  # a reading no foot can give: not evidence
+        self._samples.append((self._pull_force(measured), moved))
         if len(self._samples) < _SAMPLES:
             return self._goals(self._q_goal)
         # the median of a few fresh readings: one garbled reply decides nothing

@@ -63,6 +63,9 @@ REQUEST_ATTEMPTS = 5
 BUS_FAULT = "bus"
 """The fault entry that stands for the whole chain going silent (stale readings)."""
 
+START_SETTLE_S = 0.5
+"""The start-up pull tests wait this long [s] for the bus's readings to settle."""
+
 MAX_SKIPPED_SNAPSHOTS = 10
 """Consecutive snapshots with positions beyond where the robot can be that are ignored."""
 
@@ -403,7 +406,8 @@ class RobotSystem:
                 estimate = self.estimator.start(measured, now)
                 if self.settings.pull_test_at_start:
                     self.controller.queue_pull_tests(
-                        [limb for limb, g in estimate.grip.items() if g == "unverified"]
+                        [limb for limb, g in estimate.grip.items() if g == "unverified"],
+                        not_before_s=now + START_SETTLE_S,
                     )
             else:
                 estimate = self.estimator.update(

@@ -246,22 +246,25 @@ def test_a_weak_hold_that_fails_mid_climb_is_detected_and_the_robot_holds(
     frame, fault = detected
     failed = fault.source
     assert "grip slipped" in fault.message and "re-grip" in fault.message
-    time.sleep(0.5)
-    after = client.latest()
-    assert after.primitive is None  # frozen: nothing moves
+    # frozen: the motion stopped; a gripper that was opening closes again, then nothing moves
+    after = client.wait_for(_idle, timeout_s=30)
     assert _limb(after, failed).grip == "slipped"
     for x in after.limbs:
         if x.limb != failed:
-            assert x.grip != "open", (x.limb, x.grip)  # every other grip stays closed
+            assert x.grip in ("verified", "unverified"), (x.limb, x.grip)  # still closed
+    assert not client.send(p.MoveBase(id=client.next_id(),
+                                      displacement_world_m=tuple(0.01 * UP_SLOPE))).accepted
     truth = _world(server).grip_states()
     assert truth[failed] == "slipped"
     server.stop()
-    topics = {}
+    recorded = set()
     for topic, _, message in read_session(server.session_file()):
-        if topic == "/telemetry" and any(f.get("code") == "grip_slipped"
-                                         for f in message.get("faults", ())):
-            topics["telemetry"] = True
-    assert topics.get("telemetry"), "the slip is not in the recording"
+        if topic in ("/telemetry", "/faults") and any(
+            f.get("code") == "grip_slipped" and f.get("source") == failed
+            for f in message.get("faults", ())
+        ):
+            recorded.add(topic)
+    assert "/telemetry" in recorded, "the slip is not in the recording"
 
 
 def test_belief_and_truth_agree_after_every_pull_test_over_twenty_steps(
