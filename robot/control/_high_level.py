@@ -58,7 +58,12 @@ from robot.control.commands import (
     TorqueOn,
 )
 from robot.errors import UnreachableError
-from robot.kinematics import foot_torques_for_chain, limb_chain, limb_forward
+from robot.kinematics import (
+    foot_torques_for_chain,
+    gravity_torques_for_chain,
+    limb_chain,
+    limb_forward,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -165,6 +170,7 @@ class HighLevelController:
         self.pull_queue: list[str] = []
         self.pull_results: dict[str, PullOutcome] = {}
         self._pull_serial = 0
+        self._pull_not_before_s = -math.inf
         gripper = description.gripper
         self._closed_rad = gripper.closed_joint_rad
         self.open_rad = (
@@ -201,8 +207,11 @@ class HighLevelController:
         return dict(self.goals)
 
     # ---- pull tests ------------------------------------------------------------------------
-    def queue_pull_tests(self, limbs: list[str]) -> None:
-        """Pull-test these limbs by themselves, one at a time, as soon as nothing else moves."""
+    def queue_pull_tests(self, limbs: list[str], *, not_before_s: float | None = None) -> None:
+        """Pull-test these limbs by themselves, one at a time, as soon as nothing else moves
+        (and not before ``not_before_s`` [s]: the start lets the readings settle first)."""
+        if not_before_s is not None:
+            self._pull_not_before_s = not_before_s
         for limb in limbs:
             if limb not in self.pull_queue:
                 self.pull_queue.append(limb)
@@ -216,7 +225,7 @@ class HighLevelController:
 
     def after_estimate(self, view: ControlView) -> None:
         """Start the next queued pull test once nothing moves and its grip waits for one."""
-        if not self.pull_queue or self.motion is not None:
+        if not self.pull_queue or self.motion is not None or view.now_s < self._pull_not_before_s:
             return
         limb = self.pull_queue[0]
         if limb in self.grippers:
@@ -225,6 +234,8 @@ class HighLevelController:
             self.pull_queue.pop(0)  # opened, closed on nothing, or verified meanwhile
             return
         result = self._pull_ready(limb, view)
+        if result.code in ("fault", "torque_off", "busy"):
+            return  # wait until the robot is healthy and idle again
         self.pull_queue.pop(0)
         if not result.accepted:
             self.last_event = f"{limb}'s pull test cannot run: {result.message}"
@@ -287,13 +298,19 @@ class HighLevelController:
                 [foot_torques_for_chain(c, e, np.zeros(3)) for e in np.eye(3)]
             )
 
+        gravity_base = view.T_world_base[:3, :3].T @ np.asarray(self.settings.gravity_world)
+
+        def own_weight(q: FloatArray) -> FloatArray:
+            return np.asarray(gravity_torques_for_chain(spec, limb_chain(spec, q), gravity_base))
+
         self.motion = PullTestPrimitive(
             limb, controller.joint_names, solve=controller.solve, feet_base=feet_base,
-            push_map=push_map, reference=reference, foot_base=chain.foot_in_base,
+            push_map=push_map, own_weight=own_weight, reference=reference,
+            foot_base=chain.foot_in_base,
             normal_base=chain.palm_normal_in_base, start_s=view.now_s,
             settings=self.settings.pull_test,
         )
-        self.last_event = f"pull test of {limb} started"
+        logger.info("pull test of %s started", limb)
 
     def _pull_finished(self, test: PullTestPrimitive) -> None:
         assert test.limb is not None
@@ -303,10 +320,10 @@ class HighLevelController:
         passed, reason = test.result
         self._pull_serial += 1
         self.pull_results[test.limb] = PullOutcome(self._pull_serial, passed, reason)
-        self.last_event = (
-            f"{test.limb} pull test {'passed: grip verified' if passed else 'failed: no hold'}"
-            f" ({reason})"
-        )
+        if passed:  # news only when it went wrong; the limb's telemetry says it passed
+            logger.info("%s pull test passed: %s", test.limb, reason)
+        else:
+            self.last_event = f"{test.limb} pull test failed: no hold ({reason})"
 
     # ---- what the owner of the bus hands in and takes out -------------------------------
     def request(self, request: BusRequest) -> None:
@@ -328,13 +345,17 @@ class HighLevelController:
             if name in measured:
                 self.goals[name] = measured[name].position_rad
 
-    def freeze(self, reason: str, now_s: float | None = None) -> None:
+    def freeze(self, reason: str, now_s: float | None = None, *,
+               keep_pull_tests: bool = False) -> None:
         """Stop all motion where it is and keep the grips: closing grippers finish closing, and
         a gripper still opening closes again (from ``now_s`` [s]; without a time it stops)."""
-        self.pull_queue.clear()
+        if not keep_pull_tests:  # an operator's stop or a slip: nothing starts by itself
+            self.pull_queue.clear()
         if isinstance(self.motion, PullTestPrimitive) and now_s is not None:
             logger.info("stopping the pull test of %s: %s", self.motion.limb, reason)
             self.motion.abort(reason, now_s)  # it unloads the foot, then ends
+            if keep_pull_tests and self.motion.limb is not None:
+                self.pull_queue.insert(0, self.motion.limb)  # again once recovered
         elif self.motion is not None:
             logger.info("stopping %s: %s", self.motion.name, reason)
             self.motion = None

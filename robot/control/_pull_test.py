@@ -3,20 +3,21 @@
 A closed gripper that bit may still hold nothing (poor rock, a flake, spines on a bare edge):
 the current rise only says the spines met something. The pull test asks the grip to carry a
 little: the limb's foot goal moves out along a pull direction (out of the rock, along the palm
-normal) in ``steps`` increments up to ``max_displacement_m``, each held for ``step_s``. A grip
-that holds keeps the foot where it is, so the position error of the limb's servos builds a
-force on the rock that the joints' measured torques show (``J^T f``, estimated back to a foot
-force by least squares); a grip that holds nothing lets the foot follow its goal with no load.
+normal) in ``steps`` increments up to ``max_displacement_m`` (2 mm steps to 12 mm), each held
+for ``step_s``. A grip that holds keeps the foot where it is, so the position error of the
+limb's servos builds a force on the rock that the joints' measured torques show (``J^T f``,
+estimated back to a foot force by least squares); a grip that holds nothing lets the foot
+follow its goal with no load.
 
 - **passed**: the estimated pull force reached ``target_force_n`` and the foot, measured by
   forward kinematics relative to the other closed feet (so a base that gives a little does not
   count), moved no more than its goal did;
 - **failed**: the foot followed its goal to ``max_displacement_m`` while the load stayed under
-  the target ("foot moved 6.0 mm, load rose 0.4 N of 15 N"), or the load fell away during the
+  the target ("foot moved 12.0 mm, load rose 0.4 N of 8 N"), or the load fell away during the
   test (the grip let go under it).
 
 Either way the goal then returns to where it started (phase ``unloading``) and the primitive
-ends. The load is small (15 N against the 150 N a good grip holds) and lasts about a second,
+ends. The load is small (8 N against the 150 N a good grip holds) and lasts about a second,
 so the other grips carry the reaction within their margins. Pure code: the clock and the
 servo readings in, goals out.
 """
@@ -36,6 +37,12 @@ from robot.control._primitives import Primitive, ServoReading
 logger = logging.getLogger(__name__)
 
 FloatArray = NDArray[np.float64]
+
+
+_SAMPLES = 3
+"""Fresh readings a load step is judged on (their median)."""
+_IMPLAUSIBLE_FACTOR = 5.0
+"""A foot 'moved' this many times the test's reach is a reading error, not a slide."""
 
 
 @dataclass(frozen=True)
@@ -59,9 +66,9 @@ class PullTestSettings:
     the grip let go.
     """
 
-    target_force_n: float = 15.0
-    max_displacement_m: float = 0.006
-    steps: int = 4
+    target_force_n: float = 8.0
+    max_displacement_m: float = 0.012
+    steps: int = 6
     step_s: float = 0.15
     baseline_s: float = 0.1
     unload_s: float = 0.25
@@ -109,6 +116,7 @@ class PullTestPrimitive(Primitive):
         solve: Callable[[FloatArray, FloatArray], FloatArray],
         feet_base: Callable[[Mapping[str, ServoReading]], Mapping[str, FloatArray]],
         push_map: Callable[[FloatArray], FloatArray],
+        own_weight: Callable[[FloatArray], FloatArray] | None = None,
         reference: Sequence[str],
         foot_base: FloatArray,
         normal_base: FloatArray,
@@ -122,6 +130,7 @@ class PullTestPrimitive(Primitive):
         self._solve = solve
         self._feet_base = feet_base
         self._push_map = push_map
+        self._own_weight = own_weight
         self.reference = tuple(reference)
         self.foot_start_base = np.asarray(foot_base, dtype=float).copy()
         normal = np.asarray(normal_base, dtype=float)
@@ -141,6 +150,8 @@ class PullTestPrimitive(Primitive):
         self._rel0: FloatArray | None = None
         self._step = 0
         self._step_issued_s = start_s
+        self._samples: list[tuple[float, float]] = []
+        self._last_stamp = -math.inf
         self._unload_from_s: float | None = None
         self._unload_q: FloatArray | None = None
 
@@ -158,7 +169,10 @@ class PullTestPrimitive(Primitive):
         assert self._tau0 is not None and self._q0 is not None
         q = np.array([measured[j].position_rad for j in self.servos])
         push_map = self._push_map(q)
-        force, *_ = np.linalg.lstsq(push_map, self._torques(measured) - self._tau0, rcond=None)
+        change = self._torques(measured) - self._tau0
+        if self._own_weight is not None:  # the limb's own weight acts differently as it moves
+            change = change - (self._own_weight(q) - self._own_weight(self._q0))
+        force, *_ = np.linalg.lstsq(push_map, change, rcond=None)
         return float(force @ self.direction_base)
 
     # ---- the primitive --------------------------------------------------------------------
@@ -187,12 +201,20 @@ class PullTestPrimitive(Primitive):
                 return self._next_step(now_s)
             return self._goals(self._q_goal)
         self.phase = "loading"
-        if stamp < self._step_issued_s + cfg.step_s:
+        if stamp < self._step_issued_s + cfg.step_s or stamp <= self._last_stamp:
             return self._goals(self._q_goal)
-        self.force_n = self._pull_force(measured)
-        self.peak_force_n = max(self.peak_force_n, self.force_n)
+        self._last_stamp = stamp
         assert self._rel0 is not None
-        self.moved_m = float(np.linalg.norm(self._relative_foot(measured) - self._rel0))
+        moved = float(np.linalg.norm(self._relative_foot(measured) - self._rel0))
+        if moved > _IMPLAUSIBLE_FACTOR * cfg.max_displacement_m:
+            return self._goals(self._q_goal)  # a reading no foot can give: not evidence
+        self._samples.append((self._pull_force(measured), moved))
+        if len(self._samples) < _SAMPLES:
+            return self._goals(self._q_goal)
+        # the median of a few fresh readings: one garbled reply decides nothing
+        self.force_n = float(np.median([f for f, _ in self._samples]))
+        self.moved_m = float(np.median([m for _, m in self._samples]))
+        self.peak_force_n = max(self.peak_force_n, self.force_n)
         self.detail = (
             f"step {self._step}/{cfg.steps}: goal {1000 * self.commanded_m:.1f} mm, "
             f"foot {1000 * self.moved_m:.1f} mm, load {_newtons(self.force_n)} N "
@@ -208,6 +230,7 @@ class PullTestPrimitive(Primitive):
         cfg = self.settings
         self._step += 1
         self._step_issued_s = now_s
+        self._samples = []
         self.phase = "loading"
         self.commanded_m = cfg.max_displacement_m * self._step / cfg.steps
         target = self.foot_start_base + self.commanded_m * self.direction_base

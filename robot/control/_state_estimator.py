@@ -112,6 +112,7 @@ class StateEstimator:
         self._candidates: dict[str, FloatArray] = {}
         self._applied: dict[str, int] = {}
         self._gravity = np.asarray(settings.gravity_world, dtype=float)
+        self._last_stamp = 0.0
 
     @property
     def grip(self) -> dict[str, GripState]:
@@ -131,13 +132,16 @@ class StateEstimator:
                 for limb in self.description.limbs}
 
     def start(self, measured: Mapping[str, ServoReading], now_s: float = 0.0) -> Estimate:
-        """First estimate: closed grippers are unverified (placed by hand), none anchored."""
+        """First estimate: closed grippers are unverified until their start-up pull tests, but
+        their feet fix the base at the pose the robot was placed in (a grip that then fails
+        its pull test is let go of)."""
         chains = self._chains(self._joint_angles(measured))
-        self.pose.reset(self._initial_T, {})
+        placed = {}
         for limb in LIMB_NAMES:
             state = self.beliefs[limb].start(measured[f"{limb}_gripper"].position_rad)
             if state in CLOSED_STATES:
-                self._candidates[limb] = self._world(chains[limb].foot_in_base)
+                placed[limb] = chains[limb].foot_in_base
+        self.pose.reset(self._initial_T, placed)
         return self.update(measured, dict.fromkeys(LIMB_NAMES), now_s=now_s)
 
     def _world(self, point_base: FloatArray) -> FloatArray:
@@ -173,8 +177,8 @@ class StateEstimator:
             if outcome is not None and self._applied.get(limb) != outcome.serial:
                 self._applied[limb] = outcome.serial
                 belief.pull_result(outcome.passed, outcome.reason)
-                events.append(f"{limb} pull test {'passed' if outcome.passed else 'failed'}: "
-                              f"{outcome.reason}")
+                if not outcome.passed:
+                    events.append(f"{limb} pull test failed: {outcome.reason}")
             self._follow(limb, previous, belief, feet_base, events)
         anchors = self.pose.anchors
         drift = dict(fit.drift_m)
@@ -183,8 +187,12 @@ class StateEstimator:
         loads = self._loads(measured, chains)
         counted = [limb for limb in LIMB_NAMES if self.beliefs[limb].state in COUNTED_STATES]
         exempt = set(busy) | {limb for limb in LIMB_NAMES if limb not in counted}
-        for slip in self.slips.update(now_s, {k: loads[k] for k in counted if k in loads},
-                                      drift, self.pose.T_world_base[:3, 3], exempt):
+        stamp = max((r.stamp_s for r in measured.values()), default=0.0)
+        fresh = stamp == 0.0 or stamp > self._last_stamp  # only new readings are evidence
+        self._last_stamp = max(self._last_stamp, stamp)
+        found = self.slips.update(now_s, {k: loads[k] for k in counted if k in loads}, drift,
+                                  self.pose.T_world_base[:3, 3], exempt) if fresh else []
+        for slip in found:
             message = self._slip_words(slip, counted)
             slips.append(message)
             events.append(message)
@@ -230,7 +238,8 @@ class StateEstimator:
             return
         if state == "verified":
             self._candidates.pop(limb, None)
-            self.pose.anchor(limb, feet_base[limb])
+            if limb not in self.pose.anchors:  # a placed foot keeps its start anchor
+                self.pose.anchor(limb, feet_base[limb])
             self.alerts.pop(limb, None)
         elif state == "unverified":
             self._candidates[limb] = self._world(feet_base[limb])
@@ -243,8 +252,6 @@ class StateEstimator:
         if state == "slipped" and previous == "closing":
             events.append(f"{limb} {belief.reason}")
             logger.warning(events[-1])
-        if state == "unverified" and previous == "closing":
-            events.append(f"{limb}: {belief.reason}")
 
     def _loads(
         self, measured: Mapping[str, ServoReading], chains: Mapping[str, LimbChain]
