@@ -145,7 +145,7 @@ def _climb_sim(args: argparse.Namespace, description: Any, terrain: Any,
     from app.climb._fast_climb import climb  # noqa: PLC0415
     from app.climb._planner_process import PlannerProcess  # noqa: PLC0415
     from app.climb._realtime import RealTimeRobot  # noqa: PLC0415
-    from robot.control import simulated_system  # noqa: PLC0415
+    from robot.simulated import simulated_system  # noqa: PLC0415
 
     worker = PlannerProcess(planner)  # planning must not take the GIL from the bus
     try:

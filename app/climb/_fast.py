@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from types import MappingProxyType
+from typing import Any
 
 from robot._description import RobotDescription
 from robot.bus import JointStates, decode_hardware_error
@@ -33,8 +34,10 @@ from robot.control._high_level import ControlView, HighLevelController
 from robot.control._joint_controller import clip_goals
 from robot.control._prediction import StancePredictor
 from robot.control._primitives import ServoReading
-from robot.control._snapshot import build_state, servo_torque_limits_nm
+from robot.control._snapshot import build_state, servo_power_figures, servo_torque_limits_nm
 from robot.control._state_estimator import StateEstimator
+from robot.control._system import START_SETTLE_S
+from robot.control._terrain import KnownSurface
 from robot.control.commands import CommandResult
 from robot.sim import ClimbingModel
 from robot.sim._servo import EmulatedServo
@@ -49,6 +52,7 @@ class FastRobot:
     ----------
     description : the robot.
     world : the climbing model (its start stance seeds the servos).
+    terrain : the scored map the robot is given (its checks keep feet and base off the rock).
     settings : controller settings (the safety limits among them).
     rate_hz : control ticks per simulated second. 25 Hz by default: the primitives follow
         timed paths, so a coarser tick changes when goals are sampled, not which checks run;
@@ -63,6 +67,7 @@ class FastRobot:
         world: ClimbingModel,
         settings: ControlSettings | None = None,
         *,
+        terrain: Any = None,
         rate_hz: float = 25.0,
         physics_step_s: float = 0.02,
     ) -> None:
@@ -90,7 +95,10 @@ class FastRobot:
                     for name, servo in self.servos.items()}
         self._configure()
         self.predictor = StancePredictor(description, self.settings.gravity_world)
-        self.controller = HighLevelController(description, self.settings, self.predictor)
+        self.surface = KnownSurface(world.incline_deg, terrain,
+                                    palm_radius_m=description.gripper.grasp_search_radius_m)
+        self.controller = HighLevelController(description, self.settings, self.predictor,
+                                              self.surface)
         gripper_model = description.servo_model(description.gripper.model)
         self.estimator = StateEstimator(
             description, self.settings, self.predictor, world.base_pose_world(),
@@ -100,6 +108,7 @@ class FastRobot:
         )
         self._limits = description.joint_limits()
         self._torque_limits = servo_torque_limits_nm(description)
+        self._standby_a, self._winding_ohm = servo_power_figures(description)
         self._sent: dict[str, float] = {}
         self.now_s = 0.0
         self._sequence = 0
@@ -181,39 +190,56 @@ class FastRobot:
     # ---- the control tick (RobotSystem._tick without threads) ----------------------------
     def _tick(self, *, first: bool = False) -> None:
         states = self._read()
-        measured = {name: ServoReading(states.positions_rad[name], states.currents_a[name])
+        now = self.now_s
+        measured = {name: ServoReading(states.positions_rad[name], states.currents_a[name],
+                                       states.torques_nm.get(name, 0.0), now)
                     for name in states.positions_rad}
         faults = {name: tuple(decode_hardware_error(status)) or ("hardware alert",)
                   for name, status in states.faults.items() if status}
+        controller = self.controller
         if first:
-            estimate = self.estimator.start(measured)
+            estimate = self.estimator.start(measured, now)
             self._sent = {name: reading.position_rad for name, reading in measured.items()}
+            if self.settings.pull_test_at_start:
+                controller.queue_pull_tests(
+                    [limb for limb, g in estimate.grip.items() if g == "unverified"],
+                    not_before_s=now + START_SETTLE_S,
+                )
         else:
-            estimate = self.estimator.update(measured, self.controller.intent)
+            estimate = self.estimator.update(
+                measured, controller.intent, now_s=now,
+                pull_results=controller.pull_results, busy=controller.busy_limbs,
+            )
         for event in estimate.events:
-            self.controller.last_event = event
+            controller.report(event)
+        for slip in estimate.slips:  # a slip or a fall: freeze and hold, grips closed
+            controller.freeze(slip, now)
         known = self._view.faults if self._view is not None else {}
         new = sorted(set(faults) - set(known))
         if new:
-            self.controller.freeze(
+            controller.freeze(
                 "servo fault on " + ", ".join(f"{n} ({', '.join(faults[n])})" for n in new)
-                + ": motion stopped", self.now_s)
+                + ": motion stopped", now, keep_pull_tests=True)
         limp = [name for name in faults if name in measured]
-        goals = self.controller.step(self.now_s, measured)
-        self.controller.hold(measured, limp)
+        self._view = ControlView(now, {n: r.position_rad for n, r in measured.items()},
+                                 estimate.T_world_base, estimate.grip, faults, True)
+        if not first:
+            controller.after_estimate(self._view)  # e.g. start a queued pull test
+        goals = controller.step(now, measured)
+        controller.hold(measured, limp)
         for name in limp:
             goals[name] = measured[name].position_rad
-        self._view = ControlView(self.now_s, {n: r.position_rad for n, r in measured.items()},
-                                 estimate.T_world_base, estimate.grip, faults, True)
+        controller.bus_requests.clear()  # no bus: torque and reboot requests are not served
         if not first:
             self._write_goals({n: q for n, q in goals.items() if n not in limp})
         self._sequence += 1
         self._state = build_state(
             description=self.description, sequence=self._sequence, states=states,
-            estimate=estimate, faults=faults, goals=self.controller.goals,
+            estimate=estimate, faults=faults, goals=controller.goals,
             torque_limits_nm=self._torque_limits, torque_enabled=True,
-            swing_limb=self.controller.swing_limb, primitive=self.controller.primitive,
-            now_s=self.now_s, last_event=self.controller.last_event,
+            swing_limb=controller.swing_limb, primitive=controller.primitive,
+            now_s=now, last_event=controller.last_event,
+            standby_current_a=self._standby_a, winding_ohm=self._winding_ohm,
         )
 
     # ---- the RobotSystem-like API --------------------------------------------------------

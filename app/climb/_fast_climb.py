@@ -59,10 +59,23 @@ def climb_fast(
     started = time.perf_counter()
     world = ClimbingModel(description, terrain=terrain, incline_deg=incline_deg,
                           start_on_wall_m=start_on_wall_m)
-    robot = FastRobot(description, world)
+    robot = FastRobot(description, world, terrain=terrain)
     robot.advance(0.2)  # the loop settles and the hand lets go
+    _settle(robot)
     return climb(robot, world, planner or ClimbPlanner(description, terrain), up_m=up_m,
                  max_steps=max_steps, max_sim_s=max_sim_s, started=started)
+
+
+def _settle(robot: FastRobot, limit_s: float = 120.0) -> None:
+    """Wait for the start-up pull tests: the hand-placed grips count once verified."""
+    waited = 0.0
+    while waited < limit_s:
+        state = robot.state()
+        if all(limb.grip != "unverified" for limb in state.limbs.values()) and \
+                state.primitive is None:
+            return
+        robot.advance(0.2)
+        waited += 0.2
 
 
 def climb(
@@ -74,15 +87,22 @@ def climb(
     max_steps: int = 2000,
     max_sim_s: float = 36_000.0,
     started: float | None = None,
+    resumes: int = 5,
 ) -> ClimbReport:
     """The climb loop on any :class:`ClimbingRobot`; ``world`` is read for the truth only
-    (how far the base really rose, whether it fell), never by the planner."""
+    (how far the base really rose, whether it fell), never by the planner.
+
+    A grip that fails (its pull test, or a slip) would pause a supervised run; here the
+    operator's answer is played: resume, up to ``resumes`` times (each an operator action),
+    and the planner re-grips elsewhere (never again within a few cm of where it failed).
+    """
     started = time.perf_counter() if started is None else started
     sim_start = robot.now_s
     start_true = world.base_pose_world()
     up_true = up_slope(start_true)
     goal = ClimbGoal.up_by(robot.state().T_world_base, up_m)
     report = ClimbReport(goal_m=float(up_m))
+    failed_at: list[tuple[float, float, float]] = []
 
     def climbed() -> float:
         return float((world.base_pose_world()[:3, 3] - start_true[:3, 3]) @ up_true)
@@ -97,7 +117,7 @@ def climb(
         if report.steps + report.base_moves >= max_steps or robot.now_s - sim_start > max_sim_s:
             report.stopped_because = "step or time limit reached"
             break
-        decision = planner.next_step(state_from_robot(state), goal)
+        decision = planner.next_step(state_from_robot(state), goal, tuple(failed_at))
         if decision.reached:
             report.reached = True
             report.stopped_because = "goal reached"
@@ -126,6 +146,12 @@ def climb(
         report.refusals += status.outcome == "refused"
         report.faults += status.outcome == "fault"
         report.slips += status.outcome == "slip"
+        if status.outcome == "slip" and resumes > 0 and decision.step.point_world is not None:
+            resumes -= 1
+            report.operator_actions += 1  # the operator looks and says resume
+            failed_at.append(decision.step.point_world)
+            logger.info("resumed after: %s", status.reason)
+            continue
         report.stopped_because = status.reason
         break
     report.climbed_m = climbed()

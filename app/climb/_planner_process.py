@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
+from typing import Any
 
 from robot.planner import (
     ClimbGoal,
     ClimbPlanner,
-    HoldMap,
     Plan,
     PlannerParams,
     PlannerState,
@@ -27,20 +27,22 @@ from robot.planner import (
 _PLANNER: ClimbPlanner | None = None
 
 
-def _start(holds: HoldMap, params: PlannerParams | None) -> None:
+def _start(terrain: Any, params: PlannerParams | None, incline_deg: float) -> None:
     global _PLANNER  # noqa: PLW0603 - one planner per worker process, built once
     from robot import load_robot_description  # noqa: PLC0415
 
-    _PLANNER = ClimbPlanner(load_robot_description(), holds, params=params)
+    _PLANNER = ClimbPlanner(load_robot_description(), terrain, params=params,
+                            incline_deg=incline_deg)
 
 
 def _ready() -> bool:
     return _PLANNER is not None
 
 
-def _next_step(state: PlannerState, goal: ClimbGoal) -> StepDecision:
+def _next_step(state: PlannerState, goal: ClimbGoal,
+               avoid: tuple[tuple[float, float, float], ...]) -> StepDecision:
     assert _PLANNER is not None
-    return _PLANNER.next_step(state, goal)
+    return _PLANNER.next_step(state, goal, avoid)
 
 
 def _plan(state: PlannerState, goal: ClimbGoal, max_steps: int) -> Plan:
@@ -61,16 +63,18 @@ class PlannerProcess:
         self.description = planner.description
         self._pool = ProcessPoolExecutor(
             max_workers=1, mp_context=multiprocessing.get_context("spawn"),
-            initializer=_start, initargs=(planner.holds, planner.params))
+            initializer=_start,
+            initargs=(planner.terrain, planner.params, planner.checks.surface_incline_deg))
 
     def warm(self) -> None:
         """Start the worker and build its planner now (a second or two), not at the first
         step."""
         assert self._pool.submit(_ready).result()
 
-    def next_step(self, state: PlannerState, goal: ClimbGoal) -> StepDecision:
+    def next_step(self, state: PlannerState, goal: ClimbGoal,
+                  avoid_world: tuple[tuple[float, float, float], ...] = ()) -> StepDecision:
         """``ClimbPlanner.next_step`` in the worker."""
-        return self._pool.submit(_next_step, state, goal).result()
+        return self._pool.submit(_next_step, state, goal, avoid_world).result()
 
     def plan(self, state: PlannerState, goal: ClimbGoal, max_steps: int = 10) -> Plan:
         """``ClimbPlanner.plan`` in the worker."""

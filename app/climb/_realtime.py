@@ -1,6 +1,6 @@
 """``limbero climb --sim``: the same climb loop on the real-time stack.
 
-The robot is :func:`robot.control.simulated_system`: the real ``RobotSystem`` (control loop
+The robot is :func:`robot.simulated.simulated_system`: the real ``RobotSystem`` (control loop
 thread at 200 Hz, bus thread, the real dynamixel-sdk) on the emulated chain's pty with the
 climbing model behind it, in real time. Only the loop's clock differs from ``--fast``.
 """
@@ -10,11 +10,12 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from robot.control import CommandResult, RobotState, SimulatedRobotSystem
+from robot.control import CommandResult, RobotState
+from robot.simulated import SimulatedRobotSystem
 
 
 class RealTimeRobot:
-    """A started :class:`~robot.control.SimulatedRobotSystem` seen by the climb loop."""
+    """A started :class:`~robot.simulated.SimulatedRobotSystem` seen by the climb loop."""
 
     def __init__(self, system: SimulatedRobotSystem) -> None:
         self.system = system

@@ -1,11 +1,11 @@
 """One plan step carried out as an operator would: the same commands, in the same order.
 
 A swing is select, release, (wait until open), set the foothold, (wait for the swing),
-grip, (wait until the grip holds); a base move is one ``MoveBase`` and its wait. Each command
-goes through the robot's own checks (``submit``), so a refusal here is the refusal the
-operator would get. :class:`StepRunner` is a small state machine polled with the latest
-:class:`robot.control.RobotState`; it works the same against the real ``RobotSystem`` (the
-server's executor) and the virtual-time ``FastRobot``.
+grip, (wait until the grip is verified: it pull-tests itself); a base move is one
+``MoveBase`` and its wait. Each command goes through the robot's own checks (``submit``), so
+a refusal here is the refusal the operator would get. :class:`StepRunner` is a small state
+machine polled with the latest :class:`robot.control.RobotState`; it works the same against
+the real ``RobotSystem`` (the server's executor) and the virtual-time ``FastRobot``.
 """
 
 from __future__ import annotations
@@ -114,18 +114,18 @@ class StepRunner:
             return RunnerStatus("done", phase) if state.limbs[limb].grip == "open" else None
         if phase == "swinging":
             return RunnerStatus("done", phase)
-        if phase == "closing":
+        if phase == "closing":  # the grip closes, then pull-tests itself
             assert limb is not None
             grip = state.limbs[limb].grip
-            if grip == "gripped":
+            if grip == "verified":
                 return RunnerStatus("done", phase)
-            if grip == "slipping":
-                return RunnerStatus("slip", phase, f"{limb} closed but does not hold "
-                                    f"({state.last_event or 'no bite'})")
+            if grip == "slipped":
+                return RunnerStatus("slip", phase, f"{limb}'s grip does not hold "
+                                    f"({state.last_event or 'no bite or a failed pull test'})")
             return None
         # the base move: every grip must still hold at its end
         loose = [name for name, limb_state in sorted(state.limbs.items())
-                 if limb_state.grip != "gripped"]
+                 if limb_state.grip != "verified"]
         if loose:
             return RunnerStatus("slip", phase, f"{', '.join(loose)} lost the grip while the "
                                 "base moved")

@@ -18,10 +18,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robot._description import RobotDescription
-from robot.control._estimator import GripState
+from robot.control._grip_belief import GRIP_STATES, GripState
 from robot.control._high_level import ControlView, HighLevelController
 from robot.control._prediction import StancePredictor
 from robot.control._settings import ControlSettings
+from robot.control._terrain import KnownSurface
 from robot.control.commands import (
     LIMB_NAMES,
     CommandResult,
@@ -30,10 +31,10 @@ from robot.control.commands import (
     SelectSwingLimb,
     SetFoothold,
 )
+from robot.planner._capacity import GripCapacityMap
 from robot.planner._state import PlannerState
 
 FloatArray = NDArray[np.float64]
-_CONTROLLER_STATES = frozenset({"open", "closing", "opening", "slipping"})
 
 
 @dataclass(frozen=True)
@@ -77,11 +78,17 @@ class StepChecks:
         self,
         description: RobotDescription,
         settings: ControlSettings | None = None,
+        surface: KnownSurface | None = None,
+        capacity: GripCapacityMap | None = None,
     ) -> None:
         self.description = description
         self.settings = settings or ControlSettings()
         self.predictor = StancePredictor(description, self.settings.gravity_world)
-        self._controller = HighLevelController(description, self.settings, self.predictor)
+        self._controller = HighLevelController(description, self.settings, self.predictor,
+                                               surface)
+        self.surface_incline_deg = self._controller.surface.wall.incline_deg
+        self.capacity = capacity
+        """Expected grip capacities from the map; None checks none (a bare wall)."""
 
     @property
     def limits(self) -> object:
@@ -89,17 +96,12 @@ class StepChecks:
         return self.settings.safety
 
     def _view(self, state: PlannerState) -> ControlView:
-        # the controller stands on "gripped" grips only: hand it exactly the grips the plan
-        # counts on as gripped; one that holds without being counted is "slipping" to it
+        # the grip states as the controller names them (the plan counts exactly its counted
+        # ones); an unknown label is taken as a closed grip not counted on
         grip: dict[str, GripState] = {}
         for limb in LIMB_NAMES:
             now = state.grip.get(limb, "open")
-            if limb in state.holding:
-                grip[limb] = "gripped"
-            elif now in _CONTROLLER_STATES:
-                grip[limb] = now  # type: ignore[assignment]
-            else:
-                grip[limb] = "slipping"
+            grip[limb] = now if now in GRIP_STATES else "unverified"  # type: ignore[assignment]
         return ControlView(0.0, dict(state.positions_rad), state.T_world_base, grip,
                            dict(state.faults), state.torque_enabled)
 
@@ -147,10 +149,18 @@ class StepChecks:
         if plan.q_goal is None:
             return SwingCheck(result)
         stance = [name for name in state.holding if name != limb]
-        after = released.with_limb(self.description, limb, plan.q_goal, "gripped")
+        after = released.with_limb(self.description, limb, plan.q_goal, "verified")
         stability_after = self.predictor.margin_m(
             after.T_world_base, after.q_by_limb(self.description), [*stance, limb]
         )
+        if self.capacity is not None and result.accepted:
+            q_after = after.q_by_limb(self.description)
+            feet = self.predictor.feet_world(after.T_world_base, q_after, stance)
+            why = self.capacity.overload(
+                self.description, after.T_world_base, feet_world=feet, q_by_limb=q_after,
+                gravity_world=self.predictor.gravity_world, situation=f"while {limb} swings")
+            if why:
+                result = CommandResult.refuse("stability", why)
         return SwingCheck(
             result,
             plan.q_goal,
@@ -178,6 +188,14 @@ class StepChecks:
         torques = self.predictor.torques_nm(plan.T_world_base_final, plan.q_final, stance)
         margins = self.predictor.margins_nm(torques)
         stability = self.predictor.margin_m(plan.T_world_base_final, plan.q_final, stance)
+        if self.capacity is not None:
+            feet = self.predictor.feet_world(plan.T_world_base_final, plan.q_final, stance)
+            why = self.capacity.overload(
+                self.description, plan.T_world_base_final, feet_world=feet,
+                q_by_limb=plan.q_final, gravity_world=self.predictor.gravity_world,
+                situation="after the base move")
+            if why:
+                return BaseCheck(CommandResult.refuse("stability", why))
         return BaseCheck(
             result, plan.T_world_base_final, dict(plan.q_final), stability,
             min(margins.values()), plan.path.duration_s,

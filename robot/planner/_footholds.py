@@ -29,6 +29,10 @@ from robot.planner._state import PlannerState
 FloatArray = NDArray[np.float64]
 
 
+AVOID_RADIUS_M = 0.03
+"""Holds this close [m] to a place where a grip failed are not proposed again."""
+
+
 @dataclass(frozen=True)
 class PlannerParams:
     """How the planner walks.
@@ -137,16 +141,19 @@ def suggest_footholds(
     params: PlannerParams,
     count: int = 3,
     require_progress_m: float | None = None,
+    avoid_world: tuple[tuple[float, float, float], ...] = (),
 ) -> Suggestions:
     """The ``count`` best feasible footholds for ``limb`` (see the module docstring).
 
     ``direction`` (3,) is the unit direction towards the goal in the wall plane.
-    ``require_progress_m`` drops footholds that advance the foot less than that [m].
+    ``require_progress_m`` drops footholds that advance the foot less than that [m];
+    ``avoid_world`` drops holds within ``AVOID_RADIUS_M`` of these points [m, W] (where a grip
+    failed its pull test: the rock there looked graspable and was not).
     """
     nominal = nominal_feet_base(description)[limb]
     target = limb_target(description, nominal, state, direction, params.lead_m)
     target_t = (float(target[0]), float(target[1]), float(target[2]))
-    if state.grip.get(limb) not in ("open",) and limb not in state.holding:
+    if state.grip.get(limb) not in ("open", "slipped") and limb not in state.holding:
         return Suggestions(limb, (), f"{limb} is {state.grip.get(limb)}: neither gripping "
                            "firmly nor open", target_t)
     if limb in state.holding:
@@ -171,8 +178,11 @@ def suggest_footholds(
     here = foot_world(description, state, limb)
     screened: list[tuple[float, int, FloatArray, float, float]] = []
     unreachable = 0
+    avoid = np.asarray(avoid_world, dtype=float).reshape(-1, 3)
     for index in near.tolist():
         point = holds.points_world[index]
+        if avoid.size and float(np.min(np.linalg.norm(avoid - point, axis=1))) < AVOID_RADIUS_M:
+            continue
         progress = float((point - here) @ direction)
         if require_progress_m is not None and progress < require_progress_m:
             continue
@@ -185,7 +195,8 @@ def suggest_footholds(
         planar = point - target
         planar = planar - float(planar @ T[:3, 2]) * T[:3, 2]
         distance = float(np.linalg.norm(planar))
-        cheap = (0.5 * holds.score[index] / 100.0 + 0.3 * _unit_clip(reach, 0.5)
+        bearing = 1.0 if holds.bearing is None else float(holds.bearing[index])
+        cheap = (0.5 * holds.score[index] / 100.0 + 0.5 * bearing + 0.3 * _unit_clip(reach, 0.5)
                  - 1.0 * distance / params.search_radius_m)
         screened.append((cheap, index, q, reach, progress))
     if not screened:

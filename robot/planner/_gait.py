@@ -28,7 +28,9 @@ from numpy.typing import NDArray
 
 from robot._description import RobotDescription
 from robot.control._settings import ControlSettings
+from robot.control._terrain import KnownSurface
 from robot.control.commands import LIMB_NAMES
+from robot.planner._capacity import GripCapacityMap
 from robot.planner._checks import StepChecks
 from robot.planner._footholds import (
     PlannerParams,
@@ -98,8 +100,8 @@ class ClimbPlanner:
     Parameters
     ----------
     description : the robot.
-    terrain : the scored terrain (``graspability.ScoredTerrain``, points in W), or a prepared
-        :class:`HoldMap`.
+    terrain : the scored terrain (``graspability.ScoredTerrain``, points in W).
+    incline_deg : the wall's incline (the plane the robot was placed on) [deg].
     settings : the controller's settings: the checks use its safety limits.
     params : how the planner walks (:class:`PlannerParams`).
 
@@ -113,11 +115,18 @@ class ClimbPlanner:
         terrain: Any,
         settings: ControlSettings | None = None,
         params: PlannerParams | None = None,
+        *,
+        incline_deg: float = 60.0,
     ) -> None:
         self.description = description
         self.params = params or PlannerParams()
-        self.checks = StepChecks(description, settings)
-        self.holds: HoldMap = terrain if isinstance(terrain, HoldMap) else hold_map(terrain)
+        self.terrain = terrain
+        # the checks know the rock as the robot does (the wall plane and the scored map)
+        surface = KnownSurface(incline_deg, terrain,
+                               palm_radius_m=description.gripper.grasp_search_radius_m)
+        self.checks = StepChecks(description, settings, surface,
+                                 GripCapacityMap(description, terrain))
+        self.holds: HoldMap = hold_map(terrain)
         self._nominal = nominal_feet_base(description)
 
     # ---- suggestions ----------------------------------------------------------------------
@@ -144,8 +153,12 @@ class ClimbPlanner:
         }
 
     # ---- the next step --------------------------------------------------------------------
-    def next_step(self, state: PlannerState, goal: ClimbGoal) -> StepDecision:
-        """The next step from ``state`` towards ``goal`` (the rule in the module docstring)."""
+    def next_step(
+        self, state: PlannerState, goal: ClimbGoal,
+        avoid_world: tuple[tuple[float, float, float], ...] = (),
+    ) -> StepDecision:
+        """The next step from ``state`` towards ``goal`` (the rule in the module docstring);
+        no foothold within a few cm of ``avoid_world`` [m, W] (where grips failed)."""
         T = state.T_world_base
         remaining = goal.remaining_m(T)
         if not state.torque_enabled:
@@ -165,7 +178,7 @@ class ClimbPlanner:
             limb = loose[0]
             found = suggest_footholds(self.description, self.checks, self.holds, state=state,
                                       limb=limb, direction=direction, params=self.params,
-                                      count=1)
+                                      count=1, avoid_world=avoid_world)
             if not found.options:
                 return StepDecision(None, reason=found.reason, remaining_m=remaining)
             return StepDecision(self._swing_step(found, f"{limb} is not gripping: re-grip"),
@@ -180,7 +193,7 @@ class ClimbPlanner:
             found = suggest_footholds(
                 self.description, self.checks, self.holds, state=state, limb=limb,
                 direction=direction, params=self.params, count=1,
-                require_progress_m=0.5 * self.params.min_step_m,
+                require_progress_m=0.5 * self.params.min_step_m, avoid_world=avoid_world,
             )
             if found.options:
                 why = f"{limb} is {100 * lags[limb]:.1f} cm behind its place"
@@ -242,7 +255,7 @@ class ClimbPlanner:
         if step.kind == "swing":
             assert step.limb is not None and step.q_goal is not None
             return state.with_limb(self.description, step.limb, np.array(step.q_goal),
-                                   "gripped")
+                                   "verified")  # the plan assumes its pull test passes
         assert step.displacement_world is not None
         check = self.checks.base_move(state, np.array(step.displacement_world))
         if not check.result.accepted or check.T_world_base is None:

@@ -4,6 +4,12 @@ A scored terrain marks thousands of graspable points, most of them neighbours on
 top. The planner needs one candidate per few centimetres: the graspable points are binned on a
 grid in the terrain's regression plane and each cell keeps its best-scoring point (the highest,
 on a tie). Every hold faces out of the wall along the plane's normal (the palm lands flat).
+
+A spine palm holds in proportion to how much of it bears on the rock: each hold's **bearing**
+is the share of the scanned points under the palm (within ``palm_radius_m`` along the wall)
+whose height is within ``bearing_depth_m`` of the hold's own; a hold on a sharp top or an edge
+bears little and is dropped below ``min_bearing`` (a measurement of the map, as the
+graspability score is; the simulated world grades a grip's capacity the same way).
 """
 
 from __future__ import annotations
@@ -40,6 +46,7 @@ class HoldMap:
     normal_world: FloatArray
     plane_axes: FloatArray
     tree: cKDTree
+    bearing: FloatArray | None = None
 
     def __len__(self) -> int:
         return int(self.points_world.shape[0])
@@ -55,7 +62,8 @@ class HoldMap:
 
 
 def hold_map(
-    terrain: Any, *, cell_m: float = DEFAULT_CELL_M, outward_world: ArrayLike | None = None
+    terrain: Any, *, cell_m: float = DEFAULT_CELL_M, outward_world: ArrayLike | None = None,
+    palm_radius_m: float = 0.015, bearing_depth_m: float = 0.008, min_bearing: float = 0.6,
 ) -> HoldMap:
     """Thin a scored terrain's graspable points into candidate holds (see the module docstring).
 
@@ -104,4 +112,18 @@ def hold_map(
     first[1:] = np.any(cells_sorted[1:] != cells_sorted[:-1], axis=1)
     chosen = keep[order[first]]
     holds = points[chosen]
-    return HoldMap(holds, score[chosen], normal, axes, cKDTree(holds @ axes))
+    everything = cKDTree(points @ axes)
+    heights = points @ normal
+    bearing = np.array([
+        float(np.mean(np.abs(heights[near] - heights[index]) <= bearing_depth_m))
+        if near else 0.0
+        for index, near in zip(chosen.tolist(),
+                               everything.query_ball_point(holds @ axes, palm_radius_m),
+                               strict=True)
+    ])
+    firm = bearing >= min_bearing
+    holds, chosen, bearing = holds[firm], chosen[firm], bearing[firm]
+    if len(holds) == 0:
+        return HoldMap(np.zeros((0, 3)), np.zeros(0), normal, axes, cKDTree(np.zeros((1, 2))),
+                       np.zeros(0))
+    return HoldMap(holds, score[chosen], normal, axes, cKDTree(holds @ axes), bearing)

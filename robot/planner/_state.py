@@ -3,8 +3,9 @@
 The planner plans from the estimate only (never the simulator's truth): the base pose, the
 joint angles and each limb's grip state, as a :class:`robot.control.RobotState` or the
 controller's own view carries them. :func:`counted_grips` is the one place that says which
-grips a plan may stand on: today the firm ``gripped`` ones; once grips are verified by a pull
-test, the verified ones (change it here, nowhere else).
+grips a plan may stand on: the grips a pull test ``verified``, exactly the ones the
+controller's release interlock and stability margin count (``COUNTED_STATES`` of
+``robot.control._grip_belief``); an ``unverified`` or ``slipped`` grip is not stood on.
 """
 
 from __future__ import annotations
@@ -17,12 +18,13 @@ from numpy.typing import NDArray
 
 from robot._description import RobotDescription
 from robot.control import RobotState
+from robot.control._grip_belief import COUNTED_STATES
 from robot.control.commands import LIMB_NAMES
 
 FloatArray = NDArray[np.float64]
 
-COUNTED_GRIP_STATES: frozenset[str] = frozenset({"gripped", "verified"})
-"""Grip states a plan stands on (``verified`` once the grip-truth work names it so)."""
+COUNTED_GRIP_STATES: frozenset[str] = COUNTED_STATES
+"""Grip states a plan stands on: the controller's counted ones (``verified``)."""
 
 
 def counted_grips(grip: Mapping[str, str]) -> tuple[str, ...]:
@@ -38,7 +40,7 @@ class PlannerState:
     ----------
     T_world_base : (4, 4) estimated base pose in W.
     positions_rad : every servo's position [rad] by name (joints and grippers).
-    grip : each limb's grip state (``open|closing|gripped|opening|slipping``...).
+    grip : each limb's grip state (``open|closing|unverified|verified|slipped|opening``).
     faults : servos with latched hardware errors and their flags.
     torque_enabled : whether the servos hold.
     """

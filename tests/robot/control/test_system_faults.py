@@ -8,8 +8,9 @@ import time
 import numpy as np
 import pytest
 
-from robot.control import ControlSettings, SafetyLimits, simulated_system
+from robot.control import ControlSettings, SafetyLimits
 from robot.control import commands as cmd
+from robot.simulated import simulated_system
 
 pytestmark = pytest.mark.slow
 
@@ -32,8 +33,9 @@ def test_overload_mid_motion_stops_everything_and_a_reboot_recovers(
     time.sleep(0.8)
     sim.chain.inject_overload(LIMB_1_PITCH1_ID)
     state = wait_until(sim, lambda s: "limb_1_pitch1" in s.faults, 2.0, "the fault report")
-    # the bus reports "overload" (or only the alert bit when the status read is lost)
-    assert state.faults["limb_1_pitch1"] in {("overload",), ("unknown bits 0x80",)}
+    # labelled from the register (read again until it answers), never "unknown bits"
+    state = wait_until(sim, lambda s: s.faults.get("limb_1_pitch1") == ("overload",), 3.0,
+                       "the register's label")
     state = wait_until(sim, lambda s: s.primitive is None, 1.0, "motion to stop")
     assert "servo fault on limb_1_pitch1" in state.last_event
     assert not state.joints["limb_1_pitch1"].torque_enabled
@@ -57,15 +59,17 @@ def test_overload_mid_motion_stops_everything_and_a_reboot_recovers(
     assert sim.world.grip_states() == dict.fromkeys(state.limbs, "gripped")
 
 
-def test_reboot_refused_while_the_other_limbs_do_not_carry_the_load(sim, release, wait_until):
+def test_a_stance_fault_during_a_swing_is_rebooted_into_the_stance_it_restores(
+    sim, release, wait_until
+):
+    """limb_2 and limb_3 alone do not carry the robot, but limb_1 still grips: the reboot is
+    the way back (test_system_recovery.py follows it to four grips)."""
     release(sim, "limb_0")
     sim.chain.inject_overload(LIMB_1_PITCH1_ID)
     wait_until(sim, lambda s: "limb_1_pitch1" in s.faults, 2.0, "the fault report")
-    refused = sim.submit(cmd.RebootJoint("limb_1_pitch1"))
-    assert refused.code == "too_few_grips" and "limb_0" in refused.message
     assert sim.submit(cmd.Release("limb_1")).code == "fault"
-    assert "limb_1_pitch1" in sim.state().faults  # nothing was tried
-    # (only limb_2 and limb_3 hold the robot now: the simulated wrists soon overload too)
+    result = sim.submit(cmd.RebootJoint("limb_1_pitch1"))
+    assert result.accepted and "once its torque is back" in result.message
 
 
 def test_a_fault_on_the_swing_limb_is_recovered_while_the_stance_carries_it(
@@ -119,7 +123,7 @@ def test_release_refused_when_fewer_than_three_grips_would_remain(sim, release):
     assert "2 grip(s)" in refused.message and "override" in refused.message
     time.sleep(0.3)
     state = sim.state()
-    assert state.limbs["limb_1"].grip == "gripped"
+    assert state.limbs["limb_1"].grip == "verified"
     assert sim.world.grip_states()["limb_1"] == "gripped"
     assert abs(state.joints["limb_1_gripper"].position_rad) < 0.02  # never started opening
 
@@ -136,16 +140,18 @@ def test_release_refused_without_enough_stability_margin(description):
         assert refused.code == "stability" and "without limb_2" in refused.message
         time.sleep(0.3)
         assert sim.world.grip_states()["limb_2"] == "gripped"
-        assert sim.state().limbs["limb_2"].grip == "gripped"
+        assert sim.state().limbs["limb_2"].grip == "verified"
     finally:
         sim.stop()
 
 
 def test_torque_off_is_deliberate_and_the_grips_hold(sim, wait_until):
     assert sim.submit(cmd.TorqueOff()).code == "not_confirmed"
+    hanging = sim.submit(cmd.TorqueOff(confirm=True))  # on the wall: only if someone holds it
+    assert hanging.code == "hanging" and "held_by_person" in hanging.message
     time.sleep(0.2)
     assert sim.state().torque_enabled
-    assert sim.submit(cmd.TorqueOff(confirm=True)).accepted
+    assert sim.submit(cmd.TorqueOff(confirm=True, held_by_person=True)).accepted
     state = wait_until(sim, lambda s: "torque_off of every servo done" in s.last_event, 3.0,
                        "torque off")
     assert not state.torque_enabled

@@ -57,7 +57,7 @@ def standing_state(description: RobotDescription, grip: dict[str, str] | None = 
         q = limb.nominal_stance.as_array()
         positions.update(zip(limb.joint_names, q.tolist(), strict=True))
         positions[limb.gripper_name] = description.gripper.closed_joint_rad
-    grips = {limb.name: "gripped" for limb in description.limbs}
+    grips = {limb.name: "verified" for limb in description.limbs}
     grips.update(grip or {})
     return PlannerState(T, positions, grips)
 

@@ -71,7 +71,7 @@ def test_graspability_breaks_a_tie(description: RobotDescription) -> None:
     x, _, n = wall_axes()
     target = target - (target @ n) * n  # on the wall plane
     for better in (0, 1):
-        terrain = flat_terrain(spacing_m=0.05, score=20.0)
+        terrain = flat_terrain(spacing_m=0.01, score=89.0)  # holds the stance, not graspable
         pair = np.array([target - 0.015 * x, target + 0.015 * x])
         scores = np.array([91.0, 91.0])
         scores[better] = 100.0
@@ -121,9 +121,9 @@ def test_every_intermediate_stance_of_a_plan_passes_the_manual_checks(
 def test_no_limb_lets_go_while_another_is_not_counted(
     planner: ClimbPlanner, description: RobotDescription
 ) -> None:
-    """A grip that is not counted (slipping, unverified) is re-gripped first; the others
+    """A grip that is not counted (slipped, unverified) is re-gripped first; the others
     hold on."""
-    for label in ("slipping", "unverified", "open"):
+    for label in ("slipped", "unverified", "open"):
         state = standing_state(description, {"limb_2": label})
         assert "limb_2" not in counted_grips(state.grip)
         decision = planner.next_step(state, ClimbGoal.up_by(state.T_world_base, 0.3))
@@ -136,7 +136,7 @@ def test_no_limb_lets_go_while_another_is_not_counted(
 def test_two_loose_grips_stop_the_plan_with_a_reason(
     planner: ClimbPlanner, description: RobotDescription
 ) -> None:
-    state = standing_state(description, {"limb_1": "open", "limb_2": "slipping"})
+    state = standing_state(description, {"limb_1": "open", "limb_2": "slipped"})
     decision = planner.next_step(state, ClimbGoal.up_by(state.T_world_base, 0.3))
     assert decision.step is None
     assert "limb_1" in decision.reason and "limb_2" in decision.reason
