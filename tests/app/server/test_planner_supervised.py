@@ -36,6 +36,12 @@ def _planned(server: RunningServer) -> int:
     return sum(n for kind, n in server.hub.submitted.items() if kind.startswith("planner:"))
 
 
+def _verified(client: ScriptClient) -> None:
+    """Wait for the start-up pull tests: a plan stands on verified grips only."""
+    client.wait_for(lambda t: len(t.limbs) == 4 and all(x.grip == "verified" for x in t.limbs),
+                    timeout_s=180.0)
+
+
 def _until(client: ScriptClient, done: Callable[[p.ClimbProgress], bool],
            timeout_s: float) -> p.Telemetry:
     """Wait for ``done``; a pause for a silent chain (this host stalls the emulator for seconds
@@ -56,6 +62,7 @@ def test_plan_and_suggestions_come_back_with_margins(
     climbing_server: RunningServer, client_factory: Factory
 ) -> None:
     client = client_factory(climbing_server, token=climbing_server.token)
+    _verified(client)
     ask = p.SuggestFootholds(id=client.next_id(), limb="limb_3", up_m=0.2)
     assert client.send(ask).accepted
     suggestions = client.wait_plan(ask.id)
@@ -82,6 +89,7 @@ def test_step_mode_waits_for_each_confirmation(
     climbing_server: RunningServer, client_factory: Factory
 ) -> None:
     client = client_factory(climbing_server, token=climbing_server.token)
+    _verified(client)
     request = p.PlanClimb(id=client.next_id(), up_m=0.2)
     assert client.send(request).accepted
     client.wait_plan(request.id)
@@ -108,6 +116,7 @@ def test_run_mode_pauses_on_stop_and_resumes_only_when_told(
     climbing_server: RunningServer, client_factory: Factory
 ) -> None:
     client = client_factory(climbing_server, token=climbing_server.token)
+    _verified(client)
     request = p.PlanClimb(id=client.next_id(), up_m=0.2)
     assert client.send(request).accepted
     client.wait_plan(request.id)
@@ -133,6 +142,7 @@ def test_a_lost_heartbeat_pauses_the_run(
     climbing_server: RunningServer, client_factory: Factory
 ) -> None:
     client = client_factory(climbing_server, token=climbing_server.token)
+    _verified(client)
     request = p.PlanClimb(id=client.next_id(), up_m=0.2)
     assert client.send(request).accepted
     client.wait_plan(request.id)
