@@ -30,6 +30,13 @@ def _swing_back_and_grip(sim, foot, settle, wait_until):
                "limb_0's grip and its pull test")
 
 
+def _release(sim, release, wait_until):
+    """Release limb_0 and wait for the release to finish (a fault while a gripper still opens
+    closes it again: that is a way back of its own, not the one tested here)."""
+    release(sim, "limb_0")
+    wait_until(sim, lambda s: s.primitive is None, 5.0, "the release to finish")
+
+
 def _reboot(sim, joint, wait_until):
     result = sim.submit(cmd.RebootJoint(joint))
     assert result.accepted, result.message
@@ -41,7 +48,7 @@ def test_a_stance_overload_during_a_swing_is_left_by_regripping_then_rebooting(
     sim, release, settle, wait_until
 ):
     foot = np.array(sim.state().limbs["limb_0"].foot_world)
-    release(sim, "limb_0")
+    _release(sim, release, wait_until)
     sim.chain.inject_overload(LIMB_2_PITCH1_ID)
     wait_until(sim, lambda s: "limb_2_pitch1" in s.faults, 2.0, "the fault report")
     _swing_back_and_grip(sim, foot, settle, wait_until)  # limb_1 and limb_3 carry meanwhile
@@ -56,7 +63,7 @@ def test_a_stance_overload_during_a_swing_is_left_by_rebooting_then_regripping(
     sim, release, settle, wait_until
 ):
     foot = np.array(sim.state().limbs["limb_0"].foot_world)
-    release(sim, "limb_0")
+    _release(sim, release, wait_until)
     sim.chain.inject_overload(LIMB_2_PITCH1_ID)
     wait_until(sim, lambda s: "limb_2_pitch1" in s.faults, 2.0, "the fault report")
     result = _reboot(sim, "limb_2_pitch1", wait_until)
@@ -74,7 +81,7 @@ def test_a_stance_overload_the_others_cannot_carry_is_rebooted_into_its_stance(
     (the swing limb may not move), but limb_1 still grips: the reboot puts it back into the
     stance limb_1, limb_2, limb_3, and then limb_0 swings back and grips."""
     foot = np.array(sim.state().limbs["limb_0"].foot_world)
-    release(sim, "limb_0")
+    _release(sim, release, wait_until)
     sim.chain.inject_overload(LIMB_1_PITCH1_ID)
     wait_until(sim, lambda s: "limb_1_pitch1" in s.faults, 2.0, "the fault report")
     normal = sim.state().T_world_base[:3, 2]

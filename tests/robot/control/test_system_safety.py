@@ -21,7 +21,7 @@ def _v(vector: np.ndarray) -> tuple[float, float, float]:
     return (float(vector[0]), float(vector[1]), float(vector[2]))
 
 
-def test_a_foothold_inside_the_rock_is_refused_and_one_on_it_accepted(sim, release, settle):
+def test_a_foothold_inside_the_rock_is_refused_and_one_on_it_accepted(sim, release, wait_until):
     release(sim, "limb_0")
     state = sim.state()
     T = state.T_world_base
@@ -38,7 +38,7 @@ def test_a_foothold_inside_the_rock_is_refused_and_one_on_it_accepted(sim, relea
     on = foot + 0.02 * up
     result = sim.submit(cmd.SetFoothold("limb_0", _v(on), _v(normal)))
     assert result.accepted, result.message
-    settle(sim, 15.0)
+    wait_until(sim, lambda s: s.primitive is None, 15.0, "the swing to end")
     wall_height = float(sim.world.foot_positions_world()["limb_0"] @ normal)
     assert wall_height > -0.005  # the foot stands on the wall, not in it
 
@@ -90,7 +90,8 @@ def test_a_base_move_onto_a_scanned_rock_is_refused(description):
         normal = sim.state().T_world_base[:3, 2]
         refused = sim.submit(cmd.MoveBase(_v(-0.03 * normal)))  # checked before anything else
         assert refused.code == "terrain_clearance", refused.message
-        assert "within 0.5 cm of the rock" in refused.message
+        assert "cm of the rock" in refused.message
+        assert "2.0 cm clearance required" in refused.message
         verified_at_start(sim)
         up = sim.state().T_world_base[:3, 0]
         result = sim.submit(cmd.MoveBase(_v(0.01 * up), duration_s=1.0))
