@@ -17,6 +17,8 @@ def test_torque_off_needs_confirmation_then_cuts_every_servo(server: RunningServ
                                                              client_factory: Factory) -> None:
     client = client_factory(server, token=server.token, name="operator")
     client.wait_for(lambda t: all(j.torque_enabled for j in t.joints), timeout_s=10)
+    client.wait_for(lambda t: t.primitive is None and all(x.grip == "verified" for x in t.limbs),
+                    timeout_s=60)  # the start-up pull tests: a torque off would cut them short
     refused = client.send_raw('{"type": "torque_off", "id": "t0", "confirm": false}',
                               message_id="t0")
     assert not refused.accepted and refused.code == "invalid_value"
