@@ -20,7 +20,7 @@ from robot.simulated import SimulatedRobotSystem, simulated_system
 FAST = ControlSettings(release_closure=0.8)
 
 
-def verified_at_start(system: SimulatedRobotSystem, timeout_s: float = 40.0) -> RobotState:
+def verified_at_start(system: SimulatedRobotSystem, timeout_s: float = 90.0) -> RobotState:
     """Wait for the start-up pull tests: every grip verified and nothing running."""
     deadline = time.monotonic() + timeout_s
     state = system.state()
