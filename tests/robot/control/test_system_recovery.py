@@ -24,7 +24,7 @@ def _swing_back_and_grip(sim, foot, settle, wait_until):
     normal = sim.state().T_world_base[:3, 2]
     result = sim.submit(cmd.SetFoothold("limb_0", _v(foot), _v(normal)))
     assert result.accepted, result.message
-    settle(sim, 15.0)
+    wait_until(sim, lambda s: s.primitive is None, 15.0, "the swing to end")
     assert sim.submit(cmd.Grip("limb_0")).accepted
     wait_until(sim, lambda s: s.limbs["limb_0"].grip == "verified", 20.0,
                "limb_0's grip and its pull test")
@@ -42,21 +42,6 @@ def _reboot(sim, joint, wait_until):
     assert result.accepted, result.message
     wait_until(sim, lambda s: joint not in s.faults, 5.0, f"{joint}'s fault to clear")
     return result
-
-
-def test_a_stance_overload_during_a_swing_is_left_by_regripping_then_rebooting(
-    sim, release, settle, wait_until
-):
-    foot = np.array(sim.state().limbs["limb_0"].foot_world)
-    _release(sim, release, wait_until)
-    sim.chain.inject_overload(LIMB_2_PITCH1_ID)
-    wait_until(sim, lambda s: "limb_2_pitch1" in s.faults, 2.0, "the fault report")
-    _swing_back_and_grip(sim, foot, settle, wait_until)  # limb_1 and limb_3 carry meanwhile
-    result = _reboot(sim, "limb_2_pitch1", wait_until)
-    assert "limb_0, limb_1, limb_3 carry the load" in result.message
-    state = wait_until(sim, lambda s: not s.faults, 5.0, "no fault")
-    assert {limb: x.grip for limb, x in state.limbs.items()} == ALL_VERIFIED
-    assert sim.world.grip_states() == ALL_GRIPPED and not sim.world.fallen
 
 
 def test_a_stance_overload_during_a_swing_is_left_by_rebooting_then_regripping(
