@@ -123,9 +123,15 @@ class SlipDetector:
                 self._reported.add(limb)
         origin = np.asarray(base_origin_world, dtype=float)
         self._poses.append((now_s, origin.copy()))
-        while self._poses and self._poses[0][0] < now_s - cfg.jump_window_s:
+        while len(self._poses) > _MEDIAN_OF and self._poses[0][0] < now_s - cfg.jump_window_s:
             self._poses.popleft()
-        jump = max(float(np.linalg.norm(origin - p)) for _, p in self._poses)
+        poses = [pose for _, pose in self._poses]
+        # the median of the latest readings against that of the window's first: one garbled
+        # reading (a base 'moved' 234 mm for one tick) is not a fall
+        k = min(3, len(poses))
+        latest = np.median(np.array(poses[-k:]), axis=0)
+        earliest = np.median(np.array(poses[:k]), axis=0)
+        jump = float(np.linalg.norm(latest - earliest)) if len(poses) >= 2 * k else 0.0
         if jump > cfg.jump_m:
             slips.append(Slip(None, 0.0, 0.0, 0.0, jump))
             self._poses.clear()

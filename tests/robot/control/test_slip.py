@@ -60,3 +60,11 @@ def test_a_drifting_foot_and_a_jumping_base_are_reported():
     assert [s.limb for s in slips] == ["limb_3"] and slips[0].drift_m == 0.014
     slips, _ = _feed(detector, t, t + 0.05, LOADS, origin=np.array([0.0, 0.0, -0.03]))
     assert any(s.limb is None and s.jump_m > 0.02 for s in slips)
+
+
+def test_one_garbled_base_reading_is_not_a_fall():
+    detector = SlipDetector()
+    _, t = _feed(detector, 0.0, 0.3, LOADS)
+    slips = detector.update(t, LOADS, {}, np.array([0.0, 0.234, 0.0]))  # one bad tick
+    slips += _feed(detector, t + 0.005, t + 0.2, LOADS)[0]
+    assert slips == []
