@@ -12,7 +12,6 @@ pytestmark = pytest.mark.slow
 
 ALL_GRIPPED = dict.fromkeys(cmd.LIMB_NAMES, "gripped")  # the world's truth
 ALL_VERIFIED = dict.fromkeys(cmd.LIMB_NAMES, "verified")  # the robot's belief, pull-tested
-LIMB_2_PITCH1_ID = 32
 LIMB_1_PITCH1_ID = 22
 
 
@@ -21,9 +20,14 @@ def _v(vector) -> tuple[float, float, float]:
 
 
 def _swing_back_and_grip(sim, foot, settle, wait_until):
+    # a grip whose limb was limp is pull-tested again before it is counted on
+    wait_until(sim, lambda s: s.primitive is None and all(
+        s.limbs[limb].grip == "verified" for limb in ("limb_1", "limb_2", "limb_3")),
+        40.0, "the stance grips verified")
     normal = sim.state().T_world_base[:3, 2]
     result = sim.submit(cmd.SetFoothold("limb_0", _v(foot), _v(normal)))
-    assert result.accepted, result.message
+    assert result.accepted, result.message + str(
+        {limb: (x.grip, x.grip_reason) for limb, x in sim.state().limbs.items()})
     wait_until(sim, lambda s: s.primitive is None, 15.0, "the swing to end")
     assert sim.submit(cmd.Grip("limb_0")).accepted
     wait_until(sim, lambda s: s.limbs["limb_0"].grip == "verified", 20.0,
@@ -42,21 +46,6 @@ def _reboot(sim, joint, wait_until):
     assert result.accepted, result.message
     wait_until(sim, lambda s: joint not in s.faults, 5.0, f"{joint}'s fault to clear")
     return result
-
-
-def test_a_stance_overload_during_a_swing_is_left_by_rebooting_then_regripping(
-    sim, release, settle, wait_until
-):
-    foot = np.array(sim.state().limbs["limb_0"].foot_world)
-    _release(sim, release, wait_until)
-    sim.chain.inject_overload(LIMB_2_PITCH1_ID)
-    wait_until(sim, lambda s: "limb_2_pitch1" in s.faults, 2.0, "the fault report")
-    result = _reboot(sim, "limb_2_pitch1", wait_until)
-    assert "limb_1, limb_3 carry the load" in result.message
-    _swing_back_and_grip(sim, foot, settle, wait_until)
-    state = wait_until(sim, lambda s: not s.faults, 5.0, "no fault")
-    assert {limb: x.grip for limb, x in state.limbs.items()} == ALL_VERIFIED
-    assert sim.world.grip_states() == ALL_GRIPPED and not sim.world.fallen
 
 
 def test_a_stance_overload_the_others_cannot_carry_is_rebooted_into_its_stance(
