@@ -79,6 +79,8 @@ __all__ = [
     "SelectSwingLimb",
     "ServerMessage",
     "SetFoothold",
+    "SimGripTruth",
+    "SimTruth",
     "Stop",
     "TakeControl",
     "Telemetry",
@@ -461,8 +463,53 @@ class Telemetry(_Message):
     """What the robot last did or refused on its own (a fault stop, a slipping grip), in words."""
 
 
+# -- world (#11): the simulated world's truth, on a channel of its own (sim only) -------------
+# Published by app/server/_truth.py at a low rate and recorded as /sim/truth; never fed to the
+# robot's control, which sees only what hardware measures. Clients that do not know it ignore it.
+
+
+class SimGripTruth(_Message):
+    """One grip as the simulated world knows it (not as the robot believes it)."""
+
+    limb: LimbName
+    state: Literal["gripped", "open", "slipped"]
+    foot_world_m: tuple[float, float, float]
+    force_world_n: tuple[float, float, float] | None = None
+    """Force the rock applies on the foot [N, W]; None when not held."""
+    moment_world_nm: tuple[float, float, float] | None = None
+    load_n: float | None = None
+    capacity_n: float | None = None
+    capacity_nm: float | None = None
+    score: float | None = None
+    """Best score under the palm [percent] (the map's)."""
+    hold: Literal["sound", "brittle", "slippery", "broken"] | None = None
+    """What the rock really is (hidden from the map and the control)."""
+
+
+class SimTruth(_Message):
+    """The simulated world's truth, for tests, recordings and the console's truth overlay."""
+
+    type: Literal["sim_truth"] = "sim_truth"
+    seq: int
+    time_s: float
+    """Seconds since the session started (server clock)."""
+    sim_time_s: float
+    """Simulated time [s] of the emulated chain."""
+    sim_lag_s: float
+    """How far simulated time is behind the wall clock [s] (a busy host)."""
+    sim_dropped_s: float = 0.0
+    fallen: bool
+    T_world_base: tuple[tuple[float, float, float, float], ...]
+    grips: tuple[SimGripTruth, ...]
+    supply_power_w: float
+    """What the servos draw from the 12 V supply [W]."""
+    joint_torques_nm: dict[str, float] = Field(default_factory=dict)
+    events: tuple[str, ...] = ()
+    """What happened in the world since the previous message (slips, falls), in words."""
+
+
 ServerMessage = Annotated[
-    Welcome | HelloRefused | LeaseState | Ack | FootholdPreview | Telemetry,
+    Welcome | HelloRefused | LeaseState | Ack | FootholdPreview | Telemetry | SimTruth,
     Field(discriminator="type"),
 ]
 """Anything the server sends."""
@@ -532,9 +579,9 @@ def parse_client_message(raw: str | bytes) -> Hello | Command:
 
 
 def parse_server_message(raw: str | bytes) -> Welcome | HelloRefused | LeaseState | Ack | \
-        FootholdPreview | Telemetry:
+        FootholdPreview | Telemetry | SimTruth:
     """Parse one server frame (for clients); raises ``pydantic.ValidationError`` if invalid."""
-    result: Welcome | HelloRefused | LeaseState | Ack | FootholdPreview | Telemetry = (
+    result: Welcome | HelloRefused | LeaseState | Ack | FootholdPreview | Telemetry | SimTruth = (
         _SERVER_ADAPTER.validate_json(raw)
     )
     return result

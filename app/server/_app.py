@@ -26,6 +26,7 @@ from app.server._recorder import SessionRecorder, point_cloud_message
 from app.server._robot_link import RobotLink
 from app.server._settings import ServerSettings
 from app.server._terrain import ScoredMap, TerrainService
+from app.server._truth import TruthPublisher
 from robot.urdf import build_urdf
 
 __all__ = ["STATIC_DIR", "create_app"]
@@ -88,6 +89,10 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
             await asyncio.to_thread(robot.start)
             _record_start(hub, robot, terrain)
             await hub.start()
+            if robot.world is not None and robot.chain is not None:  # world (#11): sim truth
+                truth = TruthPublisher(hub, robot.world, robot.chain)
+                truth.start()
+                app.state.truth = truth
         except Exception:
             logger.exception("server start failed")
             await asyncio.to_thread(robot.stop)
@@ -97,6 +102,8 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         try:
             yield
         finally:
+            if getattr(app.state, "truth", None) is not None:
+                await app.state.truth.stop()
             await hub.stop()
             await asyncio.to_thread(robot.stop)
             await asyncio.to_thread(terrain.close)

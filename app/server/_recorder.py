@@ -62,6 +62,8 @@ _OBJECT: dict[str, Any] = {"type": "object"}
 
 TOPICS: dict[str, tuple[str, dict[str, Any]]] = {
     "/session": ("limbero.Session", _OBJECT),
+    # world (#11): the simulated world's truth (app/server/_truth.py), simulation only
+    "/sim/truth": ("limbero.SimTruth", protocol.SimTruth.model_json_schema()),
     "/robot/description": ("limbero.RobotDescription", {
         "type": "object",
         "properties": {"urdf": {"type": "string"}, "description": {"type": "object"}},

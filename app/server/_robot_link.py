@@ -56,6 +56,12 @@ class RobotLink:
         self._lock = threading.Lock()
 
     @property
+    def world(self) -> Any:
+        """The simulated world (``robot.sim.ClimbingModel``) in simulation, else ``None``; read
+        only by the truth channel (``app/server/_truth.py``), never by the robot's control."""
+        return getattr(self._system, "world", None)
+
+    @property
     def running(self) -> bool:
         """Whether the robot system is started."""
         return self._system is not None

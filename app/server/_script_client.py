@@ -55,6 +55,8 @@ class ScriptClient:
         self.anonymous_acks: deque[protocol.Ack] = deque()
         self.previews: dict[str, protocol.FootholdPreview] = {}
         self.telemetry: deque[protocol.Telemetry] = deque(maxlen=5000)
+        self.truth: deque[protocol.SimTruth] = deque(maxlen=1000)
+        """The simulated world's truth frames (simulation only), newest last."""
         self.telemetry_received = 0
         self.ack_times: dict[str, float] = {}
         self._ws: ClientConnection | None = None
@@ -233,6 +235,8 @@ class ScriptClient:
                         self.previews[message.id] = message
                     elif isinstance(message, protocol.LeaseState):
                         self.leases.append(message)
+                    elif isinstance(message, protocol.SimTruth):  # world (#11): sim truth
+                        self.truth.append(message)
                     self._cond.notify_all()
         except ConnectionClosed:
             pass

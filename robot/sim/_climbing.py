@@ -205,6 +205,8 @@ class ClimbingModel:
         self.rope_length_m = float(rope_anchor_up_m + rope_slack_m)
         self.events: deque[str] = deque(maxlen=100)
         """What happened in the world (slips, falls), newest last (truth)."""
+        self.event_count = 0
+        """Events so far (``events`` keeps the last 100)."""
         self.solves = 0
         self.solve_seconds = 0.0
         self._place(start_on_wall_m)
@@ -530,6 +532,16 @@ class ClimbingModel:
             for joint, q in zip(limb.joints, self._q[limb.name], strict=True):
                 self._present_horns[joint.id] = self._specs[joint.name].joint_to_horn(float(q))
 
+    def _event(self, text: str) -> None:
+        self.events.append(text)
+        self.event_count += 1
+
+    def events_since(self, count: int) -> tuple[list[str], int]:
+        """The events after the first ``count`` (as many as are kept) and the new count."""
+        with self._lock:
+            new = max(0, min(self.event_count - count, len(self.events)))
+            return (list(self.events)[len(self.events) - new:], self.event_count)
+
     def _slip(self, name: str, why: str, load_n: float) -> None:
         """A grip loaded past its capacity lets go: the foot comes off the rock."""
         logger.warning("%s slips: %s", name, why)
@@ -541,7 +553,7 @@ class ClimbingModel:
         self._grip[name] = "slipped"
         self._anchor.pop(name)
         self._capacity.pop(name, None)
-        self.events.append(f"{name} slipped: {why}")
+        self._event(f"{name} slipped: {why}")
 
     def _fall(self, why: str) -> None:
         """Nothing holds the robot: it drops onto its safety rope and hangs there."""
@@ -561,7 +573,7 @@ class ClimbingModel:
             T[:3, 3] = (self._rope_anchor + self.rope_length_m * direction
                         + (offset @ self.wall.normal) * self.wall.normal)
             self._T = T
-        self.events.append(f"fell onto the safety rope: {why}")
+        self._event(f"fell onto the safety rope: {why}")
 
     def _horn_loads(self, torque_enabled: Mapping[int, bool]) -> dict[int, float]:
         loads: dict[int, float] = {}
