@@ -3,9 +3,9 @@
 ``start()`` opens a pty in raw mode and returns the slave device path; ``PortHandler`` opens it
 exactly as it opens a U2D2. One thread reads instruction packets from the master side and
 answers them; another advances the servos' physics by the elapsed time (sub-steps of at most
-``max_step_s``, asking the load model once per sub-step, at most ``max_physics_per_wake_s`` of
-simulated time and about ``max_physics_wall_s`` of CPU per wake-up: on a busy host the
-simulated time lags, reported by ``sim_lag_s()``, instead of a reply waiting on the physics).
+``max_step_s``, asking the load model once per wake-up, at most ``max_physics_per_wake_s`` of
+simulated time per wake-up: on a busy host the simulated time lags, reported by
+``sim_lag_s()``, instead of a reply waiting on the physics).
 Nothing sleeps to imitate the wire: the simulated wire time of every exchange (bits / baud +
 return delays) is recorded instead.
 """
@@ -13,6 +13,7 @@ return delays) is recorded instead.
 from __future__ import annotations
 
 import logging
+import math
 import os
 import select
 import threading
@@ -47,6 +48,7 @@ from robot.sim._servo import OVERLOAD_BIT, EmulatedServo
 logger = logging.getLogger(__name__)
 
 BITS_PER_BYTE = 10  # 8N1: start + 8 data + stop
+_MAX_SUBSTEPS = 10  # per physics wake-up: a late wake-up takes coarser steps, not more of them
 
 
 @dataclass(frozen=True)
@@ -77,8 +79,6 @@ class EmulatedChain:
     max_physics_per_wake_s : most simulated time one wake-up of the thread integrates [s]; the
         rest waits as lag (``sim_lag_s()``), so a loaded host slows the simulation instead of
         keeping replies waiting.
-    max_physics_wall_s : CPU time [s] after which a wake-up starts no further sub-step (one
-        started sub-step, e.g. a closed-chain solve, always finishes).
     max_lag_s : largest lag kept [s]; beyond it simulated time is dropped (``physics_stats()``).
     """
 
@@ -92,8 +92,7 @@ class EmulatedChain:
         overload_time_s: float = 0.5,
         max_step_s: float = 0.002,
         initial_positions_tick: Mapping[int, float] | None = None,
-        max_physics_per_wake_s: float = 0.02,
-        max_physics_wall_s: float = 0.002,
+        max_physics_per_wake_s: float = 0.1,
         max_lag_s: float = 1.0,
     ) -> None:
         models = self._normalise(servos)
@@ -136,7 +135,6 @@ class EmulatedChain:
         self._last_physics = time.monotonic()
         self.max_physics_per_wake_s = max_physics_per_wake_s
         self.max_lag_s = max_lag_s
-        self.max_physics_wall_s = max_physics_wall_s
         self._lag_s = 0.0
         self.sim_time_s = 0.0
         self.dropped_s = 0.0
@@ -348,12 +346,13 @@ class EmulatedChain:
                 return
 
     def _advance_physics(self) -> None:
-        """Advance the servos by the wall time since the last wake-up, in sub-steps of at most
-        ``max_step_s``, but by at most ``max_physics_per_wake_s`` of simulated time per
-        wake-up: on a busy host the simulated time falls behind the wall clock instead of one
-        wake-up integrating a long backlog (and keeping the replies waiting). The backlog is
-        the lag; past ``max_lag_s`` the excess is dropped (the servos skip that time) and
-        counted, so the lag stays bounded and honest."""
+        """Advance the servos by the wall time since the last wake-up, at most
+        ``max_physics_per_wake_s`` of simulated time per wake-up (the rest waits as lag; past
+        ``max_lag_s`` the excess is dropped, the servos skip it, and it is counted). The load
+        model is asked once per wake-up, outside the chain's lock; the servos then follow their
+        goals under those loads in sub-steps of at most ``max_step_s``, more coarsely (at most
+        ``_MAX_SUBSTEPS``) when the thread was late, so a busy host costs the same work per
+        wake-up instead of a burst that keeps replies waiting."""
         with self._lock:
             now = time.monotonic()
             self._lag_s += max(0.0, now - self._last_physics)
@@ -362,38 +361,34 @@ class EmulatedChain:
                 self.dropped_s += self._lag_s - self.max_lag_s
                 self._lag_s = self.max_lag_s
             budget = min(self._lag_s, self.max_physics_per_wake_s)
+            if budget <= 1e-6:
+                return
             self._lag_s -= budget
+            servos = dict(self.servos)  # a snapshot; the world runs outside the lock
+            motors = {i: s.horn_position_rad for i, s in servos.items()}
+            enabled = {i: s.torque_enabled for i, s in servos.items()}
+            stiffness = {i: s.horn_stiffness_nm_per_rad for i, s in servos.items()}
         started = time.perf_counter()
         model = self.load_model
-        while budget > 1e-6:
-            if time.perf_counter() - started > self.max_physics_wall_s:
-                with self._lock:
-                    self._lag_s += budget  # out of CPU time for this wake-up: the rest waits
-                break
-            dt = min(budget, self.max_step_s)
-            budget -= dt
-            with self._lock:  # a snapshot of the servos; the world runs outside the lock
-                servos = dict(self.servos)
-                motors = {i: s.horn_position_rad for i, s in servos.items()}
-                enabled = {i: s.torque_enabled for i, s in servos.items()}
-                stiffness = {i: s.horn_stiffness_nm_per_rad for i, s in servos.items()}
-            loads: Mapping[int, float] = {}
-            present: Mapping[int, float] = {}
-            if isinstance(model, CompliantLoadModel):
-                loads = model.horn_torques(motors, enabled, dt, stiffness_nm_per_rad=stiffness)
-                present = model.present_horn_positions_rad()
-            elif model is not None:
-                loads = model.horn_torques(motors, enabled, dt)
-            with self._lock:
-                for sid, horn in present.items():
-                    servo = servos.get(sid)
-                    if servo is not None and servo.torque_enabled:
-                        servo.deflection_tick = (horn - motors[sid]) / RAD_PER_TICK
+        loads: Mapping[int, float] = {}
+        present: Mapping[int, float] = {}
+        if isinstance(model, CompliantLoadModel):
+            loads = model.horn_torques(motors, enabled, budget, stiffness_nm_per_rad=stiffness)
+            present = model.present_horn_positions_rad()
+        elif model is not None:
+            loads = model.horn_torques(motors, enabled, budget)
+        steps = max(1, min(_MAX_SUBSTEPS, math.ceil(budget / self.max_step_s - 1e-9)))
+        dt = budget / steps
+        with self._lock:
+            for sid, horn in present.items():
+                servo = servos.get(sid)
+                if servo is not None and servo.torque_enabled:
+                    servo.deflection_tick = (horn - motors[sid]) / RAD_PER_TICK
+            for _ in range(steps):
                 for sid, servo in servos.items():
                     servo.step(dt, float(loads.get(sid, 0.0)))
-                self.sim_time_s += dt
-        spent = time.perf_counter() - started
-        with self._lock:
+            self.sim_time_s += budget
+            spent = time.perf_counter() - started
             self.physics_wakes += 1
             self.physics_seconds += spent
             self.max_physics_wake_s = max(self.max_physics_wake_s, spent)

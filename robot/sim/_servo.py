@@ -82,7 +82,9 @@ class EmulatedServo:
         self.input_voltage_v = INPUT_VOLTAGE_V
         self.load_torque_nm = 0.0
         self.deflection_tick = 0.0
-        """Horn minus motor position [ticks]: the position loop's spring under load."""
+        """Horn minus the spring's rest [ticks]: the position loop's spring under load."""
+        self.integral_tick = 0.0
+        """The position loop's integral action, as a shift of the spring's rest [ticks]."""
         self.stalled = False
         self.unplugged = False
         self._stall_current_a = 0.0
@@ -132,7 +134,8 @@ class EmulatedServo:
     def refresh_present(self) -> None:
         """Write the motor's state into the Present_* registers before a read."""
         rpm_units = self.velocity_tick_s * RAD_PER_TICK / RAD_S_PER_VELOCITY_UNIT
-        self.set("Present_Position", round(self.position_tick + self.deflection_tick))
+        self.set("Present_Position",
+                 round(self.position_tick + self.integral_tick + self.deflection_tick))
         self.set("Position_Trajectory", round(self.position_tick))
         self.set("Present_Velocity", round(rpm_units))
         self.set("Velocity_Trajectory", round(rpm_units))
@@ -196,8 +199,9 @@ class EmulatedServo:
 
     def _release_spring(self) -> None:
         """Torque off: the position loop lets go, the horn stays where the load had put it."""
-        self.position_tick += self.deflection_tick
+        self.position_tick += self.integral_tick + self.deflection_tick
         self.deflection_tick = 0.0
+        self.integral_tick = 0.0
         self.velocity_tick_s = 0.0
         self._stall_current_a = 0.0
 
@@ -269,6 +273,7 @@ class EmulatedServo:
             self.current_a = 0.0
         else:
             self._step_motion(dt_s)
+            self._step_integral(dt_s)
         self._step_faults(dt_s)
 
     def _step_watchdog(self, dt_s: float) -> None:
@@ -367,10 +372,23 @@ class EmulatedServo:
 
     @property
     def horn_position_rad(self) -> float:
-        """The motor's position [rad, 0 at tick 2048]: where the horn would be unloaded."""
-        return (self.position_tick - 2048.0) * RAD_PER_TICK
+        """The spring's rest [rad, 0 at tick 2048]: where the horn would be unloaded (the
+        goal-following position, shifted by the integral action)."""
+        return (self.position_tick + self.integral_tick - 2048.0) * RAD_PER_TICK
 
     @property
     def present_horn_rad(self) -> float:
-        """Present horn angle [rad, 0 at tick 2048]: the motor's position plus its deflection."""
-        return (self.position_tick + self.deflection_tick - 2048.0) * RAD_PER_TICK
+        """Present horn angle [rad, 0 at tick 2048]: the spring's rest plus its deflection."""
+        return (self.position_tick + self.integral_tick + self.deflection_tick - 2048.0) \
+            * RAD_PER_TICK
+
+    def _step_integral(self, dt_s: float) -> None:
+        """Position I Gain: the integrator winds the rest against the deflection, so with
+        I > 0 a steady load's deflection decays at KPI x 1000 / KPP per second (the loop runs
+        at 1 kHz; KPI = I / 65536, KPP = P / 128). The factory I gain is 0: no integral."""
+        gain_i = self.get("Position_I_Gain")
+        gain_p = self.get("Position_P_Gain")
+        if gain_i <= 0 or gain_p <= 0 or self.get("Operating_Mode") not in (3, 4, 5):
+            return
+        rate = (gain_i / 65536.0) * 1000.0 / (gain_p / 128.0)
+        self.integral_tick -= min(1.0, rate * dt_s) * self.deflection_tick

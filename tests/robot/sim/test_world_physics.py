@@ -213,3 +213,25 @@ def test_torque_off_while_hanging_lets_the_limbs_sag(rig_factory: type[_Rig]) ->
     moved = max(abs(sagged[n] - held[n]) for n in ("limb_0_pitch1", "limb_0_pitch2"))
     assert moved > 0.05  # gravity turns the free joints
     assert abs(currents["limb_0_pitch1"]) < 0.01
+
+
+def test_present_position_shows_the_deflection_and_the_i_gain_winds_it_out(
+    rig_factory: type[_Rig],
+) -> None:
+    rig = rig_factory(ClimbingModel(_DESCRIPTION))
+    rig.wait(0.3)
+    name = "limb_1_wrist"  # the 1:1 wrist: the softest loaded joint
+    goal = rig.bus.read("Goal_Position", name, retries=5)
+    present = rig.bus.read("Present_Position", name, retries=5)
+    deflection = present - goal
+    assert abs(deflection) > 0.003  # P only (factory gains): the load holds the horn off goal
+    # more P gain: a stiffer spring (it also draws more of the load), a smaller deflection
+    rig.bus.write("Position_P_Gain", name, 3200, retries=5)
+    rig.wait(0.3)
+    stiffer = rig.bus.read("Present_Position", name, retries=5) - goal
+    assert abs(stiffer) < 0.8 * abs(deflection)
+    # an integral gain winds the remaining deflection out
+    rig.bus.write("Position_I_Gain", name, 2000, retries=5)
+    rig.wait(1.5)
+    wound = rig.bus.read("Present_Position", name, retries=5) - goal
+    assert abs(wound) < 0.3 * abs(stiffer) + 0.0016  # within a tick
