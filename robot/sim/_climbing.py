@@ -384,9 +384,9 @@ class ClimbingModel:
             ):
                 self._dirty = False
                 self._since_solve_s = 0.0
-                started = time.perf_counter()
+                started = time.thread_time()
                 self._loads = self._solve(enabled)
-                self.solve_seconds += time.perf_counter() - started
+                self.solve_seconds += time.thread_time() - started  # CPU, not GIL waits
                 self.solves += 1
             loads = dict(self._loads)
             for limb in self._limbs:  # the worm holds a gripper that is not closing

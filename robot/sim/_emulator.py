@@ -368,7 +368,7 @@ class EmulatedChain:
             motors = {i: s.horn_position_rad for i, s in servos.items()}
             enabled = {i: s.torque_enabled for i, s in servos.items()}
             stiffness = {i: s.horn_stiffness_nm_per_rad for i, s in servos.items()}
-        started = time.perf_counter()
+        started = time.thread_time()  # this thread's CPU time, not its waits for the GIL
         model = self.load_model
         loads: Mapping[int, float] = {}
         present: Mapping[int, float] = {}
@@ -388,7 +388,7 @@ class EmulatedChain:
                 for sid, servo in servos.items():
                     servo.step(dt, float(loads.get(sid, 0.0)))
             self.sim_time_s += budget
-            spent = time.perf_counter() - started
+            spent = time.thread_time() - started
             self.physics_wakes += 1
             self.physics_seconds += spent
             self.max_physics_wake_s = max(self.max_physics_wake_s, spent)
@@ -399,7 +399,8 @@ class EmulatedChain:
             return self._lag_s
 
     def physics_stats(self) -> dict[str, float]:
-        """Simulated time, lag and dropped time [s], wake-ups and the physics' CPU cost [s]."""
+        """Simulated time, lag and dropped time [s], wake-ups and the physics thread's CPU time
+        per wake-up (mean and max) [s]."""
         with self._lock:
             wakes = max(1, self.physics_wakes)
             return {
