@@ -24,8 +24,7 @@ import time
 from collections.abc import Callable
 
 from robot.control import commands as cmd
-from robot.control import simulated_system
-from robot.control._simulated import SimulatedRobotSystem
+from robot.simulated import SimulatedRobotSystem, simulated_system
 
 _BURN = "while True:\n    sum(i * i for i in range(10_000))\n"
 

@@ -16,7 +16,7 @@ from collections.abc import Iterator
 
 import pytest
 
-from robot.control import simulated_system
+from robot.simulated import simulated_system
 
 _BURN = "import time\nwhile True:\n    sum(i * i for i in range(10_000))\n"
 
