@@ -7,6 +7,7 @@ gripper to 80 % closure (below the 90 % at which the spines hold) rather than al
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Iterator
 
@@ -35,6 +36,12 @@ def verified_at_start(system: SimulatedRobotSystem, timeout_s: float = 90.0) -> 
         "the start-up pull tests did not verify all four grips: "
         + ", ".join(f"{k} {v.grip} ({v.grip_reason})" for k, v in state.limbs.items())
     )
+
+
+@pytest.fixture
+def verified() -> Callable[..., RobotState]:
+    """``verified(system)``: wait for a system's start-up pull tests to verify every grip."""
+    return verified_at_start
 
 
 @pytest.fixture
@@ -98,13 +105,32 @@ def settle(wait_until: WaitUntil) -> Callable[..., RobotState]:
     return run
 
 
+_P_GAIN = 800  # the servos' factory Position P Gain
+_PWM_FULL = 885.0
+
+
+def _joint_stiffness_nm_per_rad(torque_limit_nm: float) -> float:
+    """A position-mode servo's stiffness at the joint [N·m/rad]: its P controller asks full PWM
+    (the stall torque) at 885 / (P / 128) ticks of error; the reducer's r² eta is already in
+    the joint's stall torque once and in the angle once more (see robot/sim/_compliance.py)."""
+    return torque_limit_nm * (_P_GAIN / 128.0) / _PWM_FULL * 4096.0 / (2.0 * math.pi)
+
+
 def on_goal(state: RobotState, tolerance_rad: float = 2e-3) -> bool:
-    """Every joint (not the grippers) is within ``tolerance_rad`` of its goal."""
+    """Every joint (not the grippers) is within ``tolerance_rad`` of its goal, plus the
+    deflection its load puts on a compliant servo (``|torque| / stiffness``)."""
     return all(
-        abs(joint.position_rad - joint.goal_rad) < tolerance_rad
+        abs(joint.position_rad - joint.goal_rad)
+        < tolerance_rad + 1.5 * abs(joint.torque_nm) / _joint_stiffness_nm_per_rad(
+            joint.torque_limit_nm) * _reducer_factor(name)
         for name, joint in state.joints.items()
         if not name.endswith("_gripper")
     )
+
+
+def _reducer_factor(name: str) -> float:
+    """Joint deflection per horn-stiffness unit: 1 / r for the 3.5:1 joints, 1 for the yaw."""
+    return 1.0 if name.endswith("_yaw") else 1.0 / 3.5
 
 
 def off_goal(state: RobotState) -> str:

@@ -128,12 +128,13 @@ def test_release_refused_when_fewer_than_three_grips_would_remain(sim, release):
     assert abs(state.joints["limb_1_gripper"].position_rad) < 0.02  # never started opening
 
 
-def test_release_refused_without_enough_stability_margin(description):
+def test_release_refused_without_enough_stability_margin(description, verified):
     strict = ControlSettings(
         release_closure=0.8, safety=SafetyLimits(min_stability_margin_m=0.6)
     )
     sim = simulated_system(description, settings=strict)
     try:
+        verified(sim)
         assert sim.state().stability_margin_m > 0.6  # four grips hold with room to spare
         assert sim.submit(cmd.SelectSwingLimb("limb_2")).accepted
         refused = sim.submit(cmd.Release("limb_2"))
