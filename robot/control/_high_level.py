@@ -112,6 +112,23 @@ class ControlView:
         return tuple(limb for limb in LIMB_NAMES if self.grip.get(limb) in HOLDING_STATES)
 
 
+SERVO_P_GAIN = 800
+"""Position P Gain the servos run with (the X series' factory value)."""
+
+
+def joint_compliance_rad_per_nm(description: RobotDescription) -> dict[str, float]:
+    """How far [rad] each joint stands off its goal per N·m of load: a position-mode servo's P
+    controller gives full PWM (the stall torque) at ``885 / (P / 128)`` ticks of error; through
+    a reducer of ratio ``r`` the joint is ``r^2 eta`` times stiffer than the horn."""
+    compliance = {}
+    for name in description.joint_names:
+        joint = description.joint(name)
+        stall = description.servo_model(joint.model).stall_torque_nm
+        horn_nm_per_rad = stall * (SERVO_P_GAIN / 128.0) / 885.0 * 4096.0 / (2.0 * math.pi)
+        compliance[name] = 1.0 / (horn_nm_per_rad * joint.reduction**2 * joint.efficiency)
+    return compliance
+
+
 @dataclass(frozen=True)
 class BusRequest:
     """Something only the bus's thread may do: ``kind`` on ``servo`` (None = all servos).
@@ -164,6 +181,7 @@ class HighLevelController:
         self.goals: dict[str, float] = {}
         self.bus_requests: list[BusRequest] = []
         self.last_event = ""
+        self.compliance_rad_per_nm = joint_compliance_rad_per_nm(description)
         self.pull_queue: list[str] = []
         self.pull_results: dict[str, PullOutcome] = {}
         self._pull_serial = 0
@@ -548,7 +566,8 @@ class HighLevelController:
         if not plan.result.accepted:
             return plan.result
         self.motion = JointPathPrimitive(
-            "swing", command.limb, self.limbs[command.limb].joint_names, plan.segments, view.now_s
+            "swing", command.limb, self.limbs[command.limb].joint_names, plan.segments, view.now_s,
+            compliance_rad_per_nm=self.compliance_rad_per_nm,
         )
         return plan.result
 
@@ -637,7 +656,8 @@ class HighLevelController:
             return result
         path = plan.path
         self.motion = JointPathPrimitive("move_base", None, plan.joints, [("move_base", path)],
-                                         view.now_s)
+                                         view.now_s,
+                                         compliance_rad_per_nm=self.compliance_rad_per_nm)
         return CommandResult.ok(
             f"moving the base {100 * distance:.1f} cm in {path.duration_s:.1f} s"
         )

@@ -71,7 +71,9 @@ class JointPathPrimitive(Primitive):
 
     ``segments`` are ``(phase name, path)``; every path has one column per name in ``joints``.
     When the time is up it holds the goal (phase ``settling``) until every measured joint is
-    within ``settle_tolerance_rad`` of it, so "finished" means arrived; after
+    within ``settle_tolerance_rad`` of it (beyond the deflection ``|torque| *
+    compliance_rad_per_nm`` its load puts on a position-mode servo), so "finished" means
+    arrived; after
     ``settle_timeout_s`` [s] without arriving it ends with a failure naming the worst joint.
     """
 
@@ -84,6 +86,7 @@ class JointPathPrimitive(Primitive):
         start_s: float,
         *,
         settle_tolerance_rad: float = 0.01,
+        compliance_rad_per_nm: Mapping[str, float] | None = None,
         settle_timeout_s: float = 3.0,
     ) -> None:
         if not segments:
@@ -98,6 +101,7 @@ class JointPathPrimitive(Primitive):
         self.duration_s = sum(path.duration_s for _, path in self.segments)
         self.phase = self.segments[0][0]
         self.settle_tolerance_rad = settle_tolerance_rad
+        self.compliance_rad_per_nm = dict(compliance_rad_per_nm or {})
         self.settle_timeout_s = settle_timeout_s
 
     @property
@@ -114,8 +118,10 @@ class JointPathPrimitive(Primitive):
                 return dict(zip(self.servos, q.tolist(), strict=True))
             elapsed -= path.duration_s
         goal = self.goal
-        errors = {
-            name: abs(measured[name].position_rad - q) for name, q in goal.items()
+        errors = {  # a loaded servo stands off its goal by its load over its stiffness
+            name: max(0.0, abs(measured[name].position_rad - q)
+                      - abs(measured[name].torque_nm) * self.compliance_rad_per_nm.get(name, 0.0))
+            for name, q in goal.items()
             if name in measured
         }
         worst = max(errors, key=errors.__getitem__) if errors else None
