@@ -13,11 +13,11 @@ follow its goal with no load.
   forward kinematics relative to the other closed feet (so a base that gives a little does not
   count), moved no more than its goal did;
 - **failed**: the foot followed its goal to ``max_displacement_m`` while the load stayed under
-  the target ("foot moved 12.0 mm, load rose 0.4 N of 8 N"), or the load fell away during the
+  the target ("foot moved 12.0 mm, load rose 0.4 N of 5 N"), or the load fell away during the
   test (the grip let go under it).
 
 Either way the goal then returns to where it started (phase ``unloading``) and the primitive
-ends. The load is small (8 N against the 150 N a good grip holds) and lasts about a second,
+ends. The load is small (5 N against the 150 N a good grip holds) and lasts about a second,
 so the other grips carry the reaction within their margins. Pure code: the clock and the
 servo readings in, goals out.
 """
@@ -66,7 +66,7 @@ class PullTestSettings:
     the grip let go.
     """
 
-    target_force_n: float = 8.0
+    target_force_n: float = 5.0
     max_displacement_m: float = 0.012
     steps: int = 6
     step_s: float = 0.15

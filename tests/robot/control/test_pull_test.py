@@ -96,7 +96,7 @@ def test_a_holding_grip_passes_with_the_load_it_showed(description):
     foot = _Foot(description, grip_n_m=20000.0)
     test, peak, goals = _run(foot)
     assert test.result is not None and test.result[0], test.detail
-    assert test.force_n >= 8.0 and test.moved_m < 0.002
+    assert test.force_n >= 5.0 and test.moved_m < 0.002
     assert peak < 30.0  # it stops loading once the target is shown
     q = np.array([goals[j] for j in foot.limb.joint_names])
     assert np.allclose(q, foot.q0, atol=1e-9)  # unloaded: back to the start
