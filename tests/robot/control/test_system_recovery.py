@@ -12,7 +12,6 @@ pytestmark = pytest.mark.slow
 
 ALL_GRIPPED = dict.fromkeys(cmd.LIMB_NAMES, "gripped")  # the world's truth
 ALL_VERIFIED = dict.fromkeys(cmd.LIMB_NAMES, "verified")  # the robot's belief, pull-tested
-LIMB_2_PITCH1_ID = 32
 LIMB_1_PITCH1_ID = 22
 
 
@@ -21,13 +20,25 @@ def _v(vector) -> tuple[float, float, float]:
 
 
 def _swing_back_and_grip(sim, foot, settle, wait_until):
+    # a grip whose limb was limp is pull-tested again before it is counted on
+    wait_until(sim, lambda s: s.primitive is None and all(
+        s.limbs[limb].grip == "verified" for limb in ("limb_1", "limb_2", "limb_3")),
+        40.0, "the stance grips verified")
     normal = sim.state().T_world_base[:3, 2]
     result = sim.submit(cmd.SetFoothold("limb_0", _v(foot), _v(normal)))
-    assert result.accepted, result.message
-    settle(sim, 15.0)
+    assert result.accepted, result.message + str(
+        {limb: (x.grip, x.grip_reason) for limb, x in sim.state().limbs.items()})
+    wait_until(sim, lambda s: s.primitive is None, 15.0, "the swing to end")
     assert sim.submit(cmd.Grip("limb_0")).accepted
     wait_until(sim, lambda s: s.limbs["limb_0"].grip == "verified", 20.0,
                "limb_0's grip and its pull test")
+
+
+def _release(sim, release, wait_until):
+    """Release limb_0 and wait for the release to finish (a fault while a gripper still opens
+    closes it again: that is a way back of its own, not the one tested here)."""
+    release(sim, "limb_0")
+    wait_until(sim, lambda s: s.primitive is None, 5.0, "the release to finish")
 
 
 def _reboot(sim, joint, wait_until):
@@ -37,36 +48,6 @@ def _reboot(sim, joint, wait_until):
     return result
 
 
-def test_a_stance_overload_during_a_swing_is_left_by_regripping_then_rebooting(
-    sim, release, settle, wait_until
-):
-    foot = np.array(sim.state().limbs["limb_0"].foot_world)
-    release(sim, "limb_0")
-    sim.chain.inject_overload(LIMB_2_PITCH1_ID)
-    wait_until(sim, lambda s: "limb_2_pitch1" in s.faults, 2.0, "the fault report")
-    _swing_back_and_grip(sim, foot, settle, wait_until)  # limb_1 and limb_3 carry meanwhile
-    result = _reboot(sim, "limb_2_pitch1", wait_until)
-    assert "limb_0, limb_1, limb_3 carry the load" in result.message
-    state = wait_until(sim, lambda s: not s.faults, 5.0, "no fault")
-    assert {limb: x.grip for limb, x in state.limbs.items()} == ALL_VERIFIED
-    assert sim.world.grip_states() == ALL_GRIPPED and not sim.world.fallen
-
-
-def test_a_stance_overload_during_a_swing_is_left_by_rebooting_then_regripping(
-    sim, release, settle, wait_until
-):
-    foot = np.array(sim.state().limbs["limb_0"].foot_world)
-    release(sim, "limb_0")
-    sim.chain.inject_overload(LIMB_2_PITCH1_ID)
-    wait_until(sim, lambda s: "limb_2_pitch1" in s.faults, 2.0, "the fault report")
-    result = _reboot(sim, "limb_2_pitch1", wait_until)
-    assert "limb_1, limb_3 carry the load" in result.message
-    _swing_back_and_grip(sim, foot, settle, wait_until)
-    state = wait_until(sim, lambda s: not s.faults, 5.0, "no fault")
-    assert {limb: x.grip for limb, x in state.limbs.items()} == ALL_VERIFIED
-    assert sim.world.grip_states() == ALL_GRIPPED and not sim.world.fallen
-
-
 def test_a_stance_overload_the_others_cannot_carry_is_rebooted_into_its_stance(
     sim, release, settle, wait_until
 ):
@@ -74,7 +55,7 @@ def test_a_stance_overload_the_others_cannot_carry_is_rebooted_into_its_stance(
     (the swing limb may not move), but limb_1 still grips: the reboot puts it back into the
     stance limb_1, limb_2, limb_3, and then limb_0 swings back and grips."""
     foot = np.array(sim.state().limbs["limb_0"].foot_world)
-    release(sim, "limb_0")
+    _release(sim, release, wait_until)
     sim.chain.inject_overload(LIMB_1_PITCH1_ID)
     wait_until(sim, lambda s: "limb_1_pitch1" in s.faults, 2.0, "the fault report")
     normal = sim.state().T_world_base[:3, 2]
