@@ -38,7 +38,7 @@ import math
 from enum import StrEnum
 from typing import Annotated, Any, Literal
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, TypeAdapter, ValidationError
 
 __all__ = [
     "CLIENT_TYPES",
@@ -153,6 +153,14 @@ def _unit(value: tuple[float, float, float]) -> tuple[float, float, float]:
     return (value[0] / norm, value[1] / norm, value[2] / norm)
 
 
+def _strictly_true(value: object) -> Literal[True]:
+    # sec (#9): a Literal[True] also takes 1 and 1.0 (they equal True); a confirmation must
+    # be the JSON literal true
+    if value is not True:
+        raise ValueError("confirm must be the JSON literal true")
+    return True
+
+
 def _norm_at_most(limit: float, what: str) -> AfterValidator:
     def check(value: tuple[float, float, float]) -> tuple[float, float, float]:
         norm = math.sqrt(sum(c * c for c in value))
@@ -184,6 +192,8 @@ class RefusalCode(StrEnum):
     LEASE_TAKEN = "lease_taken"  # another client holds control
     ROBOT_UNAVAILABLE = "robot_unavailable"  # the robot system is not running
     BUSY = "busy"  # the command queue is full; nothing was enqueued
+    # sec (#9): wrong tokens are throttled per address
+    RATE_LIMITED = "rate_limited"  # too many wrong tokens from this address; nothing compared
 
 
 class _Message(BaseModel):
@@ -295,7 +305,7 @@ class TorqueOff(_Command):
     """Cut torque on every servo. Deliberate: ``confirm`` must be ``true``."""
 
     type: Literal["torque_off"] = "torque_off"
-    confirm: Literal[True]
+    confirm: Annotated[Literal[True], BeforeValidator(_strictly_true)]
 
 
 class TorqueOn(_Command):
@@ -504,6 +514,8 @@ def parse_client_message(raw: str | bytes) -> Hello | Command:
         data = json.loads(raw)
     except (ValueError, UnicodeDecodeError) as exc:
         raise ProtocolError(RefusalCode.MALFORMED, f"not JSON: {exc}") from None
+    except RecursionError:  # sec (#9): ~1000 nested levels; not a ValueError
+        raise ProtocolError(RefusalCode.MALFORMED, "JSON nested too deeply") from None
     if not isinstance(data, dict):
         raise ProtocolError(RefusalCode.MALFORMED, "a message must be a JSON object")
     raw_id = data.get("id")

@@ -67,7 +67,10 @@ class SimServer:
                                                 delete=False)
         self.process = subprocess.Popen(
             [sys.executable, "-m", "uvicorn", "--factory", "app.server:create_app",
-             "--host", "127.0.0.1", "--port", str(self.http_port), "--log-level", "warning"],
+             "--host", "127.0.0.1", "--port", str(self.http_port), "--log-level", "warning",
+             # the server's transport bounds (ServerSettings.uvicorn_options)
+             "--ws-max-size", "16384", "--h11-max-incomplete-event-size", "16384",
+             "--timeout-keep-alive", "5"],
             env=self._env, stdout=self._log, stderr=subprocess.STDOUT,
         )
 

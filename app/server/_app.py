@@ -21,6 +21,7 @@ from app.server import (
     _routes_terrain,
     _routes_ws,
 )
+from app.server._guard import GuardMiddleware
 from app.server._hub import ServerHub
 from app.server._recorder import SessionRecorder, point_cloud_message
 from app.server._robot_link import RobotLink
@@ -34,6 +35,26 @@ logger = logging.getLogger(__name__)
 
 STATIC_DIR = Path(__file__).resolve().parents[2] / "static"
 """The status page (``static/index.html`` and its script), served at ``/``."""
+
+_START_ATTEMPTS = 5
+"""A loaded host can starve the first bus exchanges (no status packet in time): the robot's
+start is tried this often, each failure logged, before the server gives up."""
+
+
+async def _start_robot(robot: RobotLink) -> None:
+    """Start the robot off the loop, retrying a start that failed (the attempt is stopped
+    cleanly first); raise the last error when every attempt failed."""
+    for attempt in range(1, _START_ATTEMPTS + 1):
+        try:
+            await asyncio.to_thread(robot.start)
+            return
+        except Exception as exc:
+            await asyncio.to_thread(robot.stop)
+            if attempt == _START_ATTEMPTS:
+                raise
+            logger.warning("robot start failed (attempt %d of %d), retrying: %s", attempt,
+                           _START_ATTEMPTS, exc)
+            await asyncio.sleep(1.0 * attempt)
 
 
 def _record_start(hub: ServerHub, robot: RobotLink, terrain: TerrainService) -> None:
@@ -78,14 +99,16 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         path = settings.recordings_dir / f"session-{stamp}-{hub.session_id}.mcap"
         recorder = SessionRecorder(path, flush_interval_s=settings.recorder_flush_s)
         hub.recorder = recorder
-    terrain = TerrainService(settings.recordings_dir / "uploads", settings.gripper, recorder)
+    terrain = TerrainService(settings.recordings_dir / "uploads", settings.gripper, recorder,
+                             workers=settings.scoring_workers,
+                             max_queued=settings.max_queued_jobs)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         if recorder is not None:
             recorder.start()
         try:
-            await asyncio.to_thread(robot.start)
+            await _start_robot(robot)
             _record_start(hub, robot, terrain)
             await hub.start()
         except Exception:
@@ -113,4 +136,5 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
                    _routes_recordings, _routes_ws):
         app.include_router(module.router)
     app.mount("/", StaticFiles(directory=STATIC_DIR, html=True), name="static")
+    app.add_middleware(GuardMiddleware, settings=settings)
     return app

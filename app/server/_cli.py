@@ -62,5 +62,5 @@ def run(args: argparse.Namespace) -> int:
     ws_url = f"ws://{settings.host}:{settings.http_port}/ws"
     print(f"console: limbero console --robot {ws_url}", flush=True)
     uvicorn.run(create_app(settings), host=settings.host, port=settings.http_port,
-                log_level="info", ws_ping_interval=5.0, ws_ping_timeout=5.0)
+                log_level="info", **settings.uvicorn_options())  # type: ignore[arg-type]
     return 0

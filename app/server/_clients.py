@@ -32,6 +32,9 @@ class ClientSession:
     websocket: WebSocket
     name: str = ""
     authenticated: bool = False
+    address: str = "?"
+    """The peer's IP address (wrong tokens are counted per address)."""
+    bad_tokens: int = 0
     controller: bool = False
     outbox: asyncio.Queue[str] = field(default_factory=lambda: asyncio.Queue(maxsize=256))
     telemetry_dropped: int = 0

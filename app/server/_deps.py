@@ -7,6 +7,7 @@ from typing import Annotated
 from fastapi import Depends, Header, HTTPException, status
 from starlette.requests import HTTPConnection
 
+from app.server._guard import printable
 from app.server._hub import ServerHub
 from app.server._lease import token_matches
 from app.server._robot_link import RobotLink
@@ -42,11 +43,20 @@ TerrainDep = Annotated[TerrainService, Depends(_terrain)]
 RobotDep = Annotated[RobotLink, Depends(_robot)]
 
 
-def _authorized(settings: SettingsDep,
+def _authorized(connection: HTTPConnection, settings: SettingsDep, hub: HubDep,
                 authorization: Annotated[str | None, Header()] = None) -> None:
-    """Routes that change the server need ``Authorization: Bearer <control token>``."""
+    """Routes that change the server or read its recordings need ``Authorization: Bearer
+    <control token>``; an address past its wrong-token limit gets 429 without a comparison,
+    and every wrong token is counted and logged."""
+    address = connection.client.host if connection.client is not None else "?"
+    if hub.tokens.throttled(address):
+        raise HTTPException(status.HTTP_429_TOO_MANY_REQUESTS,
+                            detail="too many wrong tokens from this address; try again later",
+                            headers={"Retry-After": str(int(settings.bad_token_window_s))})
     scheme, _, token = (authorization or "").partition(" ")
     if scheme.lower() != "bearer" or not token_matches(token, settings.token):
+        if authorization:
+            hub.tokens.failed(address, printable(connection.url.path))
         raise HTTPException(status.HTTP_401_UNAUTHORIZED,
                             detail="send 'Authorization: Bearer <control token>'",
                             headers={"WWW-Authenticate": "Bearer"})

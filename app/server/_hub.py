@@ -23,6 +23,7 @@ from typing import Any
 from app import protocol
 from app.server._clients import ClientSession
 from app.server._commands import to_robot_command
+from app.server._guard import TokenGuard, printable, redact
 from app.server._lease import ControlLease, LeaseRefused
 from app.server._recorder import SessionRecorder
 from app.server._robot_link import RobotLink
@@ -36,6 +37,7 @@ logger = logging.getLogger(__name__)
 
 _WATCHDOG_PERIOD_S = 0.02
 _MAX_PENDING_PREVIEWS = 4
+_MAX_PENDING_COMMANDS = 8
 
 
 class ServerHub:
@@ -60,6 +62,11 @@ class ServerHub:
         self._tasks: list[asyncio.Task[None]] = []
         self._preview_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="preview")
         self._previews_pending = 0
+        self._command_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="commands")
+        self._commands_pending = 0
+        self.tokens = TokenGuard(settings.bad_token_limit, settings.bad_token_window_s)
+        self.frames_refused = 0
+        """Frames the app read and refused as invalid (a frame uvicorn refused is not one)."""
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -82,6 +89,7 @@ class ServerHub:
                 await client.websocket.close(code=1001)
         self.clients.clear()
         self._preview_pool.shutdown(wait=True, cancel_futures=True)
+        self._command_pool.shutdown(wait=True, cancel_futures=True)
 
     def uptime_s(self) -> float:
         """Seconds since the session started."""
@@ -89,9 +97,17 @@ class ServerHub:
 
     # ------------------------------------------------------------------ connections
 
-    def connect(self, websocket: Any, first_frame: str | bytes
+    def observers(self) -> int:
+        """Connected clients that never showed the token."""
+        return sum(1 for c in self.clients.values() if not c.authenticated)
+
+    def connect(self, websocket: Any, first_frame: str | bytes, address: str = "?"
                 ) -> ClientSession | protocol.HelloRefused:
-        """Check the hello; return the new client or the refusal to send before closing."""
+        """Check the hello; return the new client or the refusal to send before closing.
+
+        A hello with a token from an address that guessed too many wrong ones is refused
+        ``rate_limited`` before the token is compared; a hello without one is refused ``busy``
+        once ``max_observers`` watch (the slots left are the operator's)."""
         client_id = f"client-{next(self._ids)}"
         try:
             hello = protocol.parse_client_message(first_frame)
@@ -99,7 +115,12 @@ class ServerHub:
             self._record_invalid(client_id, first_frame, exc.code, str(exc))
             return protocol.HelloRefused(code=exc.code, message=f"first message: {exc}")
         refusal = None
-        if not isinstance(hello, protocol.Hello):
+        if isinstance(hello, protocol.Hello) and hello.token is not None \
+                and self.tokens.throttled(address):
+            refusal = protocol.HelloRefused(
+                code=protocol.RefusalCode.RATE_LIMITED,
+                message="too many wrong tokens from this address; try again later")
+        elif not isinstance(hello, protocol.Hello):
             refusal = protocol.HelloRefused(
                 code=protocol.RefusalCode.HELLO_REQUIRED,
                 message=f"first message must be a hello, got {hello.type}")
@@ -109,9 +130,14 @@ class ServerHub:
                 message=f"server speaks protocol {protocol.PROTOCOL_VERSION}, "
                 f"the client {hello.version}")
         elif hello.token is not None and not self.lease.token_ok(hello.token):
+            self.tokens.failed(address, f"hello of {client_id} ({printable(hello.client)})")
             refusal = protocol.HelloRefused(
                 code=protocol.RefusalCode.BAD_TOKEN,
                 message="wrong control token (connect without one to watch)")
+        elif hello.token is None and self.observers() >= self.settings.max_observers:
+            refusal = protocol.HelloRefused(
+                code=protocol.RefusalCode.BUSY,
+                message=f"{self.settings.max_observers} observers already watch; try later")
         if refusal is not None:
             shown = hello.model_dump_json(exclude={"token"})
             self._record_invalid(client_id, shown, refusal.code, refusal.message)
@@ -119,7 +145,7 @@ class ServerHub:
         assert isinstance(hello, protocol.Hello)
         self._record("/client/command", client_id, hello.model_dump(exclude={"token"}))
         client = ClientSession(client_id, websocket, name=hello.client,
-                               authenticated=hello.token is not None)
+                               authenticated=hello.token is not None, address=address)
         self.clients[client_id] = client
         client.start_sender()
         reason = ""
@@ -136,7 +162,8 @@ class ServerHub:
             telemetry_rate_hz=self.settings.telemetry_rate_hz)))
         client.send_reply(protocol.encode(protocol.LeaseState(
             role=role, controlled=self.lease.holder is not None, reason=reason)))
-        logger.info("%s connected (%s, %s)", client_id, hello.client or "unnamed", role)
+        logger.info("%s connected from %s (%s, %s)", client_id, printable(address),
+                    printable(hello.client) or "unnamed", role)
         if client.controller:
             self._broadcast_lease(except_id=client_id, reason=f"{client_id} took control")
         return client
@@ -208,8 +235,34 @@ class ServerHub:
             self._ack(client, message.id, message.type,
                       protocol.RefusalCode.INVALID_VALUE, str(exc))
             return
+        if self._commands_pending >= _MAX_PENDING_COMMANDS:
+            self._ack(client, message.id, message.type, protocol.RefusalCode.BUSY,
+                      f"{self._commands_pending} commands are being checked; send again")
+            return
         self.submitted[message.type] += 1
-        result = self.robot.submit(command)
+        if isinstance(message, protocol.SetFoothold) or self._commands_pending:
+            # IK and statics take ~10 ms under the robot's lock: in the command thread, not
+            # on the loop; every command after it waits its turn there, so the order holds
+            self._commands_pending += 1
+            future = asyncio.get_running_loop().run_in_executor(self._command_pool,
+                                                                self.robot.submit, command)
+            future.add_done_callback(lambda done: self._submitted(client, message, done))
+            return
+        self._answer(client, message, self.robot.submit(command))
+
+    def _submitted(self, client: ClientSession, message: protocol.Command,
+                   done: asyncio.Future[Any]) -> None:
+        self._commands_pending -= 1
+        try:
+            result = done.result()
+        except Exception as exc:
+            logger.exception("command %s from %s failed", message.type, client.client_id)
+            self._ack(client, message.id, message.type, "internal_error",
+                      f"the server failed on this command: {type(exc).__name__}")
+            return
+        self._answer(client, message, result)
+
+    def _answer(self, client: ClientSession, message: protocol.Command, result: Any) -> None:
         if result.accepted and isinstance(message, protocol.SelectSwingLimb):
             self.swing_limb = message.limb
         self._ack(client, message.id, message.type, None if result.accepted else result.code,
@@ -217,6 +270,20 @@ class ServerHub:
 
     def _take_control(self, client: ClientSession, message: protocol.TakeControl,
                       now: float) -> None:
+        if self.tokens.throttled(client.address):
+            self._ack(client, message.id, message.type, protocol.RefusalCode.RATE_LIMITED,
+                      "too many wrong tokens from this address; try again later")
+            client.close_soon()
+            return
+        if not self.lease.token_ok(message.token):
+            client.bad_tokens += 1
+            self.tokens.failed(client.address, f"take_control of {client.client_id} "
+                               f"({printable(client.name)})")
+            self._ack(client, message.id, message.type, protocol.RefusalCode.BAD_TOKEN,
+                      "control needs the token the server printed at start")
+            if client.bad_tokens >= self.settings.bad_token_limit:
+                client.close_soon()
+            return
         try:
             self.lease.acquire(client.client_id, message.token, now)
         except LeaseRefused as exc:
@@ -282,8 +349,20 @@ class ServerHub:
     def _stop_robot(self, why: str) -> None:
         if not self.robot.running:
             return
-        result = self.robot.submit(robot_commands.Stop())
         self.submitted["stop"] += 1
+        if self._commands_pending:  # after the commands in flight, or a step would follow it
+            self._commands_pending += 1
+            future = asyncio.get_running_loop().run_in_executor(
+                self._command_pool, self.robot.submit, robot_commands.Stop())
+
+            def stopped(done: asyncio.Future[Any]) -> None:
+                self._commands_pending -= 1
+                logger.warning("robot stopped: %s (%s)", why,
+                               "failed" if done.exception() else done.result().message)
+
+            future.add_done_callback(stopped)
+            return
+        result = self.robot.submit(robot_commands.Stop())
         logger.warning("robot stopped: %s (%s)", why, result.message or result.code)
 
     async def _watch_lease(self) -> None:
@@ -349,8 +428,14 @@ class ServerHub:
             self.recorder.log(topic, message)
 
     def _record_invalid(self, client_id: str, raw: str | bytes, code: str, reason: str) -> None:
+        """Record a refused frame with every token in it redacted (before it is cut: a cut
+        must not leave half a token)."""
+        self.frames_refused += 1
         if self.recorder is None:
             return
         text = raw if isinstance(raw, str) else raw.decode("utf-8", "replace")
-        self.recorder.log("/client/invalid", {"client": client_id, "raw": text[:2048],
-                                              "code": str(code), "reason": reason})
+        token = self.settings.token
+        self.recorder.log("/client/invalid", {"client": client_id,
+                                              "raw": redact(text, token)[:2048],
+                                              "code": str(code),
+                                              "reason": redact(reason, token)})

@@ -156,13 +156,18 @@ class SessionRecorder:
         self._thread: threading.Thread | None = None
         self.dropped = 0
         self.written = 0
+        self.flushed_bytes = 0
+        """Bytes of the file that are flushed and fsynced, ending on a record boundary: what a
+        download of the live file serves (a consistent, playable cut)."""
 
     def start(self) -> None:
         """Create the file, write the header and the channels, start the writer thread."""
         if self._thread is not None:
             raise RuntimeError("recorder already started")
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        stream = open(self.path, "wb")  # closed by the writer thread
+        self.path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
+        # 0600 from the first byte (sec, #9): a session holds the operator's commands
+        fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600)
+        stream = os.fdopen(fd, "wb")  # closed by the writer thread
         writer = Writer(stream, compression=CompressionType.ZSTD, chunk_size=256 * 1024)
         writer.start(profile="", library="limbero-console")
         channels: dict[str, int] = {}
@@ -171,6 +176,8 @@ class SessionRecorder:
                                                json.dumps(schema).encode())
             channels[topic] = writer.register_channel(topic, "json", schema_id)
         writer.flush()
+        stream.flush()
+        self.flushed_bytes = stream.tell()
         self._thread = threading.Thread(target=self._run, args=(writer, stream, channels),
                                         name="mcap-recorder", daemon=True)
         self._thread.start()
@@ -195,6 +202,11 @@ class SessionRecorder:
             self.dropped += 1
             if self.dropped == 1 or self.dropped % 1000 == 0:
                 logger.error("recorder queue full: %d messages dropped", self.dropped)
+
+    @property
+    def running(self) -> bool:
+        """Whether the file is still being written (then only ``flushed_bytes`` are final)."""
+        return self._thread is not None
 
     def stop(self) -> None:
         """Write what is queued, finish the file (summary and footer) and join the thread."""
@@ -228,7 +240,9 @@ class SessionRecorder:
                         last_flush = time.monotonic()
                 if pending and time.monotonic() - last_flush >= self._flush_interval_s:
                     writer.flush()
+                    stream.flush()
                     os.fsync(stream.fileno())
+                    self.flushed_bytes = stream.tell()
                     pending = False
                     last_flush = time.monotonic()
         except Exception:

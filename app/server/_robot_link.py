@@ -77,7 +77,7 @@ class RobotLink:
             logger.info("robot system running on %s", self._system.port)
 
     def _start_simulation(self) -> SimulatedRobotSystem:
-        if not self.settings.flat_wall:
+        if not self.settings.flat_wall and self.terrain is None:  # a retried start keeps it
             path = self.settings.terrain_path
             if path is not None:
                 points, viewpoint = load_scan(path)

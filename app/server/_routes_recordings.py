@@ -1,34 +1,94 @@
-"""``/api/recordings``: the session files of this server's recordings folder."""
+"""``/api/recordings``: the session files of this server's recordings folder (token needed).
+
+Only regular files directly inside the folder are listed and served: a symlink (to a file
+elsewhere, or dangling) is neither followed nor listed, and is opened with ``O_NOFOLLOW`` so a
+link swapped in after the listing is refused too. The live session file is served as far as
+the recorder has flushed it (a record boundary), with a matching ``Content-Length``: a
+consistent cut that plays, not whatever half-written bytes the disk holds at that moment.
+"""
 
 from __future__ import annotations
 
+import os
+import re
+import stat
+from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 from fastapi import APIRouter, HTTPException, status
-from fastapi.responses import FileResponse
+from fastapi.responses import StreamingResponse
 
-from app.server._deps import SettingsDep
+from app.server._deps import AuthorizedDep, HubDep, SettingsDep
 
 __all__ = ["router"]
 
 router = APIRouter(prefix="/api/recordings", tags=["recordings"])
 
+_NAME = re.compile(r"^[A-Za-z0-9_.\-]{1,200}\.mcap$")
+_CHUNK = 256 * 1024
+_MAX_LISTED = 1000
+
+
+def _regular_files(folder: Path) -> list[tuple[str, os.stat_result]]:
+    """``.mcap`` regular files directly in ``folder`` (no symlinks), newest first."""
+    found: list[tuple[str, os.stat_result]] = []
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return []
+    for entry in entries:
+        if not _NAME.match(entry.name):
+            continue
+        try:
+            info = entry.stat(follow_symlinks=False)
+        except OSError:
+            continue
+        if stat.S_ISREG(info.st_mode):
+            found.append((entry.name, info))
+    found.sort(key=lambda item: item[1].st_mtime, reverse=True)
+    return found[:_MAX_LISTED]
+
 
 @router.get("")
-def list_recordings(settings: SettingsDep) -> list[dict[str, Any]]:
+def list_recordings(settings: SettingsDep, _: AuthorizedDep) -> list[dict[str, Any]]:
     """Every ``.mcap`` file, newest first, with its size [bytes]."""
-    folder = settings.recordings_dir
-    files = sorted(folder.glob("*.mcap"), key=lambda p: p.stat().st_mtime, reverse=True) \
-        if folder.is_dir() else []
-    return [{"name": p.name, "bytes": p.stat().st_size, "modified_s": p.stat().st_mtime}
-            for p in files]
+    return [{"name": name, "bytes": info.st_size, "modified_s": info.st_mtime}
+            for name, info in _regular_files(settings.recordings_dir)]
 
 
-@router.get("/{name}", response_class=FileResponse)
-def download_recording(name: str, settings: SettingsDep) -> FileResponse:
-    """One session file; only names from the listing are served."""
-    folder = settings.recordings_dir
-    available = {p.name: p for p in folder.glob("*.mcap")} if folder.is_dir() else {}
-    if name not in available:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"no recording named {name!r}")
-    return FileResponse(available[name], media_type="application/octet-stream", filename=name)
+def _chunks(fd: int, length: int) -> Iterator[bytes]:
+    try:
+        left = length
+        while left > 0:
+            data = os.read(fd, min(_CHUNK, left))
+            if not data:
+                break
+            left -= len(data)
+            yield data
+    finally:
+        os.close(fd)
+
+
+@router.get("/{name}", response_class=StreamingResponse)
+def download_recording(name: str, settings: SettingsDep, hub: HubDep,
+                       _: AuthorizedDep) -> StreamingResponse:
+    """One session file (the live one as far as it is flushed)."""
+    missing = HTTPException(status.HTTP_404_NOT_FOUND, detail=f"no recording named {name!r}")
+    if not _NAME.match(name):
+        raise missing
+    try:
+        fd = os.open(settings.recordings_dir / name, os.O_RDONLY | os.O_NOFOLLOW)
+    except OSError:
+        raise missing from None
+    info = os.fstat(fd)
+    if not stat.S_ISREG(info.st_mode):
+        os.close(fd)
+        raise missing
+    length = info.st_size
+    recorder = hub.recorder
+    if recorder is not None and recorder.path.name == name and recorder.running:
+        length = min(length, recorder.flushed_bytes)
+    return StreamingResponse(_chunks(fd, length), media_type="application/octet-stream",
+                             headers={"Content-Length": str(length),
+                                      "Content-Disposition": f'attachment; filename="{name}"'})

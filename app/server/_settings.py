@@ -57,6 +57,35 @@ class ServerSettings(BaseSettings):
     console_url: str = "http://127.0.0.1:8080/"
     """Where the status page links to the console (``limbero console`` serves on 8080)."""
 
+    # -------------------------------------------------------------- bounds and guards (#9)
+    allowed_origins: tuple[str, ...] = ()
+    """Browser origins besides the console's (``console_url``) and this server's own page that
+    may open ``/ws`` or change the server; a request without ``Origin`` is not a browser's."""
+    allowed_hosts: tuple[str, ...] = ()
+    """``Host`` header values besides ``host:port``, ``127.0.0.1:port`` and ``localhost:port``
+    (anything else is a DNS-rebinding page and is refused)."""
+    max_frame_bytes: Annotated[int, Field(ge=1024, le=1 << 20)] = 16_384
+    """Largest WebSocket message; uvicorn refuses a larger one (1009) before reading it."""
+    max_connections: Annotated[int, Field(ge=1, le=1024)] = 32
+    """Open ``/ws`` connections in total (a refused one gets 403 before the handshake)."""
+    max_connections_per_address: Annotated[int, Field(ge=1, le=1024)] = 16
+    max_observers: Annotated[int, Field(ge=0, le=1024)] = 8
+    """Connections without the token; the rest of ``max_connections`` stays for the operator."""
+    hello_timeout_s: Annotated[float, Field(gt=0.0, le=30.0)] = 3.0
+    max_frames_per_s: Annotated[float, Field(gt=0.0, le=10_000.0)] = 100.0
+    """Pace of a connection that does not hold control (the controller is never paced)."""
+    bad_token_limit: Annotated[int, Field(ge=1, le=1000)] = 5
+    """Wrong tokens one address may try per ``bad_token_window_s`` before it is refused
+    ``rate_limited``; a connection is closed after this many wrong tokens."""
+    bad_token_window_s: Annotated[float, Field(gt=0.0, le=3600.0)] = 60.0
+    max_map_points: Annotated[int, Field(ge=1, le=2_000_000)] = 200_000
+    """Most points one map response may carry (``max_points`` above it is refused)."""
+    scoring_workers: Annotated[int, Field(ge=1, le=2)] = 1
+    """Scoring processes at once; further jobs wait in a queue of ``max_queued_jobs``."""
+    max_queued_jobs: Annotated[int, Field(ge=0, le=64)] = 4
+    max_http_requests: Annotated[int, Field(ge=1, le=256)] = 8
+    """REST requests served at once; more get 503 at once (the event loop stays free)."""
+
     @field_validator("host")
     @classmethod
     def _ip_address(cls, value: str) -> str:
@@ -81,6 +110,25 @@ class ServerSettings(BaseSettings):
         if value is not None and not value.is_file():
             raise ValueError(f"terrain file {value} does not exist")
         return value
+
+    def own_hosts(self) -> frozenset[str]:
+        """``Host`` values this server answers to."""
+        port = self.http_port
+        return frozenset({f"{self.host}:{port}", f"127.0.0.1:{port}", f"localhost:{port}",
+                          *self.allowed_hosts})
+
+    def own_origins(self) -> frozenset[str]:
+        """Browser origins allowed on ``/ws`` and on the routes that change the server."""
+        scheme, _, rest = self.console_url.partition("://")
+        console = f"{scheme}://{rest.split('/', 1)[0]}"
+        return frozenset({console, *(f"http://{h}" for h in self.own_hosts()),
+                          *self.allowed_origins})
+
+    def uvicorn_options(self) -> dict[str, object]:
+        """What uvicorn must be run with for the bounds to hold at the transport (frame size,
+        header size, idle keep-alive); every launcher of the server passes these."""
+        return {"ws_max_size": self.max_frame_bytes, "h11_max_incomplete_event_size": 16_384,
+                "timeout_keep_alive": 5, "ws_ping_interval": 5.0, "ws_ping_timeout": 5.0}
 
     @model_validator(mode="after")
     def _one_robot(self) -> Self:

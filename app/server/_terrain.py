@@ -1,12 +1,19 @@
 """Terrain scoring jobs: an uploaded scan scored in a worker process, never in the event loop.
 
-A job runs ``graspability.assess`` in its own (spawned) process, so neither the event loop nor
-the control loop competes with it for the interpreter lock; progress and the result come back
+A job runs ``graspability.assess`` in its own (spawned, niced) process, so neither the event loop
+nor the control loop competes with it for the interpreter lock; progress and the result come back
 over a queue. The result is kept as arrays in memory (the map the console shows) and recorded.
+
+Bounded (sec, #9): at most ``workers`` processes score at once, at most ``max_queued`` jobs wait
+behind them and a job beyond that is refused (:class:`ScannerBusyError`, "busy") before its
+upload is read; every worker is joined (killed if it will not end) so none is left a zombie;
+the uploaded file is deleted once scored; a job's error names the scan, never a server path.
 """
 
 from __future__ import annotations
 
+import collections
+import json
 import logging
 import multiprocessing as mp
 import os
@@ -25,7 +32,8 @@ from numpy.typing import NDArray
 import graspability
 from app.server._recorder import SessionRecorder, point_cloud_message
 
-__all__ = ["ScoredMap", "TerrainJob", "TerrainService", "assess_from_viewpoint", "load_scan"]
+__all__ = ["ScannerBusyError", "ScoredMap", "TerrainJob", "TerrainService",
+           "assess_from_viewpoint", "load_scan"]
 
 logger = logging.getLogger(__name__)
 
@@ -33,6 +41,20 @@ JobState = Literal["queued", "running", "done", "failed"]
 _WORKER_NICENESS = 15
 _SUFFIXES = frozenset({".pcd", ".ply", ".xyz", ".csv", ".npy"})
 _NAME = re.compile(r"^[A-Za-z0-9_.\-]{1,100}$")
+_PATH = re.compile(r"(?:[A-Za-z]:)?(?:[\\/][^\s\\/'\":,;()]+)+[\\/]?")
+_MAX_JOBS_KEPT = 100
+
+
+class ScannerBusyError(RuntimeError):
+    """Every scoring worker is busy and the queue is full; nothing was stored."""
+
+
+def _without_paths(text: str, path: Path, name: str) -> str:
+    """``text`` with the upload's path shown as the scan's name and any other absolute path
+    cut to its last part (an error must not tell an outsider how the server is laid out)."""
+    text = text.replace(str(path), name)
+    return _PATH.sub(lambda m: m.group(0).rstrip("/\\").replace("\\", "/").rsplit("/", 1)[-1],
+                     text)
 
 
 @dataclass(frozen=True)
@@ -121,26 +143,36 @@ def _score_in_worker(path: str, gripper_name: str, out: Any) -> None:
 
 
 class TerrainService:
-    """Uploaded scans, their scoring jobs and the latest scored map.
+    """Uploaded scans, their scoring jobs (a bounded pool and queue) and the latest map.
 
     Parameters
     ----------
-    upload_dir : where uploaded scans are stored for the worker to read.
+    upload_dir : where uploaded scans are stored (0600) for the worker to read.
     gripper : gripper preset the scans are scored for.
     recorder : the session recorder (terrain and scores go into the session file), or ``None``.
+    workers : scoring processes at once (1 or 2).
+    max_queued : jobs that may wait for a worker.
     """
 
-    def __init__(self, upload_dir: Path, gripper: str, recorder: SessionRecorder | None) -> None:
+    def __init__(self, upload_dir: Path, gripper: str, recorder: SessionRecorder | None, *,
+                 workers: int = 1, max_queued: int = 4) -> None:
         self._upload_dir = Path(upload_dir)
         self._gripper = gripper
         self._recorder = recorder
+        self._workers_max = workers
+        self._max_queued = max_queued
         self._jobs: dict[str, TerrainJob] = {}
         self._lock = threading.Lock()
-        self._workers: list[tuple[mp.process.BaseProcess, threading.Thread]] = []
+        self._running: dict[str, tuple[mp.process.BaseProcess, threading.Thread]] = {}
+        self._queue: collections.deque[tuple[TerrainJob, Path]] = collections.deque()
+        self._reserved = 0
+        self._closed = False
+        self._map_cache: tuple[int, int, bytes] | None = None
+        self._map_lock = threading.Lock()
         self.latest: ScoredMap | None = None
 
     def jobs(self) -> list[TerrainJob]:
-        """Every job, oldest first."""
+        """Every job kept (the latest :data:`_MAX_JOBS_KEPT`), oldest first."""
         with self._lock:
             return list(self._jobs.values())
 
@@ -148,23 +180,62 @@ class TerrainService:
         """One job; ``KeyError`` naming the id if there is none."""
         with self._lock:
             if job_id not in self._jobs:
-                raise KeyError(f"no terrain job {job_id!r}")
+                raise KeyError(f"no terrain job {job_id[:40]!r}")
             return self._jobs[job_id]
 
-    def submit_scan(self, filename: str, data: bytes) -> TerrainJob:
-        """Store an uploaded scan and start scoring it; ``ValueError`` for a bad name or empty
-        body (nothing is stored then)."""
+    def _load(self) -> int:
+        return len(self._running) + len(self._queue) + self._reserved
+
+    def check_room(self) -> None:
+        """Raise :class:`ScannerBusyError` unless a new job could start or wait."""
+        with self._lock:
+            if self._closed or self._load() >= self._workers_max + self._max_queued:
+                raise ScannerBusyError(
+                    f"busy: {len(self._running)} scan(s) scoring and {len(self._queue)} "
+                    f"waiting (at most {self._workers_max} + {self._max_queued}); "
+                    "try again when one is done")
+
+    def new_upload(self, filename: str) -> Path:
+        """A fresh path to store an upload named ``filename`` at; ``ValueError`` for a name
+        that is not a plain scan name."""
         if not _NAME.match(filename) or Path(filename).suffix.lower() not in _SUFFIXES:
-            raise ValueError(f"filename {filename!r} must be a plain name ending in one of "
-                             f"{', '.join(sorted(_SUFFIXES))}")
+            raise ValueError(f"filename {filename[:100]!r} must be a plain name ending in one "
+                             f"of {', '.join(sorted(_SUFFIXES))}")
+        self._upload_dir.mkdir(mode=0o700, parents=True, exist_ok=True)
+        return self._upload_dir / f"{uuid.uuid4().hex[:10]}-{filename}"
+
+    def submit_file(self, filename: str, path: Path, size: int) -> TerrainJob:
+        """Score the stored upload at ``path`` (it is deleted when the job ends); raises
+        ``ValueError`` for an empty upload, :class:`ScannerBusyError` when full."""
+        if size <= 0:
+            raise ValueError("the uploaded scan is empty")
+        self.check_room()
+        job = TerrainJob(job_id=uuid.uuid4().hex[:10], name=filename)
+        with self._lock:
+            self._jobs[job.job_id] = job
+            while len(self._jobs) > _MAX_JOBS_KEPT:
+                oldest = next(iter(self._jobs))
+                if self._jobs[oldest].state in ("queued", "running"):
+                    break
+                del self._jobs[oldest]
+            self._queue.append((job, path))
+        self._start_next()
+        return job
+
+    def submit_scan(self, filename: str, data: bytes) -> TerrainJob:
+        """Store ``data`` as an upload and score it (scripts and tests; the route streams)."""
         if not data:
             raise ValueError("the uploaded scan is empty")
-        job = TerrainJob(job_id=uuid.uuid4().hex[:10], name=filename)
-        self._upload_dir.mkdir(parents=True, exist_ok=True)
-        path = self._upload_dir / f"{job.job_id}-{filename}"
-        path.write_bytes(data)
-        self._start(job, path)
-        return job
+        self.check_room()
+        path = self.new_upload(filename)
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600)
+        with os.fdopen(fd, "wb") as out:
+            out.write(data)
+        try:
+            return self.submit_file(filename, path, len(data))
+        except Exception:
+            path.unlink(missing_ok=True)
+            raise
 
     def wait(self, job_id: str, timeout_s: float) -> TerrainJob:
         """Block until the job ends or ``timeout_s`` passes (for scripts and tests)."""
@@ -174,56 +245,117 @@ class TerrainService:
             time.sleep(0.02)
         return job
 
+    def map_json(self, scored: ScoredMap, max_points: int) -> bytes:
+        """The map as JSON bytes, thinned to at most ``max_points``; built once per map and
+        stride (the last one is kept), so repeated requests cost no CPU."""
+        step = max(1, -(-scored.points_m.shape[0] // max_points))
+        with self._map_lock:
+            cached = self._map_cache
+            if cached is not None and cached[0] == id(scored) and cached[1] == step:
+                return cached[2]
+            body = json.dumps({
+                "name": scored.name,
+                "points": int(scored.points_m.shape[0]),
+                "stride": step,
+                "voxel_size_m": scored.voxel_size_m,
+                "points_m": scored.points_m[::step].round(5).tolist(),
+                "score": scored.score[::step].round(3).tolist(),
+                "graspable": scored.graspable[::step].tolist(),
+                "seconds": scored.seconds,
+            }, separators=(",", ":")).encode()
+            self._map_cache = (id(scored), step, body)
+            return body
+
     def close(self) -> None:
-        """Stop running workers (their jobs fail) and join the monitor threads."""
-        for process, thread in self._workers:
+        """Stop running workers (their jobs fail), fail the queued jobs, join everything."""
+        with self._lock:
+            self._closed = True
+            queued = list(self._queue)
+            self._queue.clear()
+            running = list(self._running.values())
+        for job, path in queued:
+            job.state, job.message = "failed", "the server stopped"
+            path.unlink(missing_ok=True)
+        for process, thread in running:
             if process.is_alive():
                 process.terminate()
             process.join(timeout=5.0)
             thread.join(timeout=5.0)
-        self._workers.clear()
+
+    def _start_next(self) -> None:
+        while True:
+            with self._lock:
+                if self._closed or not self._queue or len(self._running) >= self._workers_max:
+                    return
+                job, path = self._queue.popleft()
+                self._reserved += 1
+            try:
+                self._start(job, path)
+            finally:
+                with self._lock:
+                    self._reserved -= 1
 
     def _start(self, job: TerrainJob, path: Path) -> None:
-        with self._lock:
-            self._jobs[job.job_id] = job
         context = mp.get_context("spawn")
         out: Any = context.Queue()
         process = context.Process(target=_score_in_worker, args=(str(path), self._gripper, out),
                                   name=f"score-{job.job_id}", daemon=True)
-        process.start()
+        try:
+            process.start()
+        except Exception as exc:
+            job.state, job.message = "failed", f"the worker did not start: {type(exc).__name__}"
+            path.unlink(missing_ok=True)
+            return
         job.state = "running"
-        thread = threading.Thread(target=self._monitor, args=(job, process, out),
+        thread = threading.Thread(target=self._monitor, args=(job, path, process, out),
                                   name=f"score-monitor-{job.job_id}", daemon=True)
+        with self._lock:
+            self._running[job.job_id] = (process, thread)
         thread.start()
-        self._workers.append((process, thread))
         logger.info("scoring %s in worker pid %s", job.name, process.pid)
 
-    def _monitor(self, job: TerrainJob, process: mp.process.BaseProcess, out: Any) -> None:
+    def _monitor(self, job: TerrainJob, path: Path, process: mp.process.BaseProcess,
+                 out: Any) -> None:
+        try:
+            self._follow(job, path, process, out)
+        finally:
+            job.finished_s = time.time()
+            process.join(timeout=5.0)
+            if process.is_alive():  # it sent its result but will not end: no zombie is left
+                process.kill()
+                process.join(timeout=5.0)
+            path.unlink(missing_ok=True)
+            with self._lock:
+                self._running.pop(job.job_id, None)
+            logger.info("terrain job %s %s: %s", job.job_id, job.state, job.message)
+            self._start_next()
+
+    def _follow(self, job: TerrainJob, path: Path, process: mp.process.BaseProcess,
+                out: Any) -> None:
         while True:
             try:
                 item = out.get(timeout=0.2)
             except queue.Empty:
                 if not process.is_alive():
                     job.state, job.message = "failed", f"worker exited ({process.exitcode})"
-                    break
+                    return
                 continue
             if item[0] == "points":
                 self._record_points(job.name, item[1])
             elif item[0] == "progress":
-                job.progress, job.message = float(item[1]), str(item[2])
+                job.progress = float(item[1])
+                job.message = _without_paths(str(item[2]), path, job.name)
             elif item[0] == "failed":
-                job.state, job.message = "failed", str(item[1])
-                break
+                job.state = "failed"
+                job.message = _without_paths(str(item[1]), path, job.name)
+                return
             else:
                 _, points, score, graspable, seconds, voxel = item
                 job.result = ScoredMap(job.name, points, score, graspable, seconds, voxel)
                 job.state, job.progress, job.message = "done", 1.0, "scored"
                 self.latest = job.result
                 self._record(job.result)
-                break
-        job.finished_s = time.time()
-        process.join(timeout=5.0)
-        logger.info("terrain job %s %s: %s", job.job_id, job.state, job.message)
+                return
 
     def _record_points(self, name: str, points: NDArray[np.float32]) -> None:
         if self._recorder is not None:

@@ -79,8 +79,9 @@ def start_server(tmp_path: Path, **overrides: Any) -> RunningServer:
     values.update(overrides)
     settings = ServerSettings(**values)
     app = create_app(settings)
+    options = {**settings.uvicorn_options(), "ws_ping_interval": None}
     config = uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning",
-                            lifespan="on", ws_ping_interval=None)
+                            lifespan="on", **options)  # type: ignore[arg-type]
     server = uvicorn.Server(config)
     thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]},
                               name="uvicorn", daemon=True)

@@ -70,10 +70,23 @@ def test_a_foreign_origin_is_refused_on_the_servers_websocket(shared_server: Run
             assert p.parse_server_message(ws.recv(timeout=10)).type == "welcome"
 
 
+def _handshake_status(server: RunningServer, host: str) -> bytes:
+    """The status line the server answers a WebSocket handshake naming ``host`` with (what a
+    DNS-rebinding page's browser sends: the attacker's name for our address)."""
+    port = int(server.http_url.rsplit(":", 1)[1])
+    with socket.create_connection(("127.0.0.1", port), timeout=10) as sock:
+        sock.sendall((f"GET /ws HTTP/1.1\r\nHost: {host}\r\nUpgrade: websocket\r\n"
+                      "Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
+                      "Sec-WebSocket-Version: 13\r\n\r\n").encode())
+        return sock.recv(4096).split(b"\r\n", 1)[0]
+
+
 def test_a_wrong_host_is_refused_dns_rebinding(shared_server: RunningServer) -> None:
-    with pytest.raises(InvalidStatus) as refused:
-        _raw(shared_server, additional_headers={"Host": "evil.example:8000"}).close()
-    assert _status(refused.value) in (400, 403)
+    port = shared_server.http_url.rsplit(":", 1)[1]
+    assert b" 101 " in _handshake_status(shared_server, f"127.0.0.1:{port}")
+    for host in ("evil.example:8000", f"evil.example:{port}", "127.0.0.1:1"):
+        status_line = _handshake_status(shared_server, host)
+        assert b" 403 " in status_line or b" 400 " in status_line, (host, status_line)
     response = httpx.get(shared_server.http_url + "/api/status",
                          headers={"Host": "evil.example"}, timeout=10)
     assert response.status_code in (400, 403)
@@ -202,7 +215,7 @@ def test_deep_nesting_after_hello_is_refused_and_the_controller_keeps_control(
     ack = operator.send_raw(NESTED, message_id=None)
     assert not ack.accepted and ack.code == "malformed"
     nested_object = '{"type": "grip", "id": "n1", "limb": ' + NESTED + "}"
-    ack = operator.send_raw(nested_object, message_id="n1")
+    ack = operator.send_raw(nested_object, message_id=None)  # too deep to read its id
     assert not ack.accepted and ack.code in ("malformed", "invalid_value")
     assert operator.send(p.Heartbeat(id=operator.next_id())).accepted
     assert server.hub.lease.holder is not None and operator.role == "controller"
@@ -290,7 +303,7 @@ def test_wrong_tokens_are_rate_limited_and_logged(server_factory: Factory,
 def test_a_newline_in_the_client_name_cannot_forge_a_log_line(
         shared_server: RunningServer, caplog: pytest.LogCaptureFixture) -> None:
     caplog.set_level(logging.INFO)
-    forged = "evil\n2026-01-01 00:00:00 WARNING app.server: robot stopped: forged"
+    forged = "evil\n2026-01-01 WARNING app.server: robot stopped"
     with _raw(shared_server) as ws:
         ws.send(_hello(client=forged))
         assert p.parse_server_message(ws.recv(timeout=10)).type == "welcome"
@@ -378,8 +391,10 @@ def test_scoring_jobs_queue_behind_a_bounded_pool_and_are_reaped(server_factory:
     assert failed["state"] == "failed" and "bad.pcd" in failed["message"]
     assert str(server.recordings_dir) not in failed["message"]
     assert "/" not in failed["message"], failed["message"]
+    deadline = time.monotonic() + 10  # the monitor deletes the upload as the job ends
+    while list((server.recordings_dir / "uploads").glob("*")) and time.monotonic() < deadline:
+        time.sleep(0.1)
     assert not list((server.recordings_dir / "uploads").glob("*")), "uploads were kept"
-    deadline = time.monotonic() + 10
     while multiprocessing.active_children() and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not [c for c in multiprocessing.active_children() if c.name.startswith("score-")]
