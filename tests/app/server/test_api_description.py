@@ -100,8 +100,13 @@ def test_the_control_token_is_a_bearer_security_scheme(shared_server: RunningSer
     assert len(bearer) == 1, schemes
     secured = {(path, method) for path, method in _api_routes(openapi)
                if {bearer[0]: []} in openapi["paths"][path][method].get("security", [])}
-    assert secured == {("/api/terrain", "post")}
-    assert "401" in openapi["paths"]["/api/terrain"]["post"]["responses"]
+    assert ("/api/terrain", "post") in secured
+    for path, method in _api_routes(openapi):  # secured in OpenAPI exactly when it asks
+        url = shared_server.http_url + path.replace("{job_id}", "x").replace("{name}", "x")
+        answer = httpx.request(method.upper(), url, timeout=10)
+        assert (answer.status_code == 401) == ((path, method) in secured), (path, method)
+        if (path, method) in secured:
+            assert "401" in openapi["paths"][path][method]["responses"], (path, method)
     url = shared_server.http_url + "/api/terrain"
     for headers in ({}, {"Authorization": "Bearer wrong-token"},
                     {"Authorization": f"Basic {shared_server.token}"}):
@@ -114,9 +119,10 @@ def test_the_control_token_is_a_bearer_security_scheme(shared_server: RunningSer
 
 def test_real_answers_match_their_models(shared_server: RunningServer,
                                          openapi: dict[str, Any]) -> None:
+    token = {"Authorization": f"Bearer {shared_server.token}"}
     for path in ("/api/status", "/api/settings", "/api/robot/description", "/api/recordings",
                  "/api/terrain/jobs", "/api/protocol/schema"):
-        response = _get(shared_server, path)
+        response = _get(shared_server, path, headers=token)
         assert response.status_code == 200, path
         _check(openapi, response, path)
     assert "token" not in _get(shared_server, "/api/settings").json()
@@ -124,7 +130,8 @@ def test_real_answers_match_their_models(shared_server: RunningServer,
     assert missing.status_code == 404
     _check(openapi, missing, "/api/terrain/map")
     _check(openapi, _get(shared_server, "/api/terrain/jobs/nope"), "/api/terrain/jobs/{job_id}")
-    _check(openapi, _get(shared_server, "/api/recordings/nope.mcap"), "/api/recordings/{name}")
+    _check(openapi, _get(shared_server, "/api/recordings/nope.mcap", headers=token),
+           "/api/recordings/{name}")
     for path, params in (("/api/terrain/map", {"max_points": 0}),
                          ("/api/terrain/jobs/{job_id}/map", {"max_points": "many"})):
         invalid = _get(shared_server, path.replace("{job_id}", "x"), params=params)
