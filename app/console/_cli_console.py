@@ -8,7 +8,9 @@ import threading
 from pathlib import Path
 
 import graspability
+from app import protocol
 
+from ._auth import ConsoleAuth, check_token_with_server
 from ._robot_link import RobotLink, http_base_of
 from ._robot_rest import ServerUnavailableError, TerrainPoller, fetch_urdf
 from ._scoring import ScoringKnobs, score_cloud
@@ -45,7 +47,10 @@ class ConsoleSession:
             points = graspability.load_point_cloud(terrain_file)
             local, _ = score_cloud(points, ScoringKnobs(), label=terrain_file.name)
         urdf = fetch_urdf(base, timeout_s=timeout_s, token=token) if wait_for_server else None
-        self.server = start_viser(port)
+        self.auth = ConsoleAuth(token, on_token=self._adopt_token,
+                                check_token=lambda typed: check_token_with_server(robot_url,
+                                                                                  typed))
+        self.server = start_viser(port, self.auth)
         self.link = RobotLink(robot_url, token)
         self.app = TeleopApp(self.server, self.link, urdf_text=urdf, terrain=local)
         self._closing = threading.Event()
@@ -67,9 +72,20 @@ class ConsoleSession:
         if not self._closing.is_set():
             self.app.robot.load_urdf(urdf)
 
+    def _adopt_token(self, token: str) -> None:
+        """A login proved ``token`` to a console started without one: control with it."""
+        self.link.token = token
+        self.link.send(protocol.TakeControl(id=self.link.next_id(), token=token))
+
     @property
     def url(self) -> str:
-        """The console's URL."""
+        """A one-time login link to the console (each read makes a new one; the browser that
+        opens it is logged in; see ``_auth.py``)."""
+        return url_of(self.server) + self.auth.new_login_path()
+
+    @property
+    def plain_url(self) -> str:
+        """The console's address (a tab opened here must log in with the token)."""
         return url_of(self.server)
 
     def close(self) -> None:
@@ -90,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
     except (ValueError, ServerUnavailableError) as exc:
         print(f"limbero console: {exc}")
         return 2
+    # one-time login link: the browser that opens it may command (others log in with the token)
     print(f"console: {session.url}", flush=True)
     try:
         wait_until_interrupted()

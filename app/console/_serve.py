@@ -11,10 +11,12 @@ import time
 
 import viser
 
+from ._auth import ConsoleAuth, guarded_viser
+
 logger = logging.getLogger(__name__)
 
 
-def start_viser(port: int) -> viser.ViserServer:
+def start_viser(port: int, auth: ConsoleAuth | None = None) -> viser.ViserServer:
     """A viser server bound to 127.0.0.1 only (viser's default binds every interface), lit
     plainly.
 
@@ -25,8 +27,11 @@ def start_viser(port: int) -> viser.ViserServer:
     double every frame. Primitive robot links and a point cloud need neither, so the console
     uses the default lights without shadows and a hemisphere fill light instead.
     """
-    with contextlib.redirect_stdout(io.StringIO()):
-        server = viser.ViserServer(host="127.0.0.1", port=port, verbose=False)
+    if auth is not None:  # the teleoperation console: login, Host and Origin (see _auth.py)
+        server = guarded_viser(port, auth)
+    else:
+        with contextlib.redirect_stdout(io.StringIO()):
+            server = viser.ViserServer(host="127.0.0.1", port=port, verbose=False)
     server.scene.configure_environment_map(None)
     server.scene.configure_default_lights(enabled=True, cast_shadow=False)
     server.scene.add_light_hemisphere("/lights/fill", sky_color=(255, 255, 255),

@@ -125,6 +125,8 @@ class BusThread:
         self._overruns = 0
         self._comm_errors = 0
         self._watchdog_rearms = 0
+        self._rearm_pending = False
+        self._rearm_retry_at = 0.0
         self._window = max(10, int(rate_hz))
 
     # ---- lifecycle -----------------------------------------------------------------------
@@ -290,7 +292,8 @@ class BusThread:
             start = time.monotonic()
             with self._lock:
                 self._starts.append(start)
-            if self.watchdog_s and start - previous > 0.8 * self.watchdog_s:
+            if self.watchdog_s and ((self._rearm_pending and start >= self._rearm_retry_at)
+                                    or start - previous > 0.8 * self.watchdog_s):
                 self._rearm_watchdog(start - previous)
             previous = start
             try:
@@ -331,13 +334,21 @@ class BusThread:
     def _rearm_watchdog(self, gap_s: float) -> None:
         """After a gap near the watchdog period the servos may have stopped (and now refuse
         goals): clear and re-arm their watchdog and resend every goal."""
-        logger.warning("bus thread stalled %.0f ms: re-arming the servo watchdogs", gap_s * 1e3)
+        if not self._rearm_pending:
+            logger.warning("bus thread stalled %.0f ms: re-arming the servo watchdogs",
+                           gap_s * 1e3)
         try:
             self.bus.set_watchdog(self.watchdog_s, retries=1)
-        except BusError as exc:
+        except BusError as exc:  # a starved host loses replies: try again next cycle (#9)
             self._comm_errors += 1
-            logger.warning("re-arming the watchdog failed: %s", exc)
+            if not self._rearm_pending:
+                logger.warning("re-arming the watchdog failed (retried every cycle): %s", exc)
+            self._rearm_pending = True
+            self._rearm_retry_at = time.monotonic() + 0.05  # the bus must serve its cycles too
             return
+        if self._rearm_pending:
+            logger.info("servo watchdogs re-armed after retrying")
+        self._rearm_pending = False
         self._watchdog_rearms += 1
         with self._lock:
             self._dirty.update(self._goal_rad)

@@ -16,7 +16,7 @@ def test_demo_prints_one_url_and_shows_the_scored_field(
     run_cli: Any, open_page: Any, port: int, artifacts: Path, tmp_path: Path
 ) -> None:
     cli = run_cli("demo", "--port", str(port))
-    match = cli.wait_for(r"open (http://127\.0\.0\.1:\d+)  \(control token (\S+);", 180)
+    match = cli.wait_for(r"open (http://127\.0\.0\.1:\d+/login/\S+)  \(control token (\S+);", 180)
     url, token = match.group(1), match.group(2)
     assert len(token) >= 8
     page = open_page(url)

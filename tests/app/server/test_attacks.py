@@ -11,7 +11,6 @@ import contextlib
 import json
 import logging
 import multiprocessing
-import os
 import socket
 import stat
 import threading
@@ -539,3 +538,110 @@ def test_a_healthy_controller_keeps_its_lease_under_every_attack(
         paused = pauses.within(lost - timeout - 0.2, lost)
         assert paused > timeout - 0.3, f"lease lost at {lost - t0:.2f} s, host paused {paused} s"
     assert status["robot_running"] is True
+
+
+# ---------------------------------------------------------------- the console
+
+
+@pytest.fixture
+def console(server: RunningServer) -> Iterator[Any]:
+    from app.console._cli_console import ConsoleSession  # noqa: PLC0415 - viser is heavy
+    from app.console._demo import free_port  # noqa: PLC0415
+
+    session = ConsoleSession(server.ws_url, server.token, free_port(), timeout_s=60)
+    try:
+        deadline = time.monotonic() + 30
+        while session.link.role != "controller" and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert session.link.role == "controller"
+        yield session
+    finally:
+        session.close()
+
+
+def _viser_socket(console: Any, **kwargs: Any) -> ClientConnection:
+    """A hand-made viser tab: the handshake a browser makes, then the camera message after
+    which viser counts a tab as connected."""
+    import msgspec  # noqa: PLC0415
+    import viser  # noqa: PLC0415
+
+    ws = connect(console.plain_url.replace("http://", "ws://"), open_timeout=10,
+                 subprotocols=[f"viser-v{viser.__version__}"],  # type: ignore[list-item]
+                 max_size=2**26, **kwargs)
+    ws.send(msgspec.msgpack.encode({
+        "type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [0.0, 0.0, 2.0],
+        "fov": 1.0, "near": 0.01, "far": 100.0, "image_height": 600, "image_width": 800,
+        "look_at": [0.0, 0.0, 0.0], "up_direction": [0.0, 0.0, 1.0]}))
+    return ws
+
+
+def _click(ws: ClientConnection, handle: Any) -> None:
+    import msgspec  # noqa: PLC0415
+
+    ws.send(msgspec.msgpack.encode({"type": "GuiUpdateMessage", "uuid": handle._impl.uuid,
+                                    "updates": {"value": True}}))
+
+
+def _drain(ws: ClientConnection, seconds: float) -> bytes:
+    received = b""
+    deadline = time.monotonic() + seconds
+    with contextlib.suppress(TimeoutError, ConnectionClosed):
+        while time.monotonic() < deadline:
+            frame = ws.recv(timeout=max(0.01, deadline - time.monotonic()))
+            received += frame if isinstance(frame, bytes) else frame.encode()
+    return received
+
+
+def test_the_console_refuses_a_foreign_origin_and_host(console: Any) -> None:
+    with pytest.raises(InvalidStatus) as refused:
+        _viser_socket(console, origin=EVIL).close()
+    assert _status(refused.value) == 403
+    port = int(console.plain_url.rsplit(":", 1)[1])
+    with socket.create_connection(("127.0.0.1", port), timeout=10) as sock:
+        sock.sendall(f"GET / HTTP/1.1\r\nHost: evil.example:{port}\r\n\r\n".encode())
+        assert b" 403 " in sock.recv(4096).split(b"\r\n", 1)[0]
+    with _viser_socket(console, origin=console.plain_url) as ws:  # its own page is welcome
+        assert _drain(ws, 0.5)
+
+
+def test_nothing_is_commanded_through_the_console_before_login(server: RunningServer,
+                                                               console: Any) -> None:
+    stop_button = console.app.teleop.stop
+    stops: list[str] = []  # every stop the console sent to the server (its acks come back)
+    console.link.listeners.ack.append(
+        lambda ack, kind: stops.append(str(ack.id)) if kind == "stop" else None)
+    with _viser_socket(console) as ws:  # a tab that did not log in
+        sent = _drain(ws, 1.0)
+        _click(ws, stop_button)
+        _drain(ws, 1.5)
+    assert stops == [], "an anonymous tab pressed STOP"
+    assert console.auth.dropped >= 1
+    assert server.token.encode() not in sent, "the console sent the token to a browser"
+    page = httpx.get(console.plain_url, timeout=10)
+    assert server.token not in page.text
+
+    login = console.url
+    reply = httpx.get(login, timeout=10, follow_redirects=False)
+    assert reply.status_code == 303 and reply.headers["location"] == "/"
+    cookie = reply.headers["set-cookie"]
+    assert "HttpOnly" in cookie and "SameSite=Strict" in cookie and server.token not in cookie
+    assert httpx.get(login, timeout=10, follow_redirects=False).status_code == 403  # once only
+    with _viser_socket(console, additional_headers={"Cookie": cookie.split(";")[0]}) as ws:
+        sent = _drain(ws, 1.0)
+        _click(ws, stop_button)
+        deadline = time.monotonic() + 10
+        while not stops and time.monotonic() < deadline:
+            time.sleep(0.05)
+    assert len(stops) == 1, "the logged-in tab could not press STOP"
+    assert server.token.encode() not in sent
+
+
+def test_the_console_login_form_checks_the_token_and_throttles_guesses(console: Any) -> None:
+    auth = console.auth
+    assert auth.login(9001, "not-the-token") == (False, "wrong token")
+    assert not auth.allows(9001)
+    for _ in range(10):
+        ok, message = auth.login(9002, "guess")
+    assert not ok and "too many" in message
+    ok, _ = auth.login(9003, console.link.token)
+    assert not ok, "a right token was compared while guesses are throttled"

@@ -135,14 +135,15 @@ def test_broken_scan_fails_its_job_with_the_reason(shared_server: RunningServer)
 
 
 def test_recordings_list_and_download(shared_server: RunningServer) -> None:
-    listing = _get(shared_server, "/api/recordings").json()
+    auth = {"headers": {"Authorization": f"Bearer {shared_server.token}"}}
+    listing = _get(shared_server, "/api/recordings", **auth).json()
     assert len(listing) == 1
     name = listing[0]["name"]
-    download = _get(shared_server, f"/api/recordings/{name}")
+    download = _get(shared_server, f"/api/recordings/{name}", **auth)
     assert download.status_code == 200
     assert download.content[:8] == b"\x89MCAP0\r\n"
-    assert _get(shared_server, "/api/recordings/..%2Fsecret.mcap").status_code == 404
-    assert _get(shared_server, "/api/recordings/nothing.mcap").status_code == 404
+    assert _get(shared_server, "/api/recordings/..%2Fsecret.mcap", **auth).status_code == 404
+    assert _get(shared_server, "/api/recordings/nothing.mcap", **auth).status_code == 404
 
 
 @pytest.mark.parametrize("route", ["/api/terrain/map?max_points=0", "/api/terrain/jobs/x/map"])
