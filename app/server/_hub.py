@@ -2,8 +2,11 @@
 
 Everything here runs on the server's event loop. A command is parsed, checked against the
 lease, handed to ``RobotSystem.submit`` (which checks it synchronously and never waits on
-hardware) and acknowledged, in the order received; the hub keeps no command queue, so nothing
-is ever replayed to a new connection. Two tasks run beside the clients: the telemetry pump
+hardware) and acknowledged, in the order received. ``SetFoothold`` (inverse kinematics and
+statics under the robot's lock, ~10 ms) is submitted from a command thread instead, and every
+command (or stop) that arrives while one is in flight waits behind it there, so the order holds
+and the loop stays free; at most 8 wait (then ``busy``). Nothing outlives its connection, so
+nothing is ever replayed to a new one. Two tasks run beside the clients: the telemetry pump
 (robot snapshot → every client and the recorder, at the configured rate) and the lease watchdog
 (a controller silent for the heartbeat timeout stops the robot and loses the lease).
 """

@@ -464,7 +464,7 @@ def _flood_connections(url: str, stop: threading.Event, counts: dict[str, int]) 
     held: list[ClientConnection] = []
     while not stop.is_set():
         try:
-            ws = connect(url, open_timeout=5)
+            ws = connect(url, open_timeout=5, ping_interval=None)
             ws.send(_hello(client="crowd"))
             held.append(ws)
             counts["connections"] += 1
