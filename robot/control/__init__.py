@@ -5,9 +5,8 @@
 """
 
 from robot.control import commands, safety
-from robot.control._estimator import GripState
+from robot.control._grip_belief import GRIP_STATES, GripState
 from robot.control._settings import ControlSettings
-from robot.control._simulated import SimulatedRobotSystem, simulated_system
 from robot.control._state import (
     FootholdPreview,
     JointTelemetry,
@@ -20,6 +19,7 @@ from robot.control.commands import CommandResult
 from robot.control.safety import SafetyLimits
 
 __all__ = [
+    "GRIP_STATES",
     "CommandResult",
     "ControlSettings",
     "FootholdPreview",
@@ -30,9 +30,7 @@ __all__ = [
     "RobotState",
     "RobotSystem",
     "SafetyLimits",
-    "SimulatedRobotSystem",
     "commands",
     "safety",
-    "simulated_system",
     "wall_base_pose",
 ]

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from robot.control._pull_test import PullTestSettings
+from robot.control._slip import SlipSettings
 from robot.control.commands import JOG_EXPIRY_S
 from robot.control.safety import SafetyLimits
 
@@ -36,7 +38,17 @@ class ControlSettings:
     max_goal_step_rad : the joint controller never moves a goal by more than this per tick
         [rad] (a last line of defence against jumps).
     gravity_world : gravity acceleration in W [m/s²] (the model's IMU).
+    foothold_depth_tolerance_m : how far [m] below the known rock surface under it a foothold
+        may lie (map noise, a palm pressing on a knob); deeper is inside the rock.
+    base_clearance_m : smallest gap [m] a base move keeps between the body and the rock (the
+        scored map and the wall plane), along the whole move.
+    hanging_torque_nm : a holding limb with a joint torque [N·m] at least this large carries
+        the robot: torque off is refused then unless a person holds it.
     safety : the margins the safety rules keep.
+    pull_test : how a pull test loads a new grip (``robot/control/_pull_test.py``).
+    pull_test_after_grip : run a pull test by itself after every grip that bit.
+    pull_test_at_start : pull-test each grip closed at start-up (placed by hand), one by one.
+    slip : the slip and fall detector's thresholds (``robot/control/_slip.py``).
     """
 
     joint_speed_fraction: float = 0.6
@@ -53,7 +65,14 @@ class ControlSettings:
     max_goal_step_rad: float = 0.05
     stale_limit_s: float = 2.0
     gravity_world: tuple[float, float, float] = (0.0, 0.0, -9.81)
+    foothold_depth_tolerance_m: float = 0.02
+    base_clearance_m: float = 0.02
+    hanging_torque_nm: float = 0.3
     safety: SafetyLimits = field(default_factory=SafetyLimits)
+    pull_test: PullTestSettings = field(default_factory=PullTestSettings)
+    pull_test_after_grip: bool = True
+    pull_test_at_start: bool = True
+    slip: SlipSettings = field(default_factory=SlipSettings)
 
     def __post_init__(self) -> None:
         positive = {
@@ -69,6 +88,9 @@ class ControlSettings:
             "jog_expiry_s": self.jog_expiry_s,
             "max_goal_step_rad": self.max_goal_step_rad,
             "stale_limit_s": self.stale_limit_s,
+            "foothold_depth_tolerance_m": self.foothold_depth_tolerance_m,
+            "base_clearance_m": self.base_clearance_m,
+            "hanging_torque_nm": self.hanging_torque_nm,
         }
         for name, value in positive.items():
             if not (math.isfinite(value) and value > 0):

@@ -159,8 +159,10 @@ def check_release(
 
     Refused when ``limb`` is not gripping, when no grip would remain (always), when fewer than
     ``limits.min_grips`` would remain (unless ``override``), and when the stance left behind
-    would be less stable than ``limits.min_stability_margin_m`` (``margin_without_m`` [m]; not
-    defined below three grips, where only ``override`` permits the release).
+    would be less stable than ``limits.min_stability_margin_m`` (``margin_without_m`` [m]).
+    The override never skips the stability check: below three grips ``margin_without_m`` is
+    the margin of the line (or point) of the grips that remain (``robot/control/_support.py``),
+    so the override lets go only where the remaining grips still keep the robot on the wall.
     """
     if limb not in gripping:
         return CommandResult.refuse(
@@ -179,8 +181,16 @@ def check_release(
                 f"({', '.join(remaining)}); at least {limits.min_grips} are required "
                 "unless you override",
             )
+        held = check_stability(
+            margin_without_m, limits.min_stability_margin_m,
+            f"even with the override, {len(remaining)} grip(s) ({', '.join(remaining)}) would "
+            "not keep the robot on the wall without " + limb,
+        )
+        if not held.accepted:
+            return held
         return CommandResult.ok(
-            f"release {limb} overridden: {len(remaining)} grip(s) remain ({', '.join(remaining)})"
+            f"release {limb} overridden: {len(remaining)} grip(s) remain ({', '.join(remaining)}), "
+            f"stability margin {100 * margin_without_m:.1f} cm"
         )
     stable = check_stability(
         margin_without_m, limits.min_stability_margin_m, f"without {limb}'s grip"
@@ -188,40 +198,6 @@ def check_release(
     if not stable.accepted:
         return stable
     return CommandResult.ok(f"release {limb}: {', '.join(remaining)} keep the robot stable")
-
-
-def check_reboot(
-    joint: str,
-    faulted: Mapping[str, object],
-    gripping: Collection[str],
-    margin_without_m: float,
-    limits: SafetyLimits,
-) -> CommandResult:
-    """The recovery rule: reboot a servo only while the other limbs carry its limb's load.
-
-    The other three limbs must all grip and keep the stance stable without this limb
-    (``margin_without_m`` [m]). A servo that is not faulted is not rebooted.
-    """
-    try:
-        limb = limb_of(joint)
-    except ValueError as exc:
-        return CommandResult.refuse("unknown_joint", str(exc))
-    if joint not in faulted:
-        return CommandResult.refuse("bad_command", f"{joint} is not faulted; nothing to recover")
-    others = [name for name in LIMB_NAMES if name != limb]
-    loose = [name for name in others if name not in gripping]
-    if loose:
-        return CommandResult.refuse(
-            "too_few_grips",
-            f"cannot reboot {joint}: {', '.join(loose)} not gripping, so the other limbs do "
-            f"not carry {limb}'s load",
-        )
-    stable = check_stability(
-        margin_without_m, limits.min_stability_margin_m, f"cannot reboot {joint}; without {limb}"
-    )
-    if not stable.accepted:
-        return stable
-    return CommandResult.ok(f"rebooting {joint}: {', '.join(others)} carry the load")
 
 
 def check_no_faults(faulted: Mapping[str, Iterable[str]]) -> CommandResult:
@@ -232,6 +208,54 @@ def check_no_faults(faulted: Mapping[str, Iterable[str]]) -> CommandResult:
         ]
         return CommandResult.refuse(
             "fault", f"fault on {'; '.join(parts)}: motion is stopped until it is recovered"
+        )
+    return OK
+
+
+def check_foothold_surface(
+    limb: str, depth_m: float | None, tolerance_m: float, *, scanned: bool
+) -> CommandResult:
+    """Refuse a foothold inside the rock or off the scan.
+
+    ``depth_m`` [m] is how far the foothold lies below the known surface under it (negative
+    above it), None where the robot knows no surface (off the scanned map); ``tolerance_m``
+    [m] is how deep a palm may press. ``scanned`` says whether a map was given (else the wall
+    plane is the only surface known).
+    """
+    if depth_m is None:
+        return CommandResult.refuse(
+            "off_scan",
+            f"{limb}'s foothold is off the scanned terrain: the robot does not know where the "
+            "rock is there; choose a point on the map (or scan that part of the wall)",
+        )
+    if not math.isfinite(depth_m) or depth_m > tolerance_m:
+        surface = "scanned rock surface" if scanned else "wall"
+        return CommandResult.refuse(
+            "inside_terrain",
+            f"{limb}'s foothold is {100 * depth_m:.1f} cm inside the rock (below the {surface} "
+            f"under it; at most {100 * tolerance_m:.1f} cm allowed): pick a point on the surface",
+        )
+    return OK
+
+
+def check_base_clearance(
+    clearance_m: float, start_clearance_m: float, required_m: float, distance_m: float
+) -> CommandResult:
+    """Refuse a base move that brings the body into (or too close to) the rock.
+
+    ``clearance_m`` [m] is the smallest gap between the base and the rock along the whole move,
+    ``start_clearance_m`` the gap now. A move must keep ``required_m``, or, when the body is
+    already closer than that, never come closer than it is (so it can always back away).
+    """
+    floor = min(required_m, start_clearance_m)
+    if not math.isfinite(clearance_m) or clearance_m < floor - 1e-6:
+        where = ("into the rock" if clearance_m < 0
+                 else f"within {100 * clearance_m:.1f} cm of the rock")
+        return CommandResult.refuse(
+            "terrain_clearance",
+            f"moving the base by {100 * distance_m:.1f} cm would bring the body {where} "
+            f"({100 * required_m:.1f} cm clearance required, "
+            f"{100 * start_clearance_m:.1f} cm now): move it away from the wall instead",
         )
     return OK
 
