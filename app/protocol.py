@@ -239,8 +239,7 @@ ROBOT_REFUSAL_CODES: frozenset[str] = frozenset({
     "bad_command", "unknown_limb", "unknown_joint", "unreachable", "joint_limit", "torque_limit",
     "stability", "too_few_grips", "limb_not_selected", "limb_gripping", "limb_not_gripping",
     "too_fast", "busy", "fault", "not_confirmed", "torque_off", "not_running",
-    # the safety checks of #11: footholds and base moves against the known rock, torque off
-    # while hanging
+    # safety (#11): the checks against the rock, and torque off while hanging
     "inside_terrain", "off_scan", "terrain_clearance", "hanging",
 })
 """The refusal codes of robot.control's checks (``robot.control.commands.REFUSAL_CODES`` less
@@ -252,8 +251,9 @@ robot's :data:`ROBOT_REFUSAL_CODES`."""
 
 PROTOCOL_ONLY_GRIP_STATES: frozenset[str] = frozenset({"unknown", "gripped", "slipping"})
 """Grip states the protocol has and robot.control does not: ``unknown`` is what the server sends
-for a state it cannot name (a newer robot); ``gripped`` and ``slipping`` are read from recordings
-made before the grip belief of #11. Every other :data:`GripState` is robot.control's."""
+for a state it cannot name (a newer robot); ``gripped`` and ``slipping`` are the pre-#11 words,
+read from old recordings only (merge of belief and api). Every other :data:`GripState` is
+robot.control's."""
 
 
 class _Message(BaseModel):
