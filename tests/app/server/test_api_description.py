@@ -204,6 +204,7 @@ CLIENT_SAMPLES: list[BaseModel] = [
     p.TorqueOff(id="o1", confirm=True),
     p.TorqueOn(id="o2"),
     p.RebootJoint(id="b1", joint="limb_2_wrist"),
+    p.PullTest(id="pt1", limb="limb_1"),
     p.Heartbeat(id="h1"),
 ]
 SERVER_SAMPLES: list[BaseModel] = [
