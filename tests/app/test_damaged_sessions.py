@@ -8,6 +8,10 @@ files with one chunk damaged, whose later chunks and summary are intact.
 from __future__ import annotations
 
 import json
+import os
+import socket
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +26,7 @@ from app.recording import ReadReport, read_session
 from app.server._recorder import point_cloud_message
 
 T0 = 1_700_000_000_000_000_000
+ROOT = Path(__file__).resolve().parents[2]
 TOPICS = ("/telemetry", "/client/command", "/server/ack", "/robot/description",
           "/terrain/points", "/terrain/scores", "/terrain/summary", "/faults", "/lease")
 
@@ -151,3 +156,38 @@ def test_a_cut_file_without_summary_still_plays_up_to_the_cut(tmp_path: Path) ->
     seqs = [m["seq"] for _, _, m in read_session(path, report)]
     assert seqs == list(range(len(seqs))) and 10 <= len(seqs) < 40
     assert report.truncated
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port: int = sock.getsockname()[1]
+        return port
+
+
+def test_limbero_play_says_what_it_skipped_instead_of_a_traceback(tmp_path: Path) -> None:
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(  # this checkout's code, from anywhere
+        [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])}
+    nothing = tmp_path / "other.mcap"
+    _write(nothing, [("/telemetry", _json([1])), ("/telemetry", _json({"faults": 3}))])
+    done = subprocess.run([sys.executable, "-m", "app.cli", "play", nothing.name], cwd=tmp_path,
+                          env=env, text=True, capture_output=True, timeout=120, check=False)
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert "other.mcap" in done.stdout and "Traceback" not in done.stdout + done.stderr
+
+    partly = tmp_path / "partly.mcap"
+    _write(partly, [("/telemetry", _json([1, 2])), ("/telemetry", _json({"faults": 3})),
+                    *[("/telemetry", _json(_telemetry(k))) for k in range(5)]], chunk_every=3)
+    _damage_chunk(partly, 0)
+    process = subprocess.Popen(
+        [sys.executable, "-m", "app.cli", "play", partly.name, "--port", str(_free_port())],
+        cwd=tmp_path, env=env, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        assert process.stdout is not None
+        line = process.stdout.readline()  # the server is up and serving the readable part
+        assert line.startswith("play: ") and "telemetry frames" in line, line
+    finally:
+        process.terminate()
+        _, err = process.communicate(timeout=60)
+    assert "Traceback" not in err
+    assert "damaged" in err  # the log says what was skipped
