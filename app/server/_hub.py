@@ -369,13 +369,35 @@ class ServerHub:
         logger.warning("robot stopped: %s (%s)", why, result.message or result.code)
 
     async def _watch_lease(self) -> None:
+        """Expire a silent controller's lease and stop the robot.
+
+        After a tick that came late (the loop itself was starved, or the host paused), the
+        check waits one more tick: the controller's heartbeats that queued in its socket meanwhile
+        are read first, so the server's own stall is not taken for the operator's silence; if
+        the lease still expires, the reason names the stall too (a true reason)."""
+        loop = asyncio.get_running_loop()
+        last = loop.time()
+        stalled_s, stalled_at = 0.0, -1e9
+        deferred = False
         while True:
             await asyncio.sleep(_WATCHDOG_PERIOD_S)
+            now = loop.time()
+            late = now - last - _WATCHDOG_PERIOD_S
+            last = now
+            if late > 0.1:
+                stalled_s, stalled_at = late, now
+                logger.warning("the server's event loop stalled %.2f s", late)
+                if not deferred:  # one tick at most: a loop stalled for good still stops
+                    deferred = True
+                    continue
+            deferred = False
             expired = self.lease.expire(time.monotonic())
             if expired is None:
                 continue
             timeout = self.settings.heartbeat_timeout_s
-            self._stop_robot(f"no heartbeat from {expired} for {timeout} s")
+            stall = (f" (the server itself stalled {stalled_s:.2f} s)"
+                     if now - stalled_at < timeout + 1.0 else "")
+            self._stop_robot(f"no heartbeat from {expired} for {timeout} s{stall}")
             self._record("/lease", None, {"holder": None, "event": f"{expired} heartbeat lost"})
             self._broadcast_lease(reason="heartbeat lost: the robot stopped, control is free")
 

@@ -434,9 +434,10 @@ def _flood_rest(base: str, stop: threading.Event, counts: dict[str, int]) -> Non
     with httpx.Client(timeout=10) as http:
         while not stop.is_set():
             with contextlib.suppress(httpx.HTTPError):
-                http.get(base + "/api/terrain/map?max_points=200000")
+                http.get(base + "/api/terrain/map?max_points=2000000")  # the attack
+                http.get(base + "/api/terrain/map")
                 http.get(base + "/api/status")
-                counts["rest"] += 2
+                counts["rest"] += 3
 
 
 def _flood_frames(url: str, stop: threading.Event, counts: dict[str, int]) -> None:
@@ -533,11 +534,12 @@ def test_a_healthy_controller_keeps_its_lease_under_every_attack(
         status = httpx.get(server.http_url + "/api/status", timeout=30).json()
     finally:
         operator.close()
-    assert counts["rest"] > 10 and counts["frames"] > 100 and counts["connections"] > 5, counts
     for lost in losses:  # only a pause of the whole machine excuses a lost lease
         paused = pauses.within(lost - timeout - 0.2, lost)
         assert paused > timeout - 0.3, f"lease lost at {lost - t0:.2f} s, host paused {paused} s"
     assert status["robot_running"] is True
+    # the attacks ran (and were answered: a server that chokes on them answers few)
+    assert counts["rest"] > 10 and counts["frames"] > 100 and counts["connections"] > 5, counts
 
 
 # ---------------------------------------------------------------- the console
