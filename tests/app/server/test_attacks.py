@@ -13,6 +13,8 @@ import logging
 import multiprocessing
 import socket
 import stat
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -430,90 +432,14 @@ def test_set_foothold_is_computed_off_the_event_loop(server: RunningServer,
 # ---------------------------------------------------------------- under attack
 
 
-def _flood_rest(base: str, stop: threading.Event, counts: dict[str, int]) -> None:
-    with httpx.Client(timeout=10) as http:
-        while not stop.is_set():
-            with contextlib.suppress(httpx.HTTPError):
-                http.get(base + "/api/terrain/map?max_points=2000000")  # the issue's attack
-                http.get(base + "/api/terrain/map")
-                http.get(base + "/api/status")
-                counts["rest"] += 3
-
-
-def _flood_frames(url: str, stop: threading.Event, counts: dict[str, int]) -> None:
-    frames = [NESTED, '{"type": "grip"', "x" * 16000, '{"type": "stop", "id": 5}',
-              json.dumps({"type": "hello", "version": 1, "token": "wrong-guess"})]
-    while not stop.is_set():
-        with contextlib.suppress(Exception), connect(url, open_timeout=5, max_size=2**24) as ws:
-            ws.send(_hello(client="fuzzer"))
-            ws.recv(timeout=5)
-            for i in range(200):
-                if stop.is_set():
-                    break
-                ws.send(frames[i % len(frames)])
-                counts["frames"] += 1
-
-
-def _flood_big_frames(url: str, stop: threading.Event, counts: dict[str, int]) -> None:
-    while not stop.is_set():
-        with contextlib.suppress(Exception), connect(url, open_timeout=5, max_size=2**24) as ws:
-            ws.send(b"\0" * (16 << 20))
-            counts["big"] += 1
-
-
-def _flood_connections(url: str, stop: threading.Event, counts: dict[str, int]) -> None:
-    held: list[ClientConnection] = []
-    while not stop.is_set():
-        try:
-            ws = connect(url, open_timeout=5, ping_interval=None)
-            ws.send(_hello(client="crowd"))
-            held.append(ws)
-            counts["connections"] += 1
-        except Exception:
-            time.sleep(0.05)
-        if len(held) > 40:
-            held.pop(0).close()
-    for ws in held:
-        ws.close()
-
-
-def _flood_uploads(base: str, token: str, stop: threading.Event, counts: dict[str, int]) -> None:
-    scan = _scan_bytes(7)
-    with httpx.Client(timeout=30) as http:
-        while not stop.is_set():
-            with contextlib.suppress(httpx.HTTPError):
-                http.post(base + "/api/terrain?filename=flood.xyz", content=scan,
-                          headers={"Authorization": f"Bearer {token}"})
-                counts["uploads"] += 1
-            stop.wait(0.2)
-
-
-@pytest.fixture
-def attackers() -> Iterator[Callable[[RunningServer], dict[str, int]]]:
-    stop = threading.Event()
-    threads: list[threading.Thread] = []
-
-    def start(server: RunningServer) -> dict[str, int]:
-        counts = {"rest": 0, "frames": 0, "big": 0, "connections": 0, "uploads": 0}
-        jobs = [(_flood_rest, (server.http_url,)), (_flood_rest, (server.http_url,)),
-                (_flood_frames, (server.ws_url,)), (_flood_big_frames, (server.ws_url,)),
-                (_flood_connections, (server.ws_url,)),
-                (_flood_uploads, (server.http_url, server.token))]
-        for target, args in jobs:
-            thread = threading.Thread(target=target, args=(*args, stop, counts), daemon=True)
-            thread.start()
-            threads.append(thread)
-        return counts
-
-    yield start
-    stop.set()
-    for thread in threads:
-        thread.join(timeout=30)
+ATTACKERS = Path(__file__).with_name("_attackers.py")
 
 
 def test_a_healthy_controller_keeps_its_lease_under_every_attack(
-        server_factory: Factory, attackers: Callable[[RunningServer], dict[str, int]],
-        host_pauses: Any) -> None:
+        server_factory: Factory, host_pauses: Any) -> None:
+    """Every flood of the issue at once (REST maps, invalid and deep frames, 16 MB frames,
+    a crowd of connections, uploads), from a process of their own, for 15 s, while a scripted
+    controller heartbeats at 10 Hz: it never loses its lease unless the whole machine paused."""
     timeout = 1.0
     server = server_factory(flat_wall=False, heartbeat_timeout_s=timeout, scoring_workers=1,
                             max_queued_jobs=1)
@@ -524,13 +450,20 @@ def test_a_healthy_controller_keeps_its_lease_under_every_attack(
         assert operator.role == "controller"
         holder = server.hub.lease.holder
         with host_pauses() as pauses:
-            counts = attackers(server)
+            attack = subprocess.Popen([sys.executable, str(ATTACKERS), server.http_url,
+                                       server.ws_url, server.token, "15"],
+                                      stdout=subprocess.PIPE, text=True)
+            assert attack.stdout is not None
+            assert attack.stdout.readline().strip() == "started"
             t0 = time.monotonic()
-            while time.monotonic() - t0 < 15.0:
+            while attack.poll() is None:
                 if server.hub.lease.holder != holder:
                     losses.append(time.monotonic())
                     break
                 time.sleep(0.01)
+            out, _ = attack.communicate(timeout=120)
+        counts = json.loads(out.strip().splitlines()[-1])
+        print(f"attacks answered in 15 s: {counts}; lease losses: {len(losses)}")
         status = httpx.get(server.http_url + "/api/status", timeout=30).json()
     finally:
         operator.close()
