@@ -227,6 +227,8 @@ class HighLevelController:
             self.pull_queue.pop(0)  # opened, closed on nothing, or verified meanwhile
             return
         result = self._pull_ready(limb, view)
+        if result.code in ("fault", "torque_off", "busy"):
+            return  # wait until the robot is healthy and idle again
         self.pull_queue.pop(0)
         if not result.accepted:
             self.last_event = f"{limb}'s pull test cannot run: {result.message}"
@@ -301,7 +303,7 @@ class HighLevelController:
             normal_base=chain.palm_normal_in_base, start_s=view.now_s,
             settings=self.settings.pull_test,
         )
-        self.last_event = f"pull test of {limb} started"
+        logger.info("pull test of %s started", limb)
 
     def _pull_finished(self, test: PullTestPrimitive) -> None:
         assert test.limb is not None
@@ -311,10 +313,10 @@ class HighLevelController:
         passed, reason = test.result
         self._pull_serial += 1
         self.pull_results[test.limb] = PullOutcome(self._pull_serial, passed, reason)
-        self.last_event = (
-            f"{test.limb} pull test {'passed: grip verified' if passed else 'failed: no hold'}"
-            f" ({reason})"
-        )
+        if passed:  # news only when it went wrong; the limb's telemetry says it passed
+            logger.info("%s pull test passed: %s", test.limb, reason)
+        else:
+            self.last_event = f"{test.limb} pull test failed: no hold ({reason})"
 
     def hold(self, measured: Mapping[str, ServoReading], servos: list[str] | None = None) -> None:
         """Make the present positions of ``servos`` (default all) their goals."""
@@ -322,13 +324,17 @@ class HighLevelController:
             if name in measured:
                 self.goals[name] = measured[name].position_rad
 
-    def freeze(self, reason: str, now_s: float | None = None) -> None:
+    def freeze(self, reason: str, now_s: float | None = None, *,
+               keep_pull_tests: bool = False) -> None:
         """Stop all motion where it is and keep the grips: closing grippers finish closing, and
         a gripper still opening closes again (from ``now_s`` [s]; without a time it stops)."""
-        self.pull_queue.clear()
+        if not keep_pull_tests:  # an operator's stop or a slip: nothing starts by itself
+            self.pull_queue.clear()
         if isinstance(self.motion, PullTestPrimitive) and now_s is not None:
             logger.info("stopping the pull test of %s: %s", self.motion.limb, reason)
             self.motion.abort(reason, now_s)  # it unloads the foot, then ends
+            if keep_pull_tests and self.motion.limb is not None:
+                self.pull_queue.insert(0, self.motion.limb)  # again once recovered
         elif self.motion is not None:
             logger.info("stopping %s: %s", self.motion.name, reason)
             self.motion = None

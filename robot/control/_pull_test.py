@@ -3,16 +3,17 @@
 A closed gripper that bit may still hold nothing (poor rock, a flake, spines on a bare edge):
 the current rise only says the spines met something. The pull test asks the grip to carry a
 little: the limb's foot goal moves out along a pull direction (out of the rock, along the palm
-normal) in ``steps`` increments up to ``max_displacement_m``, each held for ``step_s``. A grip
-that holds keeps the foot where it is, so the position error of the limb's servos builds a
-force on the rock that the joints' measured torques show (``J^T f``, estimated back to a foot
-force by least squares); a grip that holds nothing lets the foot follow its goal with no load.
+normal) in ``steps`` increments up to ``max_displacement_m`` (2 mm steps to 12 mm), each held
+for ``step_s``. A grip that holds keeps the foot where it is, so the position error of the
+limb's servos builds a force on the rock that the joints' measured torques show (``J^T f``,
+estimated back to a foot force by least squares); a grip that holds nothing lets the foot
+follow its goal with no load.
 
 - **passed**: the estimated pull force reached ``target_force_n`` and the foot, measured by
   forward kinematics relative to the other closed feet (so a base that gives a little does not
   count), moved no more than its goal did;
 - **failed**: the foot followed its goal to ``max_displacement_m`` while the load stayed under
-  the target ("foot moved 8.0 mm, load rose 0.4 N of 8 N"), or the load fell away during the
+  the target ("foot moved 12.0 mm, load rose 0.4 N of 8 N"), or the load fell away during the
   test (the grip let go under it).
 
 Either way the goal then returns to where it started (phase ``unloading``) and the primitive
@@ -38,6 +39,10 @@ logger = logging.getLogger(__name__)
 FloatArray = NDArray[np.float64]
 
 
+_SAMPLES = 3
+"""Fresh readings a load step is judged on (their median)."""
+
+
 @dataclass(frozen=True)
 class PullOutcome:
     """A finished pull test: ``serial`` grows per test, so each verdict is applied once."""
@@ -60,8 +65,8 @@ class PullTestSettings:
     """
 
     target_force_n: float = 8.0
-    max_displacement_m: float = 0.008
-    steps: int = 4
+    max_displacement_m: float = 0.012
+    steps: int = 6
     step_s: float = 0.15
     baseline_s: float = 0.1
     unload_s: float = 0.25
@@ -143,6 +148,8 @@ class PullTestPrimitive(Primitive):
         self._rel0: FloatArray | None = None
         self._step = 0
         self._step_issued_s = start_s
+        self._samples: list[tuple[float, float]] = []
+        self._last_stamp = -math.inf
         self._unload_from_s: float | None = None
         self._unload_q: FloatArray | None = None
 
@@ -192,12 +199,20 @@ class PullTestPrimitive(Primitive):
                 return self._next_step(now_s)
             return self._goals(self._q_goal)
         self.phase = "loading"
-        if stamp < self._step_issued_s + cfg.step_s:
+        if stamp < self._step_issued_s + cfg.step_s or stamp <= self._last_stamp:
             return self._goals(self._q_goal)
-        self.force_n = self._pull_force(measured)
-        self.peak_force_n = max(self.peak_force_n, self.force_n)
+        self._last_stamp = stamp
         assert self._rel0 is not None
-        self.moved_m = float(np.linalg.norm(self._relative_foot(measured) - self._rel0))
+        self._samples.append((
+            self._pull_force(measured),
+            float(np.linalg.norm(self._relative_foot(measured) - self._rel0)),
+        ))
+        if len(self._samples) < _SAMPLES:
+            return self._goals(self._q_goal)
+        # the median of a few fresh readings: one garbled reply decides nothing
+        self.force_n = float(np.median([f for f, _ in self._samples]))
+        self.moved_m = float(np.median([m for _, m in self._samples]))
+        self.peak_force_n = max(self.peak_force_n, self.force_n)
         self.detail = (
             f"step {self._step}/{cfg.steps}: goal {1000 * self.commanded_m:.1f} mm, "
             f"foot {1000 * self.moved_m:.1f} mm, load {_newtons(self.force_n)} N "
@@ -213,6 +228,7 @@ class PullTestPrimitive(Primitive):
         cfg = self.settings
         self._step += 1
         self._step_issued_s = now_s
+        self._samples = []
         self.phase = "loading"
         self.commanded_m = cfg.max_displacement_m * self._step / cfg.steps
         target = self.foot_start_base + self.commanded_m * self.direction_base
