@@ -34,6 +34,14 @@ __all__ = [
     "stamp",
 ]
 
+# Digits kept: 1 um, 1e-9 per quaternion component (~2e-9 rad), 1e-7 rad (and rad/s, N·m):
+# far below one encoder tick (2 pi / 4096 = 1.5 mrad at the horn); the full doubles of noisy
+# readings compress poorly (60 s of noisy 50 Hz telemetry: 3.2 MB with them, 2.7 MB rounded,
+# 1.0 MB without these channels).
+_METRE_DIGITS = 6
+_QUATERNION_DIGITS = 9
+_ANGLE_DIGITS = 7
+
 WORLD_FRAME = "world"
 """The frame of the terrain clouds and the parent of ``base`` (W, z up)."""
 
@@ -160,22 +168,27 @@ def _quaternion(m: Sequence[Sequence[float]]) -> dict[str, float]:
     norm = math.sqrt(w * w + x * x + y * y + z * z)
     if w < 0.0:
         norm = -norm
-    return {"x": x / norm, "y": y / norm, "z": z / norm, "w": w / norm}
+    return _rounded({"x": x / norm, "y": y / norm, "z": z / norm, "w": w / norm})
+
+
+def _rounded(q: dict[str, float]) -> dict[str, float]:
+    return {k: round(v, _QUATERNION_DIGITS) for k, v in q.items()}
 
 
 def _about_z(angle: float) -> dict[str, float]:
-    return {"x": 0.0, "y": 0.0, "z": math.sin(angle / 2), "w": math.cos(angle / 2)}
+    return _rounded({"x": 0.0, "y": 0.0, "z": math.sin(angle / 2), "w": math.cos(angle / 2)})
 
 
 def _about_minus_y(angle: float) -> dict[str, float]:
     """A turn by ``angle`` about -y: the pitch axes (a positive angle lifts x toward +z)."""
-    return {"x": 0.0, "y": -math.sin(angle / 2), "z": 0.0, "w": math.cos(angle / 2)}
+    return _rounded({"x": 0.0, "y": -math.sin(angle / 2), "z": 0.0, "w": math.cos(angle / 2)})
 
 
 def _transform(parent: str, child: str, xyz: Sequence[float], rotation: dict[str, float],
                time: dict[str, int]) -> dict[str, Any]:
     return {"timestamp": time, "parent_frame_id": parent, "child_frame_id": child,
-            "translation": {"x": float(xyz[0]), "y": float(xyz[1]), "z": float(xyz[2])},
+            "translation": {k: round(float(v), _METRE_DIGITS) for k, v in zip("xyz", xyz,
+                                                                             strict=True)},
             "rotation": rotation}
 
 
@@ -231,7 +244,9 @@ class RobotFrames:
     def joint_states(telemetry: Mapping[str, Any], time_ns: int) -> dict[str, Any]:
         """A ``foxglove.JointStates`` of the snapshot: every servo's position [rad], velocity
         [rad/s] and torque [N·m] (joint side of the reducer)."""
-        joints = [{"name": str(j["name"]), "position": float(j["position_rad"]),
-                   "velocity": float(j["velocity_rad_s"]), "effort": float(j["torque_nm"])}
+        digits = _ANGLE_DIGITS
+        joints = [{"name": str(j["name"]), "position": round(float(j["position_rad"]), digits),
+                   "velocity": round(float(j["velocity_rad_s"]), digits),
+                   "effort": round(float(j["torque_nm"]), digits)}
                   for j in telemetry["joints"]]
         return {"timestamp": stamp(time_ns), "joints": joints}

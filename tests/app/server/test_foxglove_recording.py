@@ -123,14 +123,15 @@ def test_frames_are_the_urdfs_joints_and_end_at_the_kinematic_feet() -> None:
         by_pair = {(t["parent_frame_id"], t["child_frame_id"]): t for t in message["transforms"]}
         assert len(by_pair) == len(message["transforms"])  # one transform per frame
         assert {child for _, child in by_pair} == links  # every link, base from the world
-        np.testing.assert_allclose(_pose(by_pair[("world", "base")]), pose, atol=1e-12)
+        np.testing.assert_allclose(_pose(by_pair[("world", "base")]), pose, rtol=0, atol=1e-6)
         expected = _urdf_joint_transforms(urdf, positions)
         assert set(by_pair) - {("world", "base")} == set(expected)
         for pair, transform in expected.items():
-            np.testing.assert_allclose(_pose(by_pair[pair]), transform, atol=1e-12,
+            # exact but for the rounding to 1 um and 1e-9 per quaternion component
+            np.testing.assert_allclose(_pose(by_pair[pair]), transform, rtol=0, atol=1e-6,
                                        err_msg=str(pair))
             q = by_pair[pair]["rotation"]
-            assert abs(math.hypot(q["x"], q["y"], q["z"], q["w"]) - 1.0) < 1e-12
+            assert abs(math.hypot(q["x"], q["y"], q["z"], q["w"]) - 1.0) < 1e-8
         for limb in description.limbs:  # world -> ... -> foot is the FK foot in W
             chain, parent = pose.copy(), "base"
             for link in ("shoulder", "thigh", "shank", "gripper", "foot"):
@@ -138,9 +139,9 @@ def test_frames_are_the_urdfs_joints_and_end_at_the_kinematic_feet() -> None:
                 parent = f"{limb.name}_{link}"
             fk = limb_forward(limb, [positions[f"{limb.name}_{part}"] for part in PARTS])
             np.testing.assert_allclose(chain[:3, 3], pose[:3, :3] @ fk.foot_in_base + pose[:3, 3],
-                                       atol=1e-12)
+                                       atol=1e-5)
             np.testing.assert_allclose(chain[:3, 2], pose[:3, :3] @ fk.palm_normal_in_base,
-                                       atol=1e-12)  # the palm frame's z is the palm normal
+                                       atol=1e-7)  # the palm frame's z is the palm normal
         assert all(t["timestamp"] == {"sec": T0 // 10**9, "nsec": k}
                    for t in message["transforms"])
 
@@ -198,13 +199,13 @@ def test_recorder_writes_frames_joints_and_urdf_that_match_their_schemas(tmp_pat
     assert len(tf) == len(joints) == 31  # one of each per telemetry message, at its time
     for (ns, message), (positions, pose) in zip(tf, sent, strict=False):
         base = next(t for t in message["transforms"] if t["child_frame_id"] == "base")
-        np.testing.assert_allclose(_pose(base), pose, atol=1e-12)
+        np.testing.assert_allclose(_pose(base), pose, rtol=0, atol=1e-6)
         assert base["timestamp"] == {"sec": ns // 10**9, "nsec": ns % 10**9}
     assert not any(t["child_frame_id"] == "base" for t in tf[-1][1]["transforms"])
     for (_, message), (positions, _) in zip(joints, sent, strict=False):
         got = {j["name"]: j["position"] for j in message["joints"]}
         assert set(got) == set(p.JOINT_NAMES)
-        assert all(got[name] == positions[name] for name in positions)
+        assert all(abs(got[name] - positions[name]) <= 5e-8 for name in positions)
     assert {topic for topic, *_ in messages} == DERIVED_TOPICS | {
         "/telemetry", "/robot/description", "/robot_description"}
     assert DERIVED_TOPICS <= set(TOPICS)
@@ -248,12 +249,12 @@ def test_a_served_session_has_the_robot_on_the_terrain_in_foxglove_terms(
         snapshot = telemetry[ns]  # each frame set has its snapshot, at the same time
         by_child = {t["child_frame_id"]: t for t in message["transforms"]}
         world_base = _pose(by_child["base"])
-        np.testing.assert_allclose(world_base, np.asarray(snapshot["T_world_base"]), atol=1e-9)
+        np.testing.assert_allclose(world_base, np.asarray(snapshot["T_world_base"]), atol=1e-6)
         for limb in snapshot["limbs"]:
             pose = world_base
             for link in ("shoulder", "thigh", "shank", "gripper", "foot"):
                 pose = pose @ _pose(by_child[f"{limb['limb']}_{link}"])
             # the frame tree's foot is where the robot's own estimate puts it, on the wall
-            np.testing.assert_allclose(pose[:3, 3], limb["foot_world_m"], atol=1e-6)
+            np.testing.assert_allclose(pose[:3, 3], limb["foot_world_m"], atol=1e-5)
         checked += 1
     assert checked == len(telemetry) >= 20
