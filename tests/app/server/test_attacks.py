@@ -440,7 +440,7 @@ def test_a_healthy_controller_keeps_its_lease_under_every_attack(
     """Every flood of the issue at once (REST maps, invalid and deep frames, 16 MB frames,
     a crowd of connections, uploads), from a process of their own, for 15 s, while a scripted
     controller heartbeats at 10 Hz: it never loses its lease unless the whole machine paused."""
-    timeout = 1.0
+    timeout = 0.5  # the default: what the operator runs with
     server = server_factory(flat_wall=False, heartbeat_timeout_s=timeout, scoring_workers=1,
                             max_queued_jobs=1)
     operator = ScriptClient(server.ws_url, token=server.token, name="operator", heartbeat_s=0.1)
