@@ -137,7 +137,7 @@ class Demo:
 
     @property
     def url(self) -> str:
-        """The console's URL."""
+        """A one-time login link to the console (the browser that opens it may command)."""
         return self.console.url
 
     def close(self) -> None:

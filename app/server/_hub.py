@@ -273,15 +273,16 @@ class ServerHub:
 
     def _take_control(self, client: ClientSession, message: protocol.TakeControl,
                       now: float) -> None:
-        if self.tokens.throttled(client.address):
+        if not client.authenticated and self.tokens.throttled(client.address):
             self._ack(client, message.id, message.type, protocol.RefusalCode.RATE_LIMITED,
                       "too many wrong tokens from this address; try again later")
             client.close_soon()
             return
         if not self.lease.token_ok(message.token):
-            client.bad_tokens += 1
-            self.tokens.failed(client.address, f"take_control of {client.client_id} "
-                               f"({printable(client.name)})")
+            if not client.authenticated:  # a client that showed the token guesses nothing
+                client.bad_tokens += 1
+                self.tokens.failed(client.address, f"take_control of {client.client_id} "
+                                   f"({printable(client.name)})")
             self._ack(client, message.id, message.type, protocol.RefusalCode.BAD_TOKEN,
                       "control needs the token the server printed at start")
             if client.bad_tokens >= self.settings.bad_token_limit:

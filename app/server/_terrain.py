@@ -167,7 +167,7 @@ class TerrainService:
         self._queue: collections.deque[tuple[TerrainJob, Path]] = collections.deque()
         self._reserved = 0
         self._closed = False
-        self._map_cache: tuple[int, int, bytes] | None = None
+        self._map_cache: tuple[ScoredMap, int, bytes] | None = None
         self._map_lock = threading.Lock()
         self.latest: ScoredMap | None = None
 
@@ -251,7 +251,7 @@ class TerrainService:
         step = max(1, -(-scored.points_m.shape[0] // max_points))
         with self._map_lock:
             cached = self._map_cache
-            if cached is not None and cached[0] == id(scored) and cached[1] == step:
+            if cached is not None and cached[0] is scored and cached[1] == step:
                 return cached[2]
             body = json.dumps({
                 "name": scored.name,
@@ -263,7 +263,7 @@ class TerrainService:
                 "graspable": scored.graspable[::step].tolist(),
                 "seconds": scored.seconds,
             }, separators=(",", ":")).encode()
-            self._map_cache = (id(scored), step, body)
+            self._map_cache = (scored, step, body)
             return body
 
     def close(self) -> None:
