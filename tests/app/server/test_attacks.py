@@ -467,9 +467,12 @@ def test_a_healthy_controller_keeps_its_lease_under_every_attack(
         status = httpx.get(server.http_url + "/api/status", timeout=30).json()
     finally:
         operator.close()
-    for lost in losses:  # only a pause of the whole machine excuses a lost lease
+    # only the machine excuses a lost lease: a pause of the whole VM, or a run queue so long that
+    # a process of its own that only sleeps (the probe) waited over 0.15 s of the last 0.7 s to
+    # run (seen at a load average of 18 on 2 cores; today's code lost it with none at all)
+    for lost in losses:
         paused = pauses.within(lost - timeout - 0.2, lost)
-        assert paused > timeout - 0.3, f"lease lost at {lost - t0:.2f} s, host paused {paused} s"
+        assert paused > timeout - 0.35, f"lease lost at {lost - t0:.2f} s, host paused {paused} s"
     assert status["robot_running"] is True
     # the attacks ran (and were answered: a server that chokes on them answers few)
     assert counts["rest"] > 10 and counts["frames"] > 100 and counts["connections"] > 5, counts
