@@ -1,6 +1,6 @@
 """The server's hold on the robot: starts and stops the ``RobotSystem`` the settings ask for.
 
-With ``sim`` it starts ``robot.control.simulated_system``: the emulated servo chain on a pty
+With ``sim`` it starts ``robot.simulated.simulated_system``: the emulated servo chain on a pty
 with the climbing model behind it, driven through the real bus exactly as the real chain on
 ``serial_port`` would be. The simulated wall is the scored synthetic test field, a scan
 (``terrain_path``), or with ``flat_wall`` a flat wall that holds everywhere (no terrain).
@@ -22,15 +22,10 @@ from app.server._settings import ServerSettings
 from app.server._telemetry import preview_message
 from app.server._terrain import assess_from_viewpoint, load_scan
 from robot import RobotDescription, RobotError, load_robot_description
-from robot.control import (
-    CommandResult,
-    RobotState,
-    RobotSystem,
-    SimulatedRobotSystem,
-    simulated_system,
-)
+from robot.control import CommandResult, ControlSettings, RobotState, RobotSystem
 from robot.control import commands as robot_commands
-from robot.sim import ClimbingModel, EmulatedChain
+from robot.sim import ClimbingModel, EmulatedChain, WeakHolds
+from robot.simulated import SimulatedRobotSystem, simulated_system
 
 __all__ = ["RobotLink"]
 
@@ -89,9 +84,12 @@ class RobotLink:
         start = self.settings.start_on_wall_m
         if start is None:
             start = self._standable_start() if self.terrain is not None else (0.0, 0.0)
+        weak = WeakHolds(self.settings.sim_weak_hold_seed, self.settings.sim_weak_hold_fraction)
+        control = ControlSettings(release_closure=self.settings.sim_release_closure)
         return simulated_system(self.description, self.terrain,
                                 incline_deg=self.settings.incline_deg,
-                                baudrate=self.settings.baudrate, start_on_wall_m=start)
+                                baudrate=self.settings.baudrate, start_on_wall_m=start,
+                                weak_holds=weak, settings=control)
 
     def _standable_start(self) -> tuple[float, float]:
         """The place nearest the wall's origin where all four feet stand on scanned terrain

@@ -20,6 +20,7 @@ from fastapi import APIRouter, HTTPException, status
 from fastapi.responses import StreamingResponse
 
 from app.server._deps import AuthorizedDep, HubDep, SettingsDep
+from app.server._models import RecordingEntry, error_responses
 
 __all__ = ["router"]
 
@@ -50,7 +51,7 @@ def _regular_files(folder: Path) -> list[tuple[str, os.stat_result]]:
     return found[:_MAX_LISTED]
 
 
-@router.get("")
+@router.get("", response_model=list[RecordingEntry], responses=error_responses(401, 429))
 def list_recordings(settings: SettingsDep, _: AuthorizedDep) -> list[dict[str, Any]]:
     """Every ``.mcap`` file, newest first, with its size [bytes]."""
     return [{"name": name, "bytes": info.st_size, "modified_s": info.st_mtime}
@@ -70,7 +71,11 @@ def _chunks(fd: int, length: int) -> Iterator[bytes]:
         os.close(fd)
 
 
-@router.get("/{name}", response_class=StreamingResponse)
+@router.get("/{name}", response_class=StreamingResponse, responses={
+    200: {"content": {"application/octet-stream": {"schema": {"type": "string",
+                                                              "format": "binary"}}},
+          "description": "The session file (MCAP); the live one up to its last flush."},
+    **error_responses(401, 404, 429)})
 def download_recording(name: str, settings: SettingsDep, hub: HubDep,
                        _: AuthorizedDep) -> StreamingResponse:
     """One session file (the live one as far as it is flushed)."""

@@ -18,6 +18,7 @@ from fastapi import APIRouter, HTTPException, Query, Request, status
 from fastapi.responses import Response
 
 from app.server._deps import AuthorizedDep, SettingsDep, TerrainDep
+from app.server._models import TerrainJobSummary, TerrainMapResponse, error_responses
 from app.server._terrain import ScannerBusyError, TerrainJob, TerrainService
 
 __all__ = ["router"]
@@ -49,7 +50,13 @@ def _too_large(limit: int) -> HTTPException:
                          detail=f"scan larger than {limit} bytes")
 
 
-@router.post("", status_code=status.HTTP_202_ACCEPTED)
+@router.post("", status_code=status.HTTP_202_ACCEPTED, response_model=TerrainJobSummary,
+             responses=error_responses(401, 408, 413, 422, 429, 503), openapi_extra={
+                 "requestBody": {
+                     "required": True, "description": "The scan file's bytes (.pcd, .ply, .xyz, "
+                     ".csv or .npy, as ``filename`` says).",
+                     "content": {"application/octet-stream": {"schema": {"type": "string",
+                                                                         "format": "binary"}}}}})
 async def upload_scan(request: Request, terrain: TerrainDep, settings: SettingsDep,
                       _: AuthorizedDep,
                       filename: Annotated[str, Query(max_length=100)]) -> dict[str, Any]:
@@ -95,19 +102,20 @@ async def upload_scan(request: Request, terrain: TerrainDep, settings: SettingsD
     return job.summary()
 
 
-@router.get("/jobs")
+@router.get("/jobs", response_model=list[TerrainJobSummary])
 def list_jobs(terrain: TerrainDep) -> list[dict[str, Any]]:
     """Every scoring job of this session (the latest ones, bounded)."""
     return [job.summary() for job in terrain.jobs()]
 
 
-@router.get("/jobs/{job_id}")
+@router.get("/jobs/{job_id}", response_model=TerrainJobSummary, responses=error_responses(404))
 def job_status(job_id: str, terrain: TerrainDep) -> dict[str, Any]:
     """One job's state and progress (0..1)."""
     return _job_or_404(terrain, job_id).summary()
 
 
-@router.get("/jobs/{job_id}/map", response_class=Response)
+@router.get("/jobs/{job_id}/map", response_class=Response,
+            responses={200: {"model": TerrainMapResponse}, **error_responses(404, 409, 422)})
 def job_map(job_id: str, terrain: TerrainDep, settings: SettingsDep,
             max_points: Annotated[int | None, Query(ge=1)] = None) -> Response:
     """The graspability map a finished job produced (thinned to ``max_points``)."""
@@ -119,7 +127,8 @@ def job_map(job_id: str, terrain: TerrainDep, settings: SettingsDep,
     return Response(terrain.map_json(job.result, max_points), media_type="application/json")
 
 
-@router.get("/map", response_class=Response)
+@router.get("/map", response_class=Response,
+            responses={200: {"model": TerrainMapResponse}, **error_responses(404, 422)})
 def latest_map(terrain: TerrainDep, settings: SettingsDep,
                max_points: Annotated[int | None, Query(ge=1)] = None) -> Response:
     """The latest scored map (the simulated wall's at start, or the last upload's)."""

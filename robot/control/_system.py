@@ -16,6 +16,7 @@ import logging
 import math
 import threading
 import time
+from collections import deque
 from concurrent.futures import Future
 from typing import Any
 
@@ -40,10 +41,15 @@ from robot.control._joint_controller import (
 from robot.control._prediction import StancePredictor
 from robot.control._primitives import ServoReading
 from robot.control._settings import ControlSettings
-from robot.control._snapshot import build_state, servo_torque_limits_nm, stopped
+from robot.control._snapshot import (
+    build_state,
+    servo_power_figures,
+    servo_torque_limits_nm,
+    stopped,
+)
 from robot.control._state import FootholdPreview, RobotState
 from robot.control._state_estimator import Estimate, StateEstimator
-from robot.control._terrain import GraspabilityLookup
+from robot.control._terrain import KnownSurface
 from robot.control.commands import CommandResult, SetFoothold
 from robot.kinematics import limb_forward
 
@@ -57,8 +63,15 @@ REQUEST_ATTEMPTS = 5
 BUS_FAULT = "bus"
 """The fault entry that stands for the whole chain going silent (stale readings)."""
 
+START_SETTLE_S = 0.5
+"""The start-up pull tests wait this long [s] for the bus's readings to settle."""
+
 MAX_SKIPPED_SNAPSHOTS = 10
 """Consecutive snapshots with positions beyond where the robot can be that are ignored."""
+
+LOAD_WINDOW_S = 0.5
+"""The checks see each joint's peak measured torque over this long [s] (torque off counts a
+grip as unloaded only if it stayed so; shorter after start, the load is taken as unknown)."""
 
 
 def wall_base_pose(description: RobotDescription, incline_deg: float = 60.0) -> FloatArray:
@@ -85,11 +98,14 @@ class RobotSystem:
     ----------
     description : the robot.
     port, baudrate : the chain's device (a U2D2's ``/dev/ttyUSB0`` or an emulator's pty).
-    terrain : a scored terrain (``graspability.ScoredTerrain``) for the foothold previews.
+    terrain : a scored terrain (``graspability.ScoredTerrain``, in W) for the foothold previews
+        and the checks against the rock (footholds inside it or off the scan, base clearance).
     rate_hz : control and bus cycle rate [Hz].
     settings : controller tuning and safety margins.
     initial_T_world_base : where the robot is when it starts (4, 4); default
         :func:`wall_base_pose` for ``incline_deg``.
+    incline_deg : the wall's incline [deg]; the wall passes through W's origin (its plane is
+        the floor of every check against the rock).
     watchdog_s : the servos' Bus Watchdog [s]: they stop if the bus thread goes silent this
         long. Default the description's ``bus.watchdog_ms``.
     latency_timer_ms : the port's latency timer [ms], which sets the reply timeout. Default
@@ -118,11 +134,6 @@ class RobotSystem:
         self.rate_hz = rate_hz
         self.settings = settings or ControlSettings()
         self.terrain = terrain
-        self._lookup = (
-            GraspabilityLookup(terrain, description.gripper.grasp_search_radius_m)
-            if terrain is not None
-            else None
-        )
         initial = (
             wall_base_pose(description, incline_deg)
             if initial_T_world_base is None
@@ -139,7 +150,13 @@ class RobotSystem:
             description.bus.watchdog_ms / 1000.0 if watchdog_s is None else float(watchdog_s)
         )
         self.predictor = StancePredictor(description, self.settings.gravity_world)
-        self.controller = HighLevelController(description, self.settings, self.predictor)
+        self.surface = KnownSurface(
+            incline_deg, terrain, palm_radius_m=description.gripper.grasp_search_radius_m
+        )
+        self._lookup = self.surface.lookup
+        self.controller = HighLevelController(
+            description, self.settings, self.predictor, self.surface
+        )
         gripper_model = description.servo_model(description.gripper.model)
         self.estimator = StateEstimator(
             description, self.settings, self.predictor, initial,
@@ -149,6 +166,7 @@ class RobotSystem:
         )
         self._estimate: Estimate | None = None
         self._torque_limits = servo_torque_limits_nm(description)
+        self._standby_a, self._winding_ohm = servo_power_figures(description)
         self._ranges = position_ranges(description)
         self._lock = threading.RLock()
         self._stop = threading.Event()
@@ -165,6 +183,7 @@ class RobotSystem:
         self._known_faults: dict[str, tuple[str, ...]] = {}
         self._loop_error: BaseException | None = None
         self._skipped = 0
+        self._torque_history: deque[tuple[float, dict[str, float]]] = deque()
 
     # ---- lifecycle -----------------------------------------------------------------------
     def start(self) -> None:
@@ -373,7 +392,8 @@ class RobotSystem:
         self._skipped = 0
         now = time.monotonic()
         measured = {
-            name: ServoReading(states.positions_rad[name], states.currents_a[name])
+            name: ServoReading(states.positions_rad[name], states.currents_a[name],
+                               states.torques_nm.get(name, 0.0), states.timestamp_s)
             for name in states.positions_rad
         }
         faults = fault_flags(states)
@@ -383,33 +403,49 @@ class RobotSystem:
         with self._lock:
             self._finish_requests()
             if first:
-                estimate = self.estimator.start(measured)
+                estimate = self.estimator.start(measured, now)
+                if self.settings.pull_test_at_start:
+                    self.controller.queue_pull_tests(
+                        [limb for limb, g in estimate.grip.items() if g == "unverified"],
+                        not_before_s=now + START_SETTLE_S,
+                    )
             else:
-                estimate = self.estimator.update(measured, self.controller.intent)
+                estimate = self.estimator.update(
+                    measured, self.controller.intent, now_s=now,
+                    pull_results=self.controller.pull_results,
+                    busy=self.controller.busy_limbs,
+                )
             self._estimate = estimate
             for event in estimate.events:
-                self.controller.last_event = event
+                self.controller.report(event)
+            for slip in estimate.slips:  # a slip or a fall: freeze and hold, grips closed
+                self.controller.freeze(slip, now)
             new = sorted(set(faults) - set(self._known_faults))
             if new:
                 self.controller.freeze(
                     "servo fault on " + ", ".join(f"{n} ({', '.join(faults[n])})" for n in new)
                     + ": motion stopped",
-                    now,
+                    now, keep_pull_tests=True,  # queued pull tests wait for the recovery
                 )
             if BUS_FAULT in self._known_faults and BUS_FAULT not in faults and self.watchdog_s:
                 # the chain answers again; servos that heard nothing meanwhile stopped
-                self.controller.bus_requests.append(BusRequest("rearm"))
+                self.controller.request(BusRequest("rearm"))
             self._known_faults = faults
             limp = [name for name in faults if name in measured]
             follow = limp + (list(measured) if not self._torque_enabled else [])
-            goals = self.controller.step(now, measured)
-            self.controller.hold(measured, follow)  # a limp servo's goal follows it
-            for name in follow:
-                goals[name] = measured[name].position_rad
             self._view = ControlView(
                 now, {n: r.position_rad for n, r in measured.items()},
                 estimate.T_world_base, estimate.grip, faults, self._torque_enabled,
             )
+            self._torque_history.append((now, dict(states.torques_nm)))
+            while now - self._torque_history[0][0] > 2 * LOAD_WINDOW_S:
+                self._torque_history.popleft()
+            if not first:
+                self.controller.after_estimate(self._view)  # e.g. start a queued pull test
+            goals = self.controller.step(now, measured)
+            self.controller.hold(measured, follow)  # a limp servo's goal follows it
+            for name in follow:
+                goals[name] = measured[name].position_rad
             self._start_requests()
             if not first:
                 sendable = {n: q for n, q in goals.items() if n not in follow}
@@ -421,13 +457,13 @@ class RobotSystem:
                 torque_limits_nm=self._torque_limits, torque_enabled=self._torque_enabled,
                 swing_limb=self.controller.swing_limb, primitive=self.controller.primitive,
                 now_s=now, last_event=self.controller.last_event,
+                standby_current_a=self._standby_a, winding_ohm=self._winding_ohm,
             )
 
     # ---- bus requests --------------------------------------------------------------------
     def _start_requests(self) -> None:
         assert self._joints is not None
-        while self.controller.bus_requests:
-            request = self.controller.bus_requests.pop(0)
+        for request in self.controller.take_bus_requests():
             if request.kind == "reboot":
                 assert request.servo is not None
                 future = self._joints.reboot(request.servo)
@@ -454,13 +490,13 @@ class RobotSystem:
             retry = isinstance(error, BusError | ValueError)
             if retry and request.attempt < REQUEST_ATTEMPTS:
                 logger.info("%s of %s lost a reply (%s); trying again", request.kind, target, error)
-                self.controller.bus_requests.append(
+                self.controller.request(
                     BusRequest(request.kind, request.servo, request.attempt + 1)
                 )
                 continue
             if error is not None:
-                self.controller.last_event = f"{request.kind} of {target} failed: {error}"
-                logger.warning(self.controller.last_event)
+                self.controller.report(f"{request.kind} of {target} failed: {error}")
+                logger.warning("%s of %s failed: %s", request.kind, target, error)
                 if request.kind == "torque_on":
                     self._torque_enabled = False
                 continue
@@ -470,12 +506,12 @@ class RobotSystem:
             if request.kind == "rearm":  # housekeeping: the operator's last event stays
                 logger.info("servo watchdogs re-armed, goals resent")
                 continue
-            self.controller.last_event = f"{request.kind} of {target} done"
-            logger.info(self.controller.last_event)
+            self.controller.report(f"{request.kind} of {target} done")
+            logger.info("%s of %s done", request.kind, target)
             if request.kind == "reboot" and self.watchdog_s:
                 # the bus thread stood still while the servo booted: the others heard nothing
                 # and their watchdogs may have tripped
-                self.controller.bus_requests.append(BusRequest("rearm"))
+                self.controller.request(BusRequest("rearm"))
         self._pending = still
 
     # ---- snapshots -----------------------------------------------------------------------
@@ -483,7 +519,23 @@ class RobotSystem:
         if self._view is None:
             raise RuntimeError("no estimate yet")
         view = self._view
+        now = time.monotonic()
         return ControlView(
-            time.monotonic(), view.positions_rad, view.T_world_base, view.grip, view.faults,
-            view.torque_enabled,
+            now, view.positions_rad, view.T_world_base, view.grip, view.faults,
+            view.torque_enabled, self._peak_torques(now),
         )
+
+    def _peak_torques(self, now: float) -> dict[str, float]:
+        """Each joint's measured torque [N·m] of largest magnitude over the last
+        :data:`LOAD_WINDOW_S`; empty (unknown) until the loop has run that long."""
+        history = self._torque_history
+        if not history or now - history[0][0] < LOAD_WINDOW_S:
+            return {}
+        peak: dict[str, float] = {}
+        for when, torques in history:
+            if now - when > LOAD_WINDOW_S:
+                continue
+            for name, tau in torques.items():
+                if abs(tau) >= abs(peak.get(name, 0.0)):
+                    peak[name] = tau
+        return peak

@@ -25,8 +25,16 @@ def test_release_refused_below_three_grips_unless_overridden():
     refused = safety.check_release("limb_0", three, 0.05, LIMITS)
     assert not refused.accepted and refused.code == "too_few_grips"
     assert "2 grip" in refused.message and "override" in refused.message
-    overridden = safety.check_release("limb_0", three, math.nan, LIMITS, override=True)
-    assert overridden.accepted
+    overridden = safety.check_release("limb_0", three, 0.05, LIMITS, override=True)
+    assert overridden.accepted and "5.0 cm" in overridden.message
+
+
+@pytest.mark.parametrize("margin", [0.019, -0.03, math.nan])
+def test_the_override_never_skips_the_stability_check(margin):
+    three = ("limb_0", "limb_1", "limb_2")
+    refused = safety.check_release("limb_0", three, margin, LIMITS, override=True)
+    assert refused.code == "stability"
+    assert "even with the override" in refused.message and "limb_1, limb_2" in refused.message
 
 
 def test_release_of_the_last_grip_is_refused_even_with_override():
@@ -43,24 +51,6 @@ def test_release_refused_when_the_remaining_stance_is_not_stable_enough(margin):
 def test_release_of_an_open_limb_is_refused():
     result = safety.check_release("limb_1", ("limb_0", "limb_2", "limb_3"), 0.05, LIMITS)
     assert result.code == "limb_not_gripping"
-
-
-def test_reboot_only_when_the_other_three_grip_and_stay_stable():
-    faulted = {"limb_1_pitch1": ("overload",)}
-    carried = ("limb_0", "limb_2", "limb_3")
-    ok = safety.check_reboot("limb_1_pitch1", faulted, carried, 0.04, LIMITS)
-    assert ok.accepted
-    loose_stance = ("limb_0", "limb_1", "limb_2")
-    loose = safety.check_reboot("limb_1_pitch1", faulted, loose_stance, 0.04, LIMITS)
-    assert loose.code == "too_few_grips" and "limb_3" in loose.message
-    shaky = safety.check_reboot("limb_1_pitch1", faulted, ALL, 0.001, LIMITS)
-    assert shaky.code == "stability"
-
-
-def test_reboot_of_a_healthy_or_unknown_servo_is_refused():
-    assert safety.check_reboot("limb_0_yaw", {}, ALL, 0.1, LIMITS).code == "bad_command"
-    unknown = safety.check_reboot("limb_9_yaw", {"limb_9_yaw": ()}, ALL, 0.1, LIMITS)
-    assert unknown.code == "unknown_joint"
 
 
 def test_joint_limits_refusal_names_the_joint_in_degrees():
