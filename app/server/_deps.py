@@ -52,20 +52,19 @@ _BEARER = HTTPBearer(
 
 
 def _authorized(connection: HTTPConnection, settings: SettingsDep, hub: HubDep,
-                bearer: Annotated[HTTPAuthorizationCredentials | None, Depends(_BEARER)] = None
-                ) -> None:
+                credentials: Annotated[HTTPAuthorizationCredentials | None,
+                                       Depends(_BEARER)] = None) -> None:
     """Routes that change the server or read its recordings need ``Authorization: Bearer
     <control token>``; an address past its wrong-token limit gets 429 without a comparison,
-    and every wrong token is counted and logged."""
+    and every wrong token is counted and logged (sec, #9)."""
     address = connection.client.host if connection.client is not None else "?"
     if hub.tokens.throttled(address):
         raise HTTPException(status.HTTP_429_TOO_MANY_REQUESTS,
                             detail="too many wrong tokens from this address; try again later",
                             headers={"Retry-After": str(int(settings.bad_token_window_s))})
-    authorization = connection.headers.get("authorization")
-    scheme, _, token = (authorization or "").partition(" ")
-    if scheme.lower() != "bearer" or not token_matches(token, settings.token):
-        if authorization:
+    token = credentials.credentials if credentials is not None else ""
+    if credentials is None or not token_matches(token, settings.token):
+        if credentials is not None:
             hub.tokens.failed(address, printable(connection.url.path))
         raise HTTPException(status.HTTP_401_UNAUTHORIZED,
                             detail="send 'Authorization: Bearer <control token>'",

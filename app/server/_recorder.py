@@ -162,11 +162,11 @@ class SessionRecorder:
         self._frames: RobotFrames | None = None
         self.dropped = 0
         self.written = 0
-        self.derive_failures = 0
-        """Telemetry messages no frames could be computed from (logged once)."""
         self.flushed_bytes = 0
         """Bytes of the file that are flushed and fsynced, ending on a record boundary: what a
         download of the live file serves (a consistent, playable cut)."""
+        self.derive_failures = 0
+        """Telemetry messages no frames could be computed from (logged once)."""
 
     def start(self) -> None:
         """Create the file, write the header and the channels, start the writer thread."""

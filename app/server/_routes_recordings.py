@@ -74,7 +74,8 @@ def _chunks(fd: int, length: int) -> Iterator[bytes]:
 @router.get("/{name}", response_class=StreamingResponse, responses={
     200: {"content": {"application/octet-stream": {"schema": {"type": "string",
                                                               "format": "binary"}}},
-          "description": "The session file (MCAP)."}, **error_responses(401, 404, 429)})
+          "description": "The session file (MCAP); the live one up to its last flush."},
+    **error_responses(401, 404, 429)})
 def download_recording(name: str, settings: SettingsDep, hub: HubDep,
                        _: AuthorizedDep) -> StreamingResponse:
     """One session file (the live one as far as it is flushed)."""

@@ -50,15 +50,13 @@ def _too_large(limit: int) -> HTTPException:
                          detail=f"scan larger than {limit} bytes")
 
 
-_UPLOAD_BODY = {"requestBody": {
-    "required": True,
-    "description": "The scan file's bytes (.pcd, .ply, .xyz, .csv or .npy, as `filename` says).",
-    "content": {"application/octet-stream": {"schema": {"type": "string", "format": "binary"}}}}}
-"""The upload's body in OpenAPI (the route streams it itself, so FastAPI cannot see it)."""
-
-
 @router.post("", status_code=status.HTTP_202_ACCEPTED, response_model=TerrainJobSummary,
-             responses=error_responses(401, 408, 413, 422, 429, 503), openapi_extra=_UPLOAD_BODY)
+             responses=error_responses(401, 408, 413, 422, 429, 503), openapi_extra={
+                 "requestBody": {
+                     "required": True, "description": "The scan file's bytes (.pcd, .ply, .xyz, "
+                     ".csv or .npy, as ``filename`` says).",
+                     "content": {"application/octet-stream": {"schema": {"type": "string",
+                                                                         "format": "binary"}}}}})
 async def upload_scan(request: Request, terrain: TerrainDep, settings: SettingsDep,
                       _: AuthorizedDep,
                       filename: Annotated[str, Query(max_length=100)]) -> dict[str, Any]:
@@ -116,8 +114,8 @@ def job_status(job_id: str, terrain: TerrainDep) -> dict[str, Any]:
     return _job_or_404(terrain, job_id).summary()
 
 
-@router.get("/jobs/{job_id}/map", response_model=TerrainMapResponse,
-            responses=error_responses(404, 409, 422))
+@router.get("/jobs/{job_id}/map", response_class=Response,
+            responses={200: {"model": TerrainMapResponse}, **error_responses(404, 409, 422)})
 def job_map(job_id: str, terrain: TerrainDep, settings: SettingsDep,
             max_points: Annotated[int | None, Query(ge=1)] = None) -> Response:
     """The graspability map a finished job produced (thinned to ``max_points``)."""
@@ -129,7 +127,8 @@ def job_map(job_id: str, terrain: TerrainDep, settings: SettingsDep,
     return Response(terrain.map_json(job.result, max_points), media_type="application/json")
 
 
-@router.get("/map", response_model=TerrainMapResponse, responses=error_responses(404, 422))
+@router.get("/map", response_class=Response,
+            responses={200: {"model": TerrainMapResponse}, **error_responses(404, 422)})
 def latest_map(terrain: TerrainDep, settings: SettingsDep,
                max_points: Annotated[int | None, Query(ge=1)] = None) -> Response:
     """The latest scored map (the simulated wall's at start, or the last upload's)."""
