@@ -224,6 +224,13 @@ SERVER_SAMPLES: list[BaseModel] = [
                 stability_margin_m=0.04,
                 primitive=p.PrimitiveStatus(name="swing", limb="limb_0", progress=0.5),
                 swing_limb="limb_0", controlled=True, last_event="stopped"),
+    p.SimTruth(seq=3, time_s=1.5, sim_time_s=1.49, sim_lag_s=0.01, fallen=False,
+               T_world_base=((1.0, 0, 0, 0), (0, 1.0, 0, 0), (0, 0, 1.0, 0), (0, 0, 0, 1.0)),
+               grips=(p.SimGripTruth(limb="limb_0", state="gripped", foot_world_m=(0.2, 0.2, 0.0),
+                                     force_world_n=(0.0, 1.0, 20.0), load_n=20.0,
+                                     capacity_n=150.0, score=95.0, hold="sound"),),
+               supply_power_w=30.0, joint_torques_nm={"limb_0_pitch1": 1.5},
+               events=("limb_0 gripped",)),
 ]
 
 
