@@ -28,8 +28,27 @@ def score_colors(score_percent: npt.ArrayLike) -> npt.NDArray[np.uint8]:
     return np.rint(out).astype(np.uint8)
 
 
+LEGEND_MARKS: tuple[tuple[str, str], ...] = (
+    (f"color:rgb{GRASPABLE_RGB}", "◆ graspable: a click on it takes that point"),
+    ("color:rgb(0,200,80)", "● target: feasible"),
+    ("color:rgb(230,30,30)", "● target: not feasible"),
+    ("color:rgb(160,160,160)", "● target: being checked"),
+    ("color:rgb(60,60,60)", "○ numbered: steps taken · ● black: where the feet first gripped"),
+)
+"""The markers on the map, in the one legend (teleop, inspect and the README say the same)."""
+
+
+def legend_text(*, graspable_threshold: float | None = None) -> str:
+    """The legend as plain text (the README's words): colour scale, then the markers."""
+    rule = ("" if graspable_threshold is None
+            else f" (score ≥ {graspable_threshold:.0f} % and the gripper fits)")
+    return ("Colour = graspability score, dull blue (0 %) → green (50 %) → yellow (75 %) → "
+            "red (100 %). A high score alone is not graspable: only the magenta ◆ are"
+            f"{rule}. " + "; ".join(text for _, text in LEGEND_MARKS) + ".")
+
+
 def legend_html(*, graspable_threshold: float | None = None) -> str:
-    """An HTML colour bar with tick labels for the GUI panel (viser ``add_html``)."""
+    """An HTML colour bar with tick labels and the markers' meaning (viser ``add_html``)."""
     stops = ", ".join(f"rgb{c} {s:.0f}%" for s, c in SCORE_STOPS)
     def shift(s: float) -> str:
         return "0" if s <= 0 else ("-100%" if s >= 100 else "-50%")
@@ -39,17 +58,18 @@ def legend_html(*, graspable_threshold: float | None = None) -> str:
         f"{s:.0f}</span>"
         for s, _ in SCORE_STOPS
     )
-    note = ""
-    if graspable_threshold is not None:
-        note = (
-            f'<div style="margin-top:14px"><span style="color:rgb{GRASPABLE_RGB}">◆</span> '
-            f"graspable cluster (score ≥ {graspable_threshold:.0f} %)</div>"
-        )
+    rule = ("" if graspable_threshold is None
+            else f" (score ≥ {graspable_threshold:.0f} % and the gripper fits)")
+    marks = "".join(
+        f'<div><span style="{style}">{text[0]}</span>{text[1:]}</div>'
+        for style, text in LEGEND_MARKS
+    )
     return (
         '<div style="font-size:0.8em;padding:0 4px">'
-        "<div>graspability score (%)</div>"
+        "<div>graspability score (%): colour only, not a verdict</div>"
         f'<div style="height:12px;border-radius:3px;background:linear-gradient(90deg, {stops})">'
         "</div>"
         f'<div style="position:relative;height:1.2em">{ticks}</div>'
-        f"{note}</div>"
+        f'<div style="margin-top:6px">only the <span style="color:rgb{GRASPABLE_RGB}">◆</span>'
+        f" are graspable{rule}</div>{marks}</div>"
     )

@@ -33,11 +33,15 @@ class FootholdMarks:
         self.steps: list[StepRecord] = []
         self._initial_done = False
 
-    def show_target(self, point: npt.ArrayLike, state: str) -> None:
-        """Mark the foothold under preview; ``state`` is 'pending', 'ok' or 'bad'."""
+    def show_target(self, point: npt.ArrayLike, state: str, *,
+                    graspable: bool | None = None) -> None:
+        """Mark the foothold under preview; ``state`` is 'pending', 'ok' or 'bad'; the label
+        says graspable or NOT graspable as loudly as feasible."""
         color = {"pending": TARGET_PENDING_RGB, "ok": TARGET_OK_RGB}.get(state, TARGET_BAD_RGB)
         p = np.asarray(point, dtype=np.float64).reshape(3)
-        word = {"pending": "checking…", "ok": "foothold OK"}.get(state, "not feasible")
+        word = {"pending": "checking…", "ok": "feasible"}.get(state, "NOT feasible")
+        if graspable is not None and state != "pending":
+            word += " · graspable" if graspable else " · NOT GRASPABLE"
         with self._server.atomic():
             self._server.scene.add_icosphere("/footholds/target", radius=0.01, color=color,
                                              position=p)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -12,13 +14,15 @@ import viser
 
 from app import protocol
 
+from ._cluster_choices import UP_SLOPE_SEARCH_M, cluster_choices, cluster_point, nearest_graspable
 from ._faults_panel import FaultsPanel
 from ._footholds import FootholdMarks
 from ._limbs_panel import LimbsPanel
-from ._picking import nearest_point
 from ._plots_panel import PlotsPanel
+from ._refusals import Advice, advise, command_words
 from ._robot_link import RobotLink
 from ._robot_view import RobotView
+from ._status_strip import StatusStrip
 from ._teleop_panel import TeleopPanel, wall_axes
 from ._terrain_map import TerrainMap, surface_normal_at
 from ._terrain_panel import TerrainPanel
@@ -26,23 +30,32 @@ from ._terrain_panel import TerrainPanel
 logger = logging.getLogger(__name__)
 
 SCENE_RATE_HZ = 10.0
-COMMAND_WORDS: dict[str, str] = {
-    "set_foothold": "step", "preview_foothold": "foothold preview", "jog_limb": "jog",
-    "move_base": "base move", "grip": "grip", "release": "release", "stop": "stop",
-    "torque_off": "torque off", "torque_on": "torque on", "reboot_joint": "reboot",
-    "select_swing_limb": "swing limb selection", "take_control": "take control",
-}
+REACHED_MM = 15.0
+"""A finished swing whose foot is this close to the foothold has reached it [mm]."""
+SWING_START_WAIT_S = 30.0
+"""How long an accepted step may take to show its swing in telemetry (a busy host) [s]."""
+QUIET_ACCEPTS = frozenset({"heartbeat", "jog_limb", "preview_foothold", "select_swing_limb"})
+"""Accepted commands the strip does not announce (too frequent, or shown elsewhere)."""
 
 
-def preview_markdown(preview: protocol.FootholdPreview, local_score: float | None) -> str:
-    """The preview in words: reach, graspability, stability and torque margins, verdict."""
+def preview_markdown(preview: protocol.FootholdPreview, local_score: float | None,
+                     local_graspable: bool | None = None) -> str:
+    """The preview in words: a headline that says feasible *and* graspable (or not) as
+    loudly, then reach, graspability, stability and torque margins."""
     x, y, z = preview.point_world_m
-    lines = [f"**Foothold for {preview.limb}** at ({x:+.3f}, {y:+.3f}, {z:+.3f}) m", ""]
-    lines.append(f"- reachable: {'yes' if preview.reachable else '**no**'}")
     score = preview.graspability_score if preview.graspability_score is not None else local_score
+    graspable = preview.graspable if preview.graspable is not None else local_graspable
+    grasp_head = ("GRASPABLE" if graspable else "NOT GRASPABLE") if graspable is not None \
+        else "graspability unknown"
     if score is not None:
-        grasp = "" if preview.graspable is None else (
-            " (graspable)" if preview.graspable else " (**not graspable**)")
+        grasp_head += f" ({score:.0f} %)"
+    head = "FEASIBLE" if preview.feasible else "NOT FEASIBLE"
+    lines = [f"### {head} · {grasp_head}", "",
+             f"**Foothold for {preview.limb}** at ({x:+.3f}, {y:+.3f}, {z:+.3f}) m", ""]
+    lines.append(f"- reachable: {'yes' if preview.reachable else '**no**'}")
+    if score is not None:
+        grasp = "" if graspable is None else (
+            " (graspable)" if graspable else " (**NOT graspable**)")
         lines.append(f"- graspability: {score:.0f} %{grasp}")
     if preview.stability_margin_m is not None:
         lines.append(f"- predicted stability margin: {preview.stability_margin_m * 1000:.0f} mm")
@@ -53,11 +66,32 @@ def preview_markdown(preview: protocol.FootholdPreview, local_score: float | Non
             f"- smallest joint torque margin: {preview.min_torque_margin_nm:.2f} N·m{worst}"
         )
     lines.append("")
-    if preview.feasible:
+    if preview.feasible and graspable is False:
+        lines.append("**FEASIBLE but NOT GRASPABLE**: the gripper may not hold here. "
+                     "*Confirm step* asks once more before it moves.")
+    elif preview.feasible:
         lines.append("**FEASIBLE**: press *Confirm step* to move")
     else:
-        lines.append(f"**NOT FEASIBLE**: {preview.message or preview.code or 'refused'}")
+        advice = advise("set_foothold", preview.code, preview.message, preview.limb)
+        lines.append(f"**NOT FEASIBLE**: {advice.why}.  \n**Next:** {advice.next}")
+        if preview.message:
+            lines.append(f"  \n_robot: {preview.message}_")
     return "\n".join(lines)
+
+
+@dataclass
+class ActiveStep:
+    """The step in progress, as telemetry shows it: whether its swing has been seen, how far
+    it got (0..1) and what the robot last said; the line under the preview is told from it."""
+
+    number: int
+    limb: str
+    point: npt.NDArray[np.float64]
+    normal: npt.NDArray[np.float64]
+    since_s: float
+    seen_swing: bool = False
+    progress: float = 0.0
+    event: str = ""
 
 
 class TeleopApp:
@@ -72,8 +106,11 @@ class TeleopApp:
         self.status = server.gui.add_markdown("connecting to the robot…", order=-99)
         self.take_control = server.gui.add_button("Take control", visible=False, order=-98)
         self.take_control.on_click(self._on_take_control)
+        self.strip = StatusStrip(server, order=-97, on_way_out=self.way_out)
+        self._lock = threading.Lock()
+        self._limb_of: dict[str, str | None] = {}
         self.teleop = TeleopPanel(
-            server, link.send, link.next_id, on_confirm=self.confirm_step,
+            server, self.send, link.next_id, on_confirm=self.confirm_step,
             on_cancel=self.cancel_step, on_cluster=self.pick_cluster,
             on_select=self._on_select, on_step_up=self.pick_up_slope,
         )
@@ -87,14 +124,15 @@ class TeleopApp:
             self.terrain = TerrainPanel(server)
         self.robot = RobotView(server, urdf_text)
         self.footholds = FootholdMarks(server)
-        self._lock = threading.Lock()
         self._target: tuple[str, npt.NDArray[np.float64], npt.NDArray[np.float64]] | None = None
         self._preview_id: str | None = None
         self._preview_ok = False
-        self._steps: dict[str, tuple[str, tuple[float, float, float]]] = {}
-        self._active_step: tuple[int, str, npt.NDArray[np.float64]] | None = None
-        self._active_since = 0.0
-        self._active_moved = False
+        self._preview_graspable: bool | None = None
+        self._confirm_armed = False
+        self._steps: dict[str, tuple[str, tuple[float, float, float],
+                                     npt.NDArray[np.float64]]] = {}
+        self._active: ActiveStep | None = None
+        self._last_step: ActiveStep | None = None
         self.latest: protocol.Telemetry | None = None
         self._telemetry_event = threading.Event()
         self._closing = threading.Event()
@@ -113,6 +151,33 @@ class TeleopApp:
                                           daemon=True)
         self._renderer.start()
 
+    # ------------------------------------------------------------------ sending
+    def send(self, command: Any) -> str:
+        """Send ``command`` through the link, remembering the limb it is for (its ack's
+        words name it, whatever is selected by then)."""
+        limb = getattr(command, "limb", None)
+        with self._lock:
+            self._limb_of[str(command.id)] = None if limb is None else str(limb)
+            if len(self._limb_of) > 1000:  # acks that never came (a dropped link)
+                for key in list(self._limb_of)[:500]:
+                    self._limb_of.pop(key, None)
+        return self.link.send(command)
+
+    def way_out(self, key: str, limb: str | None) -> None:
+        """A way-out button of the status strip: ``grip_again``, ``release_again``,
+        ``torque_on``, ``resume_step``, ``take_control``."""
+        target = limb or self.teleop.limb_now()
+        if key == "grip_again":
+            self.teleop.grip_limb(target)
+        elif key == "release_again":
+            self.teleop.release_limb(target)
+        elif key == "torque_on":
+            self.send(protocol.TorqueOn(id=self.link.next_id()))
+        elif key == "resume_step":
+            self.resume_step()
+        elif key == "take_control":
+            self._on_take_control(None)
+
     # ------------------------------------------------------------------ terrain
     def set_terrain(self, terrain: TerrainMap) -> None:
         """Draw the scored map and list its clusters for the deterministic pick path."""
@@ -123,11 +188,25 @@ class TeleopApp:
             for client in self.server.get_clients().values():
                 self.terrain.frame_camera(None, client)
             self._framed = True
-        labels = []
-        for i, c in enumerate(terrain.clusters):
-            score, _, _ = terrain.score_at(c)
-            labels.append(f"#{i + 1} ({c[0]:+.2f}, {c[1]:+.2f}, {c[2]:+.2f}) {score:.0f} %")
-        self.teleop.set_clusters(tuple(labels))
+        self._list_clusters(force=True)
+
+    def _list_clusters(self, *, force: bool = False) -> None:
+        """The cluster picker, most useful first for the selected limb's foot."""
+        terrain, telemetry = self.terrain.terrain, self.latest
+        if terrain is None:
+            return
+        limb = self.teleop.limb_now()
+        foot = None
+        if telemetry is not None:
+            foot = next((t.foot_world_m for t in telemetry.limbs if t.limb == limb), None)
+        key = (limb, None if foot is None else tuple(np.round(foot, 2)), len(terrain.clusters))
+        if not force and key == getattr(self, "_clusters_key", None):
+            return
+        self._clusters_key = key
+        with self._lock:
+            pose = self.teleop.t_world_base
+        choices = cluster_choices(terrain, foot, wall_axes(pose), limb)
+        self.teleop.set_clusters(tuple(label for _, label in choices))
 
     # ------------------------------------------------------------------ foothold flow
     def _wall_normal(self) -> npt.NDArray[np.float64]:
@@ -135,26 +214,29 @@ class TeleopApp:
             pose = self.teleop.t_world_base
         return wall_axes(pose)["away"]
 
-    def request_preview(self, point_world: npt.ArrayLike) -> str | None:
-        """Ask the server what a step of the swing limb to ``point_world`` would do."""
+    def request_preview(self, point_world: npt.ArrayLike, limb: str | None = None) -> str | None:
+        """Ask the server what a step of ``limb`` (default: the selected one, read now) to
+        ``point_world`` would do."""
         terrain = self.terrain.terrain
         point = np.asarray(point_world, dtype=np.float64).reshape(3)
         if terrain is None:
             return None
         normal = surface_normal_at(terrain.scan_points, point, radius_m=0.02,
                                    toward=self._wall_normal())
-        limb = self.teleop.selected_limb
+        limb = limb or self.teleop.limb_now()
         message_id = self.link.next_id()
         with self._lock:
             self._target = (limb, point, normal)
             self._preview_id = message_id
             self._preview_ok = False
+            self._preview_graspable = None
+            self._confirm_armed = False
         self.preview_shown.clear()
-        self.teleop.confirm.disabled = True
+        self._show_confirm(enabled=False, graspable=True)
         self.teleop.cancel.disabled = False
         self.teleop.preview.content = f"_checking the foothold for {limb}…_"
         self.footholds.show_target(point, "pending")
-        self.link.send(protocol.PreviewFoothold(
+        self.teleop.send_for_limb(protocol.PreviewFoothold(
             id=message_id, limb=limb,  # type: ignore[arg-type]
             point_world_m=tuple(float(c) for c in point),  # type: ignore[arg-type]
             normal_world=tuple(float(c) for c in normal),  # type: ignore[arg-type]
@@ -162,17 +244,17 @@ class TeleopApp:
         return message_id
 
     def pick_cluster(self, index: int) -> None:
-        """Preview the scan point nearest graspable cluster ``index``."""
+        """Preview graspable cluster ``index`` at its graspable point (the marker's point)."""
         terrain = self.terrain.terrain
         if terrain is None or not 0 <= index < len(terrain.clusters):
             return
-        i = nearest_point(terrain.scan_points, terrain.clusters[index])
-        self.request_preview(terrain.scan_points[i])
+        self.request_preview(cluster_point(terrain, index))
 
     def pick_up_slope(self, distance_m: float) -> None:
-        """Preview the scan point ``distance_m`` up-slope of the swing limb's foot."""
+        """Preview the graspable point nearest ``distance_m`` up-slope of the selected
+        limb's foot (only graspable points are picked)."""
         terrain, telemetry = self.terrain.terrain, self.latest
-        limb = self.teleop.selected_limb
+        limb = self.teleop.limb_now()
         foot = None
         if telemetry is not None:
             foot = next((t.foot_world_m for t in telemetry.limbs if t.limb == limb), None)
@@ -183,40 +265,83 @@ class TeleopApp:
         with self._lock:
             pose = self.teleop.t_world_base
         target = np.asarray(foot) + wall_axes(pose)["up-slope"] * distance_m
-        self.request_preview(terrain.scan_points[nearest_point(terrain.scan_points, target)])
+        index = nearest_graspable(terrain, target, max_distance_m=UP_SLOPE_SEARCH_M)
+        if index is None:
+            self._notify("No graspable point there",
+                         f"no graspable point within {UP_SLOPE_SEARCH_M * 1000:.0f} mm of "
+                         f"{distance_m * 1000:.0f} mm up-slope of {limb}'s foot; try another "
+                         "distance or click a magenta ◆.", "yellow")
+            return
+        self.request_preview(terrain.points[index].astype(np.float64), limb)
+
+    def _show_confirm(self, *, enabled: bool, graspable: bool | None) -> None:
+        """Confirm's label says what a click does; a non-graspable one asks twice."""
+        with self._lock:
+            armed = self._confirm_armed
+        button = self.teleop.confirm
+        if graspable is False and armed:
+            button.label, button.color = "Really step onto NOT graspable rock", "red"
+        elif graspable is False:
+            button.label, button.color = "Confirm step (NOT graspable)…", "orange"
+        else:
+            button.label, button.color = "Confirm step", "green"
+        button.disabled = not enabled
 
     def confirm_step(self) -> None:
-        """Send the previewed step (only a feasible preview of the current target)."""
+        """Send the previewed step (only a feasible preview of the current target); a
+        non-graspable foothold needs a second, deliberate click."""
         with self._lock:
             target, ok = self._target, self._preview_ok
+            graspable, armed = self._preview_graspable, self._confirm_armed
         if target is None or not ok:
             self._notify("Nothing to confirm", "Pick a foothold and wait for a feasible preview.",
                          "yellow")
             return
-        limb, point, normal = target
+        if graspable is False and not armed:
+            with self._lock:
+                self._confirm_armed = True
+            self._show_confirm(enabled=True, graspable=False)
+            self._notify("NOT graspable", "The gripper may not hold there. Click "
+                         "'Really step onto NOT graspable rock' to go anyway, or pick another "
+                         "foothold.", "yellow")
+            return
+        self._send_step(*target)
+
+    def _send_step(self, limb: str, point: npt.NDArray[np.float64],
+                   normal: npt.NDArray[np.float64]) -> None:
         message_id = self.link.next_id()
         p = (float(point[0]), float(point[1]), float(point[2]))
         with self._lock:
-            self._steps[message_id] = (limb, p)
+            self._steps[message_id] = (limb, p, normal)
             self._preview_ok = False
-        self.teleop.confirm.disabled = True
-        self.link.send(protocol.SetFoothold(
+            self._confirm_armed = False
+        self._show_confirm(enabled=False, graspable=True)
+        self.teleop.send_for_limb(protocol.SetFoothold(
             id=message_id, limb=limb, point_world_m=p,  # type: ignore[arg-type]
             normal_world=tuple(float(c) for c in normal),  # type: ignore[arg-type]
         ))
+
+    def resume_step(self) -> None:
+        """Send the last step again (after a stop or a stall short of its foothold)."""
+        with self._lock:
+            last = self._last_step
+        if last is None:
+            return
+        self._send_step(last.limb, last.point, last.normal)
 
     def cancel_step(self) -> None:
         """Forget the target."""
         with self._lock:
             self._target, self._preview_id, self._preview_ok = None, None, False
-        self.teleop.confirm.disabled = True
+            self._confirm_armed = False
+        self._show_confirm(enabled=False, graspable=True)
         self.teleop.cancel.disabled = True
         self.teleop.preview.content = "_no foothold picked_"
         self.footholds.clear_target()
 
     def reboot(self, joint: str) -> None:
         """Ask the server to reboot ``joint`` (it checks the load is carried)."""
-        self.link.send(protocol.RebootJoint(id=self.link.next_id(), joint=joint))  # type: ignore[arg-type]
+        self.send(protocol.RebootJoint(id=self.link.next_id(), joint=joint))  # type: ignore[arg-type]
 
     # ------------------------------------------------------------------ viser callbacks
     def _on_scene_click(self, event: viser.SceneClickEvent) -> None:
@@ -229,12 +354,13 @@ class TeleopApp:
 
     def _on_select(self, _limb: str) -> None:
         self.cancel_step()
+        self._list_clusters()
 
-    def _on_take_control(self, _event: viser.GuiEvent) -> None:
+    def _on_take_control(self, _event: viser.GuiEvent | None) -> None:
         if self.link.token is None:
             self._notify("No token", "Start the console with --token to take control.", "red")
             return
-        self.link.send(protocol.TakeControl(id=self.link.next_id(), token=self.link.token))
+        self.send(protocol.TakeControl(id=self.link.next_id(), token=self.link.token))
 
     # ------------------------------------------------------------------ link callbacks
     def _notify(self, title: str, body: str, color: str = "red") -> None:
@@ -253,7 +379,7 @@ class TeleopApp:
             # the operator can go on, and say what happened.
             self._notify("Link hiccup: the robot stopped",
                          f"{lease.reason or 'control was lost'}; taking control back.", "yellow")
-            self.link.send(protocol.TakeControl(id=self.link.next_id(), token=self.link.token))
+            self.send(protocol.TakeControl(id=self.link.next_id(), token=self.link.token))
         role = "**You control the robot.**" if lease.role == "controller" else (
             "Observing" + (" (someone else controls)" if lease.controlled else ""))
         self.status.content = role + (f"  \n{lease.reason}" if lease.reason else "")
@@ -263,47 +389,68 @@ class TeleopApp:
         with self._lock:
             step = self._steps.pop(ack.id, None) if ack.id else None
             is_preview = ack.id is not None and ack.id == self._preview_id
+            limb = self._limb_of.pop(ack.id, None) if ack.id else None
         if ack.accepted:
             if step is not None:
-                record = self.footholds.add_step(*step)
+                record = self.footholds.add_step(step[0], step[1])
                 self.footholds.clear_target()
+                active = ActiveStep(record.number, record.limb,
+                                    np.asarray(record.point_world_m), step[2], time.monotonic())
                 with self._lock:
-                    self._active_step = (record.number, record.limb,
-                                         np.asarray(record.point_world_m))
-                    self._active_since, self._active_moved = time.monotonic(), False
-                self.teleop.preview.content = (
-                    f"step {record.number}: {record.limb} moving to the foothold")
+                    self._active = self._last_step = active
+                line = f"step {record.number}: {record.limb} moving to the foothold"
+                self.teleop.preview.content = line
+                self.strip.set_step_line(line)
             elif kind == "stop":
                 self._notify("Stopped", "Motion frozen; grippers stay closed, torque stays on.",
                              "blue")
+            if kind not in QUIET_ACCEPTS:
+                who = f" {limb}" if limb else ""
+                self.strip.show_accepted(
+                    f"{command_words(kind)}{who}: {ack.message or 'accepted'}")
             return
         if kind == "heartbeat":
             logger.info("heartbeat refused: %s", ack.message)
             return
-        what = COMMAND_WORDS.get(kind or "", kind or "command")
-        self._notify(f"Refused: {what}", ack.message or f"the server said {ack.code}")
+        advice = advise(kind, ack.code, ack.message, limb)
+        self._notify(advice.title, f"{advice.why}. Next: {advice.next}")
+        self.strip.show_refusal(advice, limb)
         if is_preview:
-            self.teleop.preview.content = f"**PREVIEW REFUSED**: {ack.message}"
+            self.teleop.preview.content = "**PREVIEW REFUSED**: " + advice.markdown()
             self.preview_shown.set()
 
     def _on_preview(self, preview: protocol.FootholdPreview) -> None:
+        terrain = self.terrain.terrain
+        local, local_ok = (terrain.score_at(preview.point_world_m)[:2] if terrain is not None
+                           else (None, None))
+        graspable = preview.graspable if preview.graspable is not None else local_ok
         with self._lock:
             if preview.id != self._preview_id:
                 return
             self._preview_ok = preview.feasible
-        terrain = self.terrain.terrain
-        local = terrain.score_at(preview.point_world_m)[0] if terrain is not None else None
-        self.teleop.preview.content = preview_markdown(preview, local)
-        self.footholds.show_target(preview.point_world_m, "ok" if preview.feasible else "bad")
-        self.teleop.confirm.disabled = not preview.feasible
+            self._preview_graspable = graspable
+            self._confirm_armed = False
+        self.teleop.preview.content = preview_markdown(preview, local, local_ok)
+        self.footholds.show_target(preview.point_world_m, "ok" if preview.feasible else "bad",
+                                   graspable=graspable)
+        self._show_confirm(enabled=preview.feasible, graspable=graspable)
         self.preview_shown.set()
 
     def _on_telemetry(self, telemetry: protocol.Telemetry) -> None:
-        """On the link's loop: keep it cheap (the heartbeat shares that loop)."""
+        """On the link's dispatch thread: keep it cheap; every frame counts for the step's
+        progress (the render loop sees one in five)."""
         pose = None if telemetry.T_world_base is None else np.asarray(telemetry.T_world_base)
         with self._lock:
             self.latest = telemetry
             self.teleop.t_world_base = pose
+            active = self._active
+            if active is not None:
+                p = telemetry.primitive
+                if p is not None and p.limb == active.limb and p.name.startswith("swing"):
+                    active.seen_swing = True
+                    active.progress = max(active.progress, p.progress)
+                elif active.seen_swing and telemetry.last_event:
+                    active.event = telemetry.last_event
         self.plots.add(telemetry)
         self._telemetry_event.set()
 
@@ -324,13 +471,14 @@ class TeleopApp:
             self._closing.wait(1.0 / SCENE_RATE_HZ)
 
     def _render(self, telemetry: protocol.Telemetry) -> None:
+        self.teleop.follow_robot_selection(telemetry.swing_limb)
         self.robot.update(telemetry)
         self.limbs.update(telemetry)
         self.faults.update(telemetry.faults)
-        self.plots.refresh()
-        if telemetry.swing_limb is not None:
-            self.teleop.set_selected(telemetry.swing_limb)
         self._show_reach(telemetry)
+        self.strip.update(telemetry)
+        self.plots.refresh()
+        self._list_clusters()
         self.footholds.mark_initial({
             limb.limb: limb.foot_world_m for limb in telemetry.limbs
             if limb.foot_world_m is not None and limb.grip == "gripped"
@@ -340,37 +488,46 @@ class TeleopApp:
             self._framed = True
 
     def _show_reach(self, telemetry: protocol.Telemetry) -> None:
-        """'N mm to go' for the step in progress, then 'reached' (the operator watches)."""
+        """The step line: moving (how far to go), reached (press Grip), or stopped short
+        (resume or pick again). 'Reached' needs the swing seen to its end and the foot at
+        the foothold; a stop or a stall mid-swing is never called reached."""
         with self._lock:
-            active = self._active_step
+            active = self._active
         if active is None:
             return
-        number, limb, point = active
-        foot = next((t.foot_world_m for t in telemetry.limbs if t.limb == limb), None)
+        foot = next((t.foot_world_m for t in telemetry.limbs if t.limb == active.limb), None)
         if foot is None:
             return
-        dist_mm = float(np.linalg.norm(np.asarray(foot) - point)) * 1000.0
-        moving = telemetry.primitive is not None and telemetry.primitive.limb == limb
-        if moving:
-            self._active_moved = True
-        elif not self._active_moved and time.monotonic() - self._active_since < 2.0:
-            return  # the swing has not started yet
-        if not moving and dist_mm < 15.0:
-            self.teleop.preview.content = (
-                f"step {number}: **{limb} reached the foothold** ({dist_mm:.0f} mm off); "
-                "press *Grip*")
-            with self._lock:
-                self._active_step = None
-        elif moving:
-            p = telemetry.primitive
-            progress = f", {p.name} {p.progress * 100:.0f} %" if p is not None else ""
-            self.teleop.preview.content = (
-                f"step {number}: {limb} moving, {dist_mm:.0f} mm to go{progress}")
+        dist_mm = float(np.linalg.norm(np.asarray(foot) - active.point)) * 1000.0
+        p = telemetry.primitive
+        moving = p is not None and p.limb == active.limb and p.name.startswith("swing")
+        waited = time.monotonic() - active.since_s
+        line: str
+        done = True
+        if moving and p is not None:
+            line = (f"step {active.number}: {active.limb} moving, {dist_mm:.0f} mm to go "
+                    f"({p.name} {p.progress * 100:.0f} %)")
+            done = False
+        elif not active.seen_swing and waited < SWING_START_WAIT_S:
+            line = f"step {active.number}: {active.limb} starting its swing…"
+            done = False
+        elif dist_mm < REACHED_MM and (active.progress >= 0.99 or not active.seen_swing):
+            line = (f"step {active.number}: **{active.limb} reached the foothold** "
+                    f"({dist_mm:.0f} mm off); press **Grip {active.limb}**")
         else:
-            self.teleop.preview.content = (
-                f"step {number}: {limb} stopped {dist_mm:.0f} mm from the foothold")
+            why = f" ({active.event})" if active.event else ""
+            line = (f"step {active.number}: **{active.limb} stopped at "
+                    f"{active.progress * 100:.0f} % of its swing**, {dist_mm:.0f} mm from the "
+                    f"foothold{why}: press **Resume step**, or pick another foothold")
+            self.strip.show_refusal(Advice(
+                f"Step {active.number} stopped short", f"{active.limb} is {dist_mm:.0f} mm "
+                "from the foothold", "press **Resume step** to go on, or pick another "
+                "foothold.", ("resume_step",), active.event), active.limb)
+        self.teleop.preview.content = line
+        self.strip.set_step_line(line)
+        if done:
             with self._lock:
-                self._active_step = None
+                self._active = None
 
     def close(self) -> None:
         """Stop the panels' threads (the link and the viser server are the caller's)."""

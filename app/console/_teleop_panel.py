@@ -29,6 +29,8 @@ JOG_RELEASE_S = 0.3
 """No renewal for this long means the button was released: send zero velocity."""
 
 INCLINE_DEG_DEFAULT = 60.0
+SELECT_WAIT_S = 3.0
+"""How long the operator's selection wins over telemetry that does not show it yet [s]."""
 
 
 def wall_axes(t_world_base: npt.ArrayLike | None) -> dict[str, npt.NDArray[np.float64]]:
@@ -72,7 +74,12 @@ class TeleopPanel:
         self._send = send
         self._next_id = next_id
         self._on_select = on_select
+        self._select_lock = threading.Lock()
         self.selected_limb: str = "limb_0"
+        self.server_swing_limb: str | None = None
+        self._pending_select: tuple[str, float] | None = None
+        """The swing limb the robot last reported (telemetry); a command for another limb
+        selects it first, in the same ordered stream."""
         self.t_world_base: npt.NDArray[np.float64] | None = None
         gui = server.gui
         self.stop = gui.add_button("STOP: freeze and hold", color="red",
@@ -101,15 +108,26 @@ class TeleopPanel:
             self.confirm.on_click(lambda _e: on_confirm())
             self.cancel.on_click(lambda _e: on_cancel())
             with gui.add_folder("Gripper of the swing limb"):
-                self.grip = gui.add_button("Grip", color="teal", icon=viser.Icon.HAND_GRAB)
-                self.release = gui.add_button("Release", color="orange",
+                self.grip = gui.add_button("Grip limb_0", color="teal",
+                                           icon=viser.Icon.HAND_GRAB)
+                self.release = gui.add_button("Release limb_0", color="orange",
                                               icon=viser.Icon.HAND_MOVE)
                 self.override = gui.add_checkbox(
-                    "Allow release with fewer than 3 grips", False,
-                    hint="Still refused unless the remaining grips keep the robot stable.",
+                    "Allow release with fewer than 3 grips (once)", False,
+                    hint="Still refused unless the remaining grips keep the robot stable; "
+                         "unticked again after one release.",
                 )
             self.grip.on_click(self._on_grip)
             self.release.on_click(self._on_release)
+            # The base move sits in the Step tab too: a gait cycle needs no tab switch.
+            with gui.add_folder("Base (all grips hold)"):
+                self.base_step_mm = gui.add_number("Base step (mm)", 20.0, min=1.0, max=99.0,
+                                                   step=1.0)
+                self.base_buttons: dict[str, viser.GuiButtonHandle] = {}
+                for key in ("up-slope", "down-slope", "left", "right"):
+                    button = gui.add_button(f"Move base {key}")
+                    button.on_click(self._base_callback(key))
+                    self.base_buttons[key] = button
         with tabs.add_tab("Jog", viser.Icon.ARROWS_MOVE):
             gui.add_markdown("Hold a button to move the swing limb's foot; let go to stop.")
             self.jog_speed_mm_s = gui.add_slider("Jog speed (mm/s)", min=1, max=49, step=1,
@@ -121,14 +139,6 @@ class TeleopPanel:
                 button = gui.add_button(f"Jog {label}")
                 button.on_hold(self._jog_callback(key), callback_hz=JOG_RENEW_HZ)
                 self.jog_buttons[key] = button
-            with gui.add_folder("Base (all grips hold)"):
-                self.base_step_mm = gui.add_number("Base step (mm)", 20.0, min=1.0, max=99.0,
-                                                   step=1.0)
-                self.base_buttons: dict[str, viser.GuiButtonHandle] = {}
-                for key in ("up-slope", "down-slope", "left", "right"):
-                    button = gui.add_button(f"Move base {key}")
-                    button.on_click(self._base_callback(key))
-                    self.base_buttons[key] = button
             with gui.add_folder("Torque", expand_by_default=False):
                 self.torque_confirm = gui.add_checkbox("I mean it: cut torque", False)
                 self.torque_off = gui.add_button("Torque off (all servos)", color="red")
@@ -139,6 +149,7 @@ class TeleopPanel:
         self._jog_lock = threading.Lock()
         self._jog_last = 0.0
         self._jog_active = False
+        self._jog_limb = "limb_0"
         self._closing = threading.Event()
         self._watchdog = threading.Thread(target=self._jog_watchdog, name="jog-watchdog",
                                           daemon=True)
@@ -146,16 +157,57 @@ class TeleopPanel:
 
     # -------------------------------------------------------------- selection and step
     def set_selected(self, limb: str) -> None:
-        """Show ``limb`` as the swing limb (from a click or from telemetry)."""
-        if limb != self.selected_limb or "limb" not in self.selected.content:
+        """Show ``limb`` as the swing limb (the operator's click, or the robot's own change)."""
+        with self._select_lock:
+            changed = limb != self.selected_limb or "limb" not in self.selected.content
             self.selected_limb = limb
-            self.selected.content = f"swing limb: **{limb} ({LIMB_LABELS.get(limb, '')})**"
+        if changed:
+            label = LIMB_LABELS.get(limb, "")
+            self.selected.content = f"swing limb: **{limb} ({label})**"
+            self.grip.label = f"Grip {limb}"
+            self.release.label = f"Release {limb}"
+
+    def follow_robot_selection(self, swing_limb: str | None, now_s: float | None = None) -> None:
+        """Take the robot's swing limb when the robot changes it. While the operator's own
+        selection is on its way (until telemetry shows it, at most :data:`SELECT_WAIT_S`),
+        telemetry sent before it arrived must not undo it."""
+        now = time.monotonic() if now_s is None else now_s
+        with self._select_lock:
+            if self._pending_select is not None:
+                limb, since = self._pending_select
+                if swing_limb != limb and now - since < SELECT_WAIT_S:
+                    return
+                self._pending_select = None
+            previous, self.server_swing_limb = self.server_swing_limb, swing_limb
+        if swing_limb is not None and swing_limb != previous:
+            self.set_selected(swing_limb)
+
+    def limb_now(self) -> str:
+        """The selected limb, read once at the moment of a click."""
+        with self._select_lock:
+            return self.selected_limb
+
+    def _select_on_robot(self, limb: str) -> None:
+        """Send a selection of ``limb`` unless the robot has (or is about to have) it."""
+        with self._select_lock:
+            expected = (self._pending_select[0] if self._pending_select is not None
+                        else self.server_swing_limb)
+            if expected == limb:
+                return
+            self._pending_select = (limb, time.monotonic())
+        self._send(protocol.SelectSwingLimb(id=self._next_id(), limb=limb))  # type: ignore[arg-type]
+
+    def send_for_limb(self, command: Any) -> str:
+        """Send a command for ``command.limb``, selecting that limb first if the robot has
+        another one as its swing limb (both go out in order on the one socket)."""
+        self._select_on_robot(str(command.limb))
+        return self._send(command)
 
     def _on_limb_button(self, event: viser.GuiEvent) -> None:
         label = str(event.target.value)
         limb = next(name for name, text in LIMB_LABELS.items() if text == label)
         self.set_selected(limb)
-        self._send(protocol.SelectSwingLimb(id=self._next_id(), limb=limb))  # type: ignore[arg-type]
+        self._select_on_robot(limb)
         self._on_select(limb)
 
     def _on_cluster_change(self, on_cluster: Callable[[int], None]) -> None:
@@ -174,11 +226,22 @@ class TeleopPanel:
         self._send(protocol.Stop(id=self._next_id()))
 
     def _on_grip(self, _event: viser.GuiEvent) -> None:
-        self._send(protocol.Grip(id=self._next_id(), limb=self.selected_limb))  # type: ignore[arg-type]
+        self.grip_limb(self.limb_now())
 
     def _on_release(self, _event: viser.GuiEvent) -> None:
-        self._send(protocol.Release(id=self._next_id(), limb=self.selected_limb,  # type: ignore[arg-type]
-                                    override_min_grips=bool(self.override.value)))
+        self.release_limb(self.limb_now())
+
+    def grip_limb(self, limb: str) -> str:
+        """Close ``limb``'s gripper (the limb fixed by the caller, at the click)."""
+        return self.send_for_limb(protocol.Grip(id=self._next_id(), limb=limb))  # type: ignore[arg-type]
+
+    def release_limb(self, limb: str) -> str:
+        """Open ``limb``'s gripper; the fewer-grips override applies to this release only."""
+        override = bool(self.override.value)
+        if override:
+            self.override.value = False  # type: ignore[misc]
+        return self.send_for_limb(protocol.Release(
+            id=self._next_id(), limb=limb, override_min_grips=override))  # type: ignore[arg-type]
 
     def _on_torque_off(self, event: viser.GuiEvent) -> None:
         if not self.torque_confirm.value:
@@ -209,11 +272,13 @@ class TeleopPanel:
         def callback(_event: viser.GuiEvent) -> None:
             v = jog_velocity(wall_axes(self.t_world_base)[key],
                              float(self.jog_speed_mm_s.value) / 1000.0)
+            limb = self.limb_now()
             with self._jog_lock:
                 self._jog_last = time.monotonic()
                 self._jog_active = True
-            self._send(protocol.JogLimb(id=self._next_id(), limb=self.selected_limb,  # type: ignore[arg-type]
-                                        velocity_world_m_s=v))
+                self._jog_limb = limb
+            self.send_for_limb(protocol.JogLimb(id=self._next_id(), limb=limb,  # type: ignore[arg-type]
+                                                velocity_world_m_s=v))
         return callback
 
     def _jog_watchdog(self) -> None:
@@ -222,8 +287,9 @@ class TeleopPanel:
                 released = self._jog_active and time.monotonic() - self._jog_last > JOG_RELEASE_S
                 if released:
                     self._jog_active = False
+                limb = self._jog_limb
             if released:
-                self._send(protocol.JogLimb(id=self._next_id(), limb=self.selected_limb,  # type: ignore[arg-type]
+                self._send(protocol.JogLimb(id=self._next_id(), limb=limb,  # type: ignore[arg-type]
                                             velocity_world_m_s=(0.0, 0.0, 0.0)))
 
     def close(self) -> None:

@@ -9,6 +9,7 @@ import numpy as np
 import numpy.typing as npt
 import viser
 
+from ._cluster_choices import cluster_point
 from ._colormap import GRASPABLE_RGB, legend_html, score_colors
 from ._downsample import display_indices
 from ._picking import pick_point_along_ray
@@ -53,6 +54,8 @@ class TerrainPanel:
         self._lock = threading.Lock()
         self._map: TerrainMap | None = None
         self._pick_points = np.zeros((0, 3), dtype=np.float32)
+        self._markers = np.zeros((0, 3), dtype=np.float64)
+        self._marker_radius_m = 0.006
         self.legend = server.gui.add_html(
             legend_html(graspable_threshold=graspable_threshold), order=order
         )
@@ -81,6 +84,10 @@ class TerrainPanel:
         colors = score_colors(terrain.score_percent[cand_idx])
         size_m = float(max(terrain.voxel_size_m, 0.001))
         pick = np.concatenate([scan, cand]).astype(np.float32)
+        # Each marker is drawn at the graspable point it stands for: a click on it takes it.
+        markers = np.array([cluster_point(terrain, i) for i in range(len(terrain.clusters))],
+                           dtype=np.float64).reshape(-1, 3)
+        marker_size = max(0.012, 5 * size_m)
         with self._server.atomic():
             if has_scan:
                 self._scan_handle = self._server.scene.add_point_cloud(
@@ -96,9 +103,9 @@ class TerrainPanel:
                 precision="float32", point_shape="circle", point_shading="flat",
             )
             self._server.scene.add_point_cloud(
-                "/terrain/clusters", terrain.clusters.astype(np.float32).reshape(-1, 3),
-                GRASPABLE_RGB, point_size=max(0.012, 5 * size_m), precision="float32",
-                point_shape="diamond", point_shading="flat",
+                "/terrain/clusters", markers.astype(np.float32), GRASPABLE_RGB,
+                point_size=marker_size, precision="float32", point_shape="diamond",
+                point_shading="flat",
             )
         if graspable_threshold is not None:
             self.legend.content = legend_html(graspable_threshold=graspable_threshold)
@@ -111,19 +118,35 @@ class TerrainPanel:
         with self._lock:
             self._map = terrain
             self._pick_points = pick
+            self._markers = markers
+            self._marker_radius_m = marker_size / 2.0
         logger.info("terrain shown: %d scan, %d candidates", len(scan), len(cand))
 
     def pick(
         self, ray_origin: npt.ArrayLike, ray_direction: npt.ArrayLike
     ) -> npt.NDArray[np.float64] | None:
-        """The drawn scan point (3,) m nearest the camera along the ray, or None if missed."""
+        """What a click ray hits (3,) m, or None if it missed: a graspable marker (◆) the
+        ray passes through wins (it is drawn over the rock, and stands for a graspable
+        point); otherwise the drawn scan point nearest the camera along the ray."""
         with self._lock:
             pts, terrain = self._pick_points, self._map
+            markers, marker_radius = self._markers, self._marker_radius_m
         if terrain is None:
             return None
+        if len(markers):
+            hit = pick_point_along_ray(markers, ray_origin, ray_direction,
+                                       radius_m=marker_radius)
+            if hit is not None:
+                return np.asarray(markers[hit], dtype=np.float64)
         radius = max(terrain.voxel_size_m * 2.0, 0.003)
         idx = pick_point_along_ray(pts, ray_origin, ray_direction, radius_m=radius)
         return None if idx is None else pts[idx].astype(np.float64)
+
+    @property
+    def markers(self) -> npt.NDArray[np.float64]:
+        """Where the graspable markers are drawn (C, 3) m: each a graspable scored point."""
+        with self._lock:
+            return self._markers.copy()
 
     def frame_camera(
         self,

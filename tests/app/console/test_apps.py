@@ -83,7 +83,7 @@ def test_infeasible_preview_keeps_confirm_off_and_confirm_refuses(teleop: Teleop
 
 
 def test_cluster_pick_previews_the_scan_point_at_the_cluster(teleop: TeleopApp) -> None:
-    assert teleop.teleop.clusters.options[1].startswith("#1 (+0.10")
+    assert teleop.teleop.clusters.options[1].startswith("#1 · 95 %")
     teleop.pick_cluster(0)
     assert teleop._target is not None
     np.testing.assert_allclose(teleop._target[1], (0.1, 0.0, 0.0), atol=1e-6)
@@ -92,7 +92,7 @@ def test_cluster_pick_previews_the_scan_point_at_the_cluster(teleop: TeleopApp) 
 
 
 def test_accepted_step_is_numbered_on_the_map(teleop: TeleopApp) -> None:
-    teleop._steps["c9"] = ("limb_1", (0.1, 0.0, 0.0))
+    teleop._steps["c9"] = ("limb_1", (0.1, 0.0, 0.0), np.array([0.0, 0.0, 1.0]))
     teleop._on_ack(protocol.Ack(id="c9", command="set_foothold", accepted=True), "set_foothold")
     assert [s.number for s in teleop.footholds.steps] == [1]
     assert "step 1: limb_1" in teleop.teleop.preview.content

@@ -43,9 +43,9 @@ def test_click_a_foothold_step_grip_refusal_stop_then_play_it_back(  # noqa: PLR
               30, "limb_0 gripping at start")
 
         # A refusal in plain words: gripping a limb that already grips.
-        page.click_button("Grip")
-        page.wait_text("Refused: grip", 10)
-        page.wait_text("already gripping", 5)
+        page.click_button("Grip limb_0")
+        page.wait_text("Grip refused (limb_0)", 10)  # on the status strip, no tab switch
+        page.wait_text("already grips the rock", 5)
 
         page.click_button("0 front-left")
         page.click_button("Release")
@@ -86,7 +86,7 @@ def test_click_a_foothold_step_grip_refusal_stop_then_play_it_back(  # noqa: PLR
         foot_now = np.array(next(t.foot_world_m for t in reached.limbs if t.limb == "limb_0"))
         assert np.linalg.norm(foot_now - point) < 0.015
 
-        page.click_button("Grip")
+        page.click_button("Grip limb_0")
         _wait(lambda: _grip_of(console, "limb_0") == "gripped", 60, "limb_0 gripped again",
               acks)
         page.tab("Limbs")

@@ -74,7 +74,10 @@ def test_score_colors_follow_the_stops_and_clip() -> None:
 
 def test_legend_names_the_threshold() -> None:
     assert "≥ 60 %" in legend_html(graspable_threshold=60)
-    assert "graspable" not in legend_html()
+    assert "≥" not in legend_html()
+    # One legend everywhere: the markers are explained even without a threshold.
+    assert "graspable: a click on it takes that point" in legend_html()
+    assert "not feasible" in legend_html()
 
 
 def test_display_indices_keep_flagged_points_and_cap() -> None:

@@ -32,7 +32,30 @@ def test_preview_refused_says_why_and_uses_local_score() -> None:
     text = preview_markdown(_preview(reachable=False, feasible=False, code="unreachable",
                                      message="foot 0.41 m from the shoulder, reach 0.33 m"), 55.0)
     assert "reachable: **no**" in text and "55 %" in text
-    assert "NOT FEASIBLE**: foot 0.41 m from the shoulder" in text
+    # The operator's words first, what to press next, and the robot's figures as detail.
+    assert "NOT FEASIBLE**: limb_2's foot cannot get there" in text
+    assert "**Next:** pick a foothold nearer the foot" in text
+    assert "foot 0.41 m from the shoulder" in text
+
+
+def test_preview_says_not_graspable_as_loudly_as_feasible() -> None:
+    text = preview_markdown(_preview(graspability_score=61.0, graspable=False), None)
+    assert text.startswith("### FEASIBLE · NOT GRASPABLE (61 %)")
+    assert "FEASIBLE but NOT GRASPABLE" in text
+    ok = preview_markdown(_preview(graspability_score=96.0, graspable=True), None)
+    assert ok.startswith("### FEASIBLE · GRASPABLE (96 %)")
+    # Without the server's verdict, the local map's decides.
+    local = preview_markdown(_preview(), 40.0, False)
+    assert local.startswith("### FEASIBLE · NOT GRASPABLE (40 %)")
+
+
+def test_a_closing_limb_preview_offers_grip_not_release() -> None:
+    """Issue #10 item 1: 'limb_0 is closing; release it before you swing it' sent the
+    operator to Release (refused: not gripping) for minutes; the way out is Grip."""
+    text = preview_markdown(_preview(feasible=False, code="limb_gripping",
+                                     message="limb_2 is closing; release it before you "
+                                             "swing it"), None)
+    assert "Grip again" in text
 
 
 def test_limbs_markdown_marks_swing_limb_and_slip() -> None:
