@@ -2,15 +2,24 @@
 
 viser callbacks run in viser's thread pool and must never block; they call :meth:`RobotLink.send`,
 which hands the message to this loop with ``asyncio.run_coroutine_threadsafe`` and returns the
-command id at once. Everything the server says is handed to listener callbacks on this loop's
-thread (they must be quick: they update viser handles, which only queue messages).
+command id at once.
+
+The loop thread does only socket I/O: it receives frames, sends commands and the heartbeat.
+Everything the server says is parsed and handed to the listener callbacks on a second thread
+(``robot-link-dispatch``), so no work of the UI (parsing 50 telemetry frames a second,
+drawing, a slow listener) can delay a heartbeat: a UI that falls behind drops stale telemetry
+frames (never acks, previews or lease changes), and the server keeps seeing the operator. The
+dispatch thread runs at a lower scheduling priority than the loop thread.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import itertools
 import logging
+import os
+import queue
 import threading
 import time
 from collections.abc import Callable
@@ -28,6 +37,17 @@ logger = logging.getLogger(__name__)
 HEARTBEAT_PERIOD_S = 0.05
 """Four times inside the server's 0.2 s requirement: a loaded machine stalls threads."""
 RECONNECT_PERIOD_S = 1.0
+UI_NICENESS = 5
+"""How much lower the UI's threads are scheduled than the link's I/O thread (``nice``)."""
+_TELEMETRY_PREFIX = '{"type":"telemetry"'
+
+
+def lower_thread_priority(niceness: int = UI_NICENESS) -> None:
+    """Schedule the calling thread ``niceness`` steps lower (Linux: per-thread nice), so the
+    link's heartbeat thread wins the CPU on a busy machine; a no-op where not supported."""
+    with contextlib.suppress(AttributeError, OSError):
+        tid = threading.get_native_id()
+        os.setpriority(os.PRIO_PROCESS, tid, os.getpriority(os.PRIO_PROCESS, tid) + niceness)
 
 
 @dataclass
@@ -77,10 +97,18 @@ class RobotLink:
         self._stopping = False
         self._last_beat = 0.0
         self._last_gap_log = 0.0
+        self.max_heartbeat_gap_s = 0.0
+        """Longest gap between two heartbeats while controlling [s] (for tests and bench)."""
+        self.dropped_telemetry = 0
+        """Stale telemetry frames the dispatch thread skipped because newer ones waited."""
+        self._inbox: queue.SimpleQueue[str | bytes | None] = queue.SimpleQueue()
+        self._dispatcher = threading.Thread(target=self._dispatch_loop,
+                                            name="robot-link-dispatch", daemon=True)
 
     # ------------------------------------------------------------------ any thread
     def start(self) -> None:
-        """Start the link thread; returns at once (``connected`` tells when it is up)."""
+        """Start the link threads; returns at once (``connected`` tells when it is up)."""
+        self._dispatcher.start()
         self._thread.start()
 
     def stop(self) -> None:
@@ -90,6 +118,9 @@ class RobotLink:
         if self._loop.is_running():
             self._loop.call_soon_threadsafe(self._cancel_all)
         self._thread.join(timeout=3.0)
+        self._inbox.put(None)
+        if self._dispatcher.is_alive():
+            self._dispatcher.join(timeout=3.0)
 
     def next_id(self) -> str:
         """A fresh command id (``c1``, ``c2``, ...)."""
@@ -172,7 +203,7 @@ class RobotLink:
             heartbeat = asyncio.create_task(self._heartbeat(ws))
             try:
                 async for raw in ws:
-                    self._handle(raw)
+                    self._inbox.put(raw)  # parsed and dispatched on the dispatch thread
                     # Buffered frames may not yield to the loop: beat from here too.
                     await self._beat_if_due(ws)
             finally:
@@ -182,6 +213,7 @@ class RobotLink:
         now = time.monotonic()
         if self.role == "controller" and now - self._last_beat >= HEARTBEAT_PERIOD_S:
             gap = now - self._last_beat if self._last_beat else 0.0
+            self.max_heartbeat_gap_s = max(self.max_heartbeat_gap_s, gap)
             if gap > 0.3 and now - self._last_gap_log > 10.0:  # at most one line per 10 s
                 self._last_gap_log = now
                 logger.warning("heartbeat gap %.2f s (the server stops the robot at %.1f s)",
@@ -193,6 +225,32 @@ class RobotLink:
         while True:
             await self._beat_if_due(ws)
             await asyncio.sleep(HEARTBEAT_PERIOD_S / 2)
+
+    # ------------------------------------------------------------------ dispatch thread
+    def _dispatch_loop(self) -> None:
+        """Parse and dispatch what the loop received, in order; of the telemetry frames
+        waiting at once only the newest is handled (the UI fell behind: the older ones are
+        stale). Acks, previews and lease changes are never skipped."""
+        lower_thread_priority()
+        while True:
+            batch = [self._inbox.get()]
+            while not self._inbox.empty():
+                batch.append(self._inbox.get_nowait())
+            newest = max((i for i, item in enumerate(batch)
+                          if item is not None and self._is_telemetry(item)), default=-1)
+            for i, item in enumerate(batch):
+                if item is None:
+                    return
+                if i != newest and self._is_telemetry(item):
+                    self.dropped_telemetry += 1
+                    continue
+                self._handle(item)
+
+    @staticmethod
+    def _is_telemetry(raw: str | bytes) -> bool:
+        head = raw[:len(_TELEMETRY_PREFIX)]
+        return (head.decode(errors="replace") if isinstance(head, bytes) else head) \
+            == _TELEMETRY_PREFIX
 
     def _handle(self, raw: str | bytes) -> None:
         try:

@@ -20,7 +20,7 @@ from ._footholds import FootholdMarks
 from ._limbs_panel import LimbsPanel
 from ._plots_panel import PlotsPanel
 from ._refusals import Advice, advise, command_words
-from ._robot_link import RobotLink
+from ._robot_link import RobotLink, lower_thread_priority
 from ._robot_view import RobotView
 from ._status_strip import StatusStrip
 from ._teleop_panel import TeleopPanel, wall_axes
@@ -455,7 +455,9 @@ class TeleopApp:
         self._telemetry_event.set()
 
     def _render_loop(self) -> None:
-        """Draw the newest snapshot at most :data:`SCENE_RATE_HZ` times a second."""
+        """Draw the newest snapshot at most :data:`SCENE_RATE_HZ` times a second (scheduled
+        below the link's heartbeat thread)."""
+        lower_thread_priority()
         while not self._closing.is_set():
             if not self._telemetry_event.wait(0.2):
                 continue

@@ -224,7 +224,7 @@ def start_sim(tmp_path: Path) -> Iterator[Any]:
     def _start(**env: str) -> SimServer:
         server = SimServer(recordings_dir=tmp_path / "recordings",
                            extra_env={"LIMBERO_HEARTBEAT_TIMEOUT_S": "1.5", **env})
-        server.start(timeout_s=90)
+        server.start(timeout_s=300)  # a 2-core machine shared by many test runs: 100 s seen
         servers.append(server)
         return server
 
