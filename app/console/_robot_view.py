@@ -20,6 +20,8 @@ logger = logging.getLogger(__name__)
 GRAVITY_WORLD = np.array([0.0, 0.0, -9.81])
 """W's gravity (docs/architecture.md); the scan frame of the robot's terrain is W."""
 
+ROBOT_RGBA = (0.45, 0.52, 0.68, 0.45)
+"""The robot's colour and opacity: see-through, so nothing it stands over is hidden."""
 SUPPORT_RGB = (0, 200, 80)
 UNSTABLE_RGB = (230, 30, 30)
 GRIP_RGB: dict[str, tuple[int, int, int]] = {
@@ -70,8 +72,9 @@ class RobotView:
         if self._urdf is not None:
             return
         try:
+            # Translucent: the footholds and markers under a leg or gripper stay visible.
             drawn = ViserUrdf(self._server, load_urdf(urdf_text),  # type: ignore[arg-type]
-                              root_node_name="/robot")
+                              root_node_name="/robot", mesh_color_override=ROBOT_RGBA)
         except Exception as exc:
             logger.warning("robot URDF not drawn: %s", exc)
             return

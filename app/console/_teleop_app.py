@@ -14,6 +14,7 @@ import viser
 
 from app import protocol
 
+from ._camera import CameraRig
 from ._cluster_choices import UP_SLOPE_SEARCH_M, cluster_choices, cluster_point, nearest_graspable
 from ._faults_panel import FaultsPanel
 from ._footholds import FootholdMarks
@@ -122,6 +123,9 @@ class TeleopApp:
             self.plots = PlotsPanel(server)
         with self.teleop.tabs.add_tab("Map", viser.Icon.MAP):
             self.terrain = TerrainPanel(server)
+        self.camera = CameraRig(server, order=-90, overview=self.overview,
+                                swing_foot=self._swing_foot,
+                                axes=lambda: wall_axes(self.teleop.t_world_base))
         self.robot = RobotView(server, urdf_text)
         self.footholds = FootholdMarks(server)
         self._target: tuple[str, npt.NDArray[np.float64], npt.NDArray[np.float64]] | None = None
@@ -136,7 +140,6 @@ class TeleopApp:
         self.latest: protocol.Telemetry | None = None
         self._telemetry_event = threading.Event()
         self._closing = threading.Event()
-        self._framed = False
         self._was_controller = False
         self.preview_shown = threading.Event()
         if terrain is not None:
@@ -183,12 +186,22 @@ class TeleopApp:
         """Draw the scored map and list its clusters for the deterministic pick path."""
         first = self.terrain.terrain is None
         self.terrain.show(terrain)
-        if first:
-            self.terrain.frame_camera()
-            for client in self.server.get_clients().values():
-                self.terrain.frame_camera(None, client)
-            self._framed = True
+        if first and not self.camera.placed:  # no robot yet: the map, until it comes
+            self.overview()
         self._list_clusters(force=True)
+
+    def overview(self) -> None:
+        """Every camera on the whole map (the 'Overview' view)."""
+        self.terrain.frame_camera()
+        for client in self.server.get_clients().values():
+            self.terrain.frame_camera(None, client)
+
+    def _swing_foot(self) -> npt.NDArray[np.float64] | None:
+        telemetry, limb = self.latest, self.teleop.limb_now()
+        if telemetry is None:
+            return None
+        foot = next((t.foot_world_m for t in telemetry.limbs if t.limb == limb), None)
+        return None if foot is None else np.asarray(foot, dtype=np.float64)
 
     def _list_clusters(self, *, force: bool = False) -> None:
         """The cluster picker, most useful first for the selected limb's foot."""
@@ -485,9 +498,8 @@ class TeleopApp:
             limb.limb: limb.foot_world_m for limb in telemetry.limbs
             if limb.foot_world_m is not None and limb.grip == "gripped"
         })
-        if not self._framed and self.terrain.terrain is None and telemetry.T_world_base:
-            self.terrain.look_at_base(telemetry.T_world_base)
-            self._framed = True
+        if telemetry.T_world_base is not None:
+            self.camera.update_base(np.asarray(telemetry.T_world_base)[:3, 3])
 
     def _show_reach(self, telemetry: protocol.Telemetry) -> None:
         """The step line: moving (how far to go), reached (press Grip), or stopped short

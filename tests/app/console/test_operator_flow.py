@@ -308,3 +308,33 @@ def test_a_swing_not_yet_seen_is_not_called_stopped(app: tuple[TeleopApp, list[A
     teleop._show_reach(arrived)
     assert "reached the foothold** (4 mm off); press **Grip limb_0**" in \
         teleop.teleop.preview.content
+
+
+# ---------------------------------------------------------------- the camera
+
+
+def _clearance(camera: np.ndarray, target: np.ndarray, foot: np.ndarray,
+               away: np.ndarray) -> float:
+    """Smallest distance [m] between the sightline camera→target and the limb's gripper,
+    taken as the segment from the foot 0..100 mm out of the wall."""
+    ts = np.linspace(0.0, 1.0, 400)[:, None]
+    sight = camera + (target - camera) * ts
+    grip = foot + away * np.linspace(0.0, 0.10, 50)[:, None]
+    return float(np.min(np.linalg.norm(sight[:, None, :] - grip[None, :, :], axis=2)))
+
+
+def test_the_climbing_view_sees_the_terrain_up_slope_of_a_foot() -> None:
+    """Issue #10 item 3: from the old default view (out of the wall and down-slope) the
+    terrain 20–110 mm up-slope of a foot was hidden under its own gripper."""
+    from app.console._camera import above_behind  # noqa: PLC0415
+
+    axes = wall_axes(None)  # the 60° wall
+    foot = np.array([0.1, 0.2, 0.3])
+    for ahead_mm in (20, 50, 110):
+        target = foot + axes["up-slope"] * ahead_mm / 1000
+        camera, _ = above_behind(foot, axes, 0.9)
+        assert _clearance(camera, target, foot, axes["away"]) > 0.012, ahead_mm
+    # the old view: 0.9 m mostly out of the wall, tilted to look up the wall from below
+    old = foot + (axes["away"] * 0.9 + axes["down-slope"] * 0.45) * 0.9
+    target = foot + axes["up-slope"] * 0.05
+    assert _clearance(old, target, foot, axes["away"]) < 0.012
