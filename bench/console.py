@@ -6,7 +6,11 @@ The click is timed in the page, as the operator sees it: from the pointer going 
 animation frame after the preview's text entered the DOM. The same click timed from this
 process (playwright's click and a poll every animation frame) adds the CDP round trips.
 
-    .venv/bin/python bench/console.py [--clicks 10]
+With ``--gait`` it then runs the browser test that drives a whole gait cycle through the UI
+(four steps and a base move, no tab switch: tests/app/console/test_browser_gait.py) and
+prints its operator actions and time per step beside the paper's 3.8 minutes per step.
+
+    .venv/bin/python bench/console.py [--clicks 10] [--gait | --gait-only]
 """
 
 from __future__ import annotations
@@ -26,6 +30,10 @@ import time
 from playwright.sync_api import sync_playwright
 
 from app.console._demo import free_port
+
+PAPER_MINUTES_PER_STEP = 3.8
+"""LIMBERO paper: mean time per step of its teleoperated climb."""
+GAIT_TEST = "tests/app/console/test_browser_gait.py"
 
 CHROMIUM_ARGS = [
     "--headless", "--no-sandbox", "--enable-unsafe-swiftshader", "--disable-gpu",
@@ -96,13 +104,48 @@ def _pick_cost_ms() -> tuple[int, float]:
     return len(pts), statistics.median(samples)
 
 
+def gait_figures() -> int:
+    """Run the gait-cycle browser test; print its actions and time per step by the paper's."""
+    repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    t0 = time.monotonic()
+    run = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-s", "-p", "no:cacheprovider", GAIT_TEST],
+        cwd=repo, capture_output=True, text=True, check=False,
+    )
+    lines = [line for line in run.stdout.splitlines() if line.startswith("gait:")]
+    if run.returncode != 0 or not lines:
+        print(run.stdout[-4000:])
+        print(f"gait cycle failed (exit {run.returncode})")
+        return 1
+    print(f"gait cycle through the UI (four steps and a base move, no tab switch; "
+          f"{time.monotonic() - t0:.0f} s with the server start):")
+    steps = []
+    for line in lines:
+        print("  " + line[len("gait: "):])
+        m = re.match(r"gait: step \S+: (\d+) operator actions, ([\d.]+) s", line)
+        if m:
+            steps.append((int(m.group(1)), float(m.group(2))))
+    if steps:
+        actions = statistics.mean(a for a, _ in steps)
+        minutes = statistics.mean(t for _, t in steps) / 60.0
+        print(f"per step: {actions:.1f} operator actions, {minutes:.2f} min "
+              f"(paper: {PAPER_MINUTES_PER_STEP} min per step; simulated robot, this host)")
+    return 0
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--clicks", type=int, default=10)
+    parser.add_argument("--gait", action="store_true",
+                        help="then drive a gait cycle through the UI and print its figures")
+    parser.add_argument("--gait-only", action="store_true",
+                        help="only the gait cycle")
     parser.add_argument("--cold", action="store_true",
                         help="start the demo with an empty field cache (a first run on a new "
                              "machine builds the synthetic field: ~1.7 s more)")
     args = parser.parse_args()
+    if args.gait_only:
+        return gait_figures()
     n_pick, pick_ms = _pick_cost_ms()  # builds the field, so a warm cache unless --cold
     port = free_port()
     workdir = tempfile.mkdtemp(prefix="bench-console-")
@@ -199,7 +242,7 @@ def main() -> int:
     print(f"click -> preview seen from the benchmark (playwright click + rAF poll): median "
           f"{median:.0f} ms, min {min(times_ms):.0f} ms, max {max(times_ms):.0f} ms; "
           f"{refused} answered with a refusal, {misses} clicks missed the map")
-    return 0
+    return gait_figures() if args.gait else 0
 
 
 if __name__ == "__main__":

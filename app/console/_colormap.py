@@ -29,11 +29,12 @@ def score_colors(score_percent: npt.ArrayLike) -> npt.NDArray[np.uint8]:
 
 
 LEGEND_MARKS: tuple[tuple[str, str], ...] = (
-    (f"color:rgb{GRASPABLE_RGB}", "◆ graspable: a click on it takes that point"),
-    ("color:rgb(0,200,80)", "● target: feasible"),
-    ("color:rgb(230,30,30)", "● target: not feasible"),
-    ("color:rgb(160,160,160)", "● target: being checked"),
-    ("color:rgb(60,60,60)", "○ numbered: steps taken · ● black: where the feet first gripped"),
+    (f"color:rgb{GRASPABLE_RGB}", "◆ magenta: graspable (a click on it takes that point)"),
+    ("color:rgb(0,200,80)", "● green: the foothold under preview is feasible"),
+    ("color:rgb(230,30,30)", "● red: it is not feasible"),
+    ("color:rgb(160,160,160)", "● grey: it is being checked"),
+    ("color:rgb(150,150,150)", "● white, numbered: the steps taken"),
+    ("color:rgb(10,10,10)", "● black: where the feet first gripped"),
 )
 """The markers on the map, in the one legend (teleop, inspect and the README say the same)."""
 
@@ -42,9 +43,9 @@ def legend_text(*, graspable_threshold: float | None = None) -> str:
     """The legend as plain text (the README's words): colour scale, then the markers."""
     rule = ("" if graspable_threshold is None
             else f" (score ≥ {graspable_threshold:.0f} % and the gripper fits)")
-    return ("Colour = graspability score, dull blue (0 %) → green (50 %) → yellow (75 %) → "
-            "red (100 %). A high score alone is not graspable: only the magenta ◆ are"
-            f"{rule}. " + "; ".join(text for _, text in LEGEND_MARKS) + ".")
+    return ("The colour is the graspability score, dull blue (0 %) → green (50 %) → yellow "
+            "(75 %) → red (100 %); a high score alone is not graspable: only the magenta ◆ "
+            f"are{rule}. " + "; ".join(text for _, text in LEGEND_MARKS) + ".")
 
 
 def legend_html(*, graspable_threshold: float | None = None) -> str:

@@ -145,6 +145,13 @@ def advise(  # noqa: PLR0911, PLR0912 (one table of cases, read top to bottom)
         return out("a joint would be loaded past its safe torque",
                    "pick a foothold nearer the shoulder, or move the base closer to the feet "
                    "first.")
+    if code in {"inside_terrain", "off_scan"}:
+        where = "inside the rock" if code == "inside_terrain" else "off the scanned map"
+        return out(f"that foothold lies {where}",
+                   "pick a point on the drawn rock (a magenta ◆ is safest).")
+    if code == "terrain_clearance":
+        return out("the body would come too close to the rock or the wall on the way",
+                   "move the base a shorter way, or along the wall rather than into it.")
     if code in {"unreachable", "joint_limit"}:
         return out(f"{who}'s foot cannot get there", "pick a foothold nearer the foot.")
     if code == "too_fast":

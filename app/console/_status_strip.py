@@ -11,6 +11,7 @@ its own name, so new states from the robot appear without a console change.
 
 from __future__ import annotations
 
+import re
 import threading
 import time
 from collections.abc import Callable
@@ -35,9 +36,13 @@ STUCK_AFTER_S = 6.0
 or open takes 1–3 s)."""
 
 GRIP_WORDS: dict[str, str] = {
-    "gripped": "🟢 **gripping**", "closing": "🟠 closing…", "opening": "🟠 opening…",
-    "open": "⚪ **open**", "slipping": "🔴 **SLIPPING**", "unknown": "🟣 unknown",
+    "open": "⚪ **open**", "closing": "🟠 closing…", "opening": "🟠 opening…",
+    "unverified": "🟡 **unverified** (closed, pull test pending)",
+    "verified": "🟢 **verified**", "slipped": "🔴 **SLIPPED**",
+    "gripped": "🟢 **gripping**", "slipping": "🔴 **SLIPPING**", "unknown": "🟣 unknown",
 }
+"""Every grip state the protocol has (issue #11's open / closing / unverified / verified /
+slipped, and the older gripped / slipping of recordings made before it)."""
 
 
 def grip_words(grip: str) -> str:
@@ -74,6 +79,12 @@ class StripState:
     refusal_limb: str | None = None
     accepted: str = ""
     step_line: str = ""
+
+
+def fault_key(fault: protocol.FaultReport) -> tuple[str, str]:
+    """What makes two reports the same fault: source and code without its figures ('no
+    fresh servo readings for 2.1 s' and '... for 2.3 s' are one fault, listed once)."""
+    return fault.source, re.sub(r"\d+(\.\d+)?", "#", fault.code)
 
 
 def stuck_limbs(state: StripState, now_s: float) -> dict[str, str]:
@@ -200,7 +211,7 @@ class StatusStrip:
                 old = self.state.grip_since.get(limb.limb)
                 if old is None or old[0] != limb.grip:
                     self.state.grip_since[limb.limb] = (limb.grip, now)
-            active = {(f.source, f.code): f for f in telemetry.faults}
+            active = {fault_key(f): f for f in telemetry.faults}
             faults = {k: (v[0], k in active) for k, v in self.state.faults.items()}
             faults.update({k: (f, True) for k, f in active.items()})
             self.state.faults = faults

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
-from app.console._colormap import SCORE_STOPS, legend_html, score_colors
+from app.console._colormap import SCORE_STOPS, legend_html, legend_text, score_colors
 from app.console._downsample import display_indices, local_origin
 from app.console._picking import nearest_point, pick_point_along_ray
 from app.console._plot_buffer import RollingSeries, window_before
@@ -76,7 +78,7 @@ def test_legend_names_the_threshold() -> None:
     assert "≥ 60 %" in legend_html(graspable_threshold=60)
     assert "≥" not in legend_html()
     # One legend everywhere: the markers are explained even without a threshold.
-    assert "graspable: a click on it takes that point" in legend_html()
+    assert "magenta: graspable (a click on it takes that point)" in legend_html()
     assert "not feasible" in legend_html()
 
 
@@ -168,3 +170,10 @@ def test_thin_window_keeps_the_last_30_s_newest_sample_and_caps_points() -> None
     assert np.all(np.diff(t_out) > 0)
     short = thin_window((t[:10], t[:10]), window_s=30.0, max_points=400)
     assert len(short[0]) == 10
+
+
+def test_the_readme_has_the_consoles_one_legend() -> None:
+    """Issue #10 item 4: the README said 'red = graspable'; graspable is the magenta ◆."""
+    readme = " ".join((Path(__file__).parents[3] / "README.md").read_text().split())
+    assert legend_text() in readme
+    assert "red = graspable" not in readme

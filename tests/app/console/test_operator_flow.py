@@ -123,6 +123,12 @@ def test_faults_stay_on_the_strip_until_acknowledged(app: tuple[TeleopApp, list[
     assert "limb_2_pitch1" in teleop.strip.text.content and teleop.strip.acknowledge.visible
     teleop.strip.update(_telemetry())  # the fault cleared (a reboot): still listed
     assert "limb_2_pitch1** (cleared)" in teleop.strip.text.content
+    stall = {"source": "bus", "code": "no fresh servo readings for 2.1 s", "message": "m"}
+    teleop.strip.update(_telemetry(faults=(stall,)))
+    teleop.strip.update(_telemetry(faults=({**stall, "code": "no fresh servo readings for "
+                                                     "2.3 s"},)))
+    assert teleop.strip.text.content.count("**bus**") == 1  # one stall, listed once
+    teleop.strip.update(_telemetry())
     teleop.strip.acknowledge_faults()
     assert "limb_2_pitch1" not in teleop.strip.text.content
     assert not teleop.strip.acknowledge.visible

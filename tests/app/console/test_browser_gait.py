@@ -1,0 +1,232 @@
+"""A whole gait cycle through the console in headless Chromium, as an operator does it: four
+steps (each limb released, a foothold picked up-slope, confirmed, gripped) and a base move,
+all from the Step tab and the status strip (no tab switch), against the real server on the
+emulated chain and the scored synthetic field.
+
+Every click and every number typed is an operator action; the test counts them per step and
+prints them with the time per step (``bench/console.py --gait`` reads these lines and sets
+them beside the paper's 3.8 minutes per step). Waits are on the robot's state, generous, and
+no time is asserted: the machine may be busy.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from app.console._cli_console import ConsoleSession
+from app.console._demo import SimServer
+from app.console._limbs_panel import LIMB_LABELS
+
+pytestmark = [pytest.mark.browser, pytest.mark.slow, pytest.mark.timeout(3000)]
+
+GAIT_ORDER = ("limb_0", "limb_3", "limb_1", "limb_2")
+"""Front-left, front-right, rear-left, rear-right: one limb at a time, the front ones first."""
+STEP_TRIES_MM = ("40", "30", "50", "20", "60")
+"""The up-slope distances an operator tries, in order, until a preview is feasible."""
+WAIT_S = 300.0
+MAX_WAYS_OUT = 6
+"""How many times the operator takes a way out the strip offers before giving up."""
+
+
+@dataclass
+class StepLog:
+    """One step's operator actions, wall time [s] and what happened."""
+
+    what: str
+    actions: int = 0
+    seconds: float = 0.0
+    notes: list[str] = field(default_factory=list)
+
+
+class Operator:
+    """Clicks and types in the page, counting each as one operator action."""
+
+    def __init__(self, page: Any, console: ConsoleSession,
+                 acks: list[tuple[str | None, bool, str]]) -> None:
+        self.page = page
+        self.console = console
+        self.acks = acks
+        self.log: StepLog | None = None
+
+    def refusals(self) -> list[tuple[str | None, bool, str]]:
+        return [a for a in self.acks if not a[1] and a[0] != "heartbeat"]
+
+    def act(self, what: str) -> None:
+        assert self.log is not None
+        self.log.actions += 1
+        self.log.notes.append(what)
+
+    def click(self, name: str) -> None:
+        self.act(f"click {name!r}")
+        self.page.click_button(name)
+
+    def type_number(self, label: str, value: str) -> None:
+        self.act(f"type {value} in {label!r}")
+        self.page.fill_number(label, value)
+
+    def screen(self) -> str:
+        return str(self.page.text())
+
+
+def _waiter(wait_until: Any, op: Operator) -> Any:
+    """``wait_until`` whose failure message shows the robot's state, the refusals and the
+    screen as they are when it fails."""
+    def wait(condition: Any, timeout_s: float, what: str) -> None:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if condition():
+                return
+            time.sleep(0.1)
+        wait_until(lambda: True if condition() else False, 0.01, what,
+                   f"{_state(op.console)}\nrefusals {op.refusals()}\nscreen:\n{op.screen()}")
+    return wait
+
+
+def _state(console: ConsoleSession) -> str:
+    t = console.app.latest
+    if t is None:
+        return "no telemetry"
+    return (f"t {t.time_s:.1f} s grips {[(g.limb, g.grip) for g in t.limbs]} "
+            f"{t.primitive} event {t.last_event!r}")
+
+
+def _grip(console: ConsoleSession, limb: str) -> str | None:
+    t = console.app.latest
+    return None if t is None else next((g.grip for g in t.limbs if g.limb == limb), None)
+
+
+def _base(console: ConsoleSession) -> np.ndarray:
+    t = console.app.latest
+    assert t is not None and t.T_world_base is not None
+    return np.asarray(t.T_world_base)[:3, 3].copy()
+
+
+def _offered(console: ConsoleSession, key: str, limb: str) -> bool:
+    """Whether the status strip offers way-out ``key`` for ``limb`` now."""
+    button = console.app.strip.buttons[key]
+    return bool(button.visible) and limb in str(button.label)
+
+
+def _until_grip(op: Operator, wait: Any, limb: str, want: str) -> None:
+    """Wait for ``limb``'s grip to read ``want`` ('open' or held), taking the way out the
+    status strip offers when the gripper is stuck (a host stall freezes a release half-way
+    and the gripper closes again: Grip again, then Release; a stuck close: Grip again)."""
+    console = op.console
+    held = {"gripped", "verified"}
+    for _ in range(MAX_WAYS_OUT):
+        def settled() -> bool:
+            grip = _grip(console, limb)
+            return ((grip == "open") if want == "open" else (grip in held)) \
+                or _offered(console, "grip_again", limb)
+        wait(settled, WAIT_S, f"{limb} {want} (or a way out offered)")
+        grip = _grip(console, limb)
+        if (grip == "open") if want == "open" else (grip in held):
+            return
+        op.click(f"Grip again ({limb})")
+        if want == "open":
+            wait(lambda: _grip(console, limb) in held, WAIT_S, f"{limb} closed again")
+            op.click(f"Release {limb}")
+    pytest.fail(f"{limb} not {want} after {MAX_WAYS_OUT} ways out: {op.screen()}")
+
+
+def _step(op: Operator, wait: Any, limb: str) -> None:
+    console, page = op.console, op.page
+    op.click(LIMB_LABELS[limb])
+    op.click(f"Release {limb}")
+    _until_grip(op, wait, limb, "open")
+    page.wait_text("⚪ open", 30)  # the strip shows it: no tab switch
+    for i, distance in enumerate(STEP_TRIES_MM):
+        if i > 0:
+            op.type_number("Step up-slope (mm)", distance)
+        console.app.preview_shown.clear()
+        op.click("Pick foothold up-slope of the foot")
+        if not console.app.preview_shown.wait(60):
+            continue  # no graspable point near that distance (a notification says so)
+        screen = op.screen()
+        if console.app._preview_ok:
+            break
+        op.log.notes.append(f"{distance} mm not feasible")  # type: ignore[union-attr]
+        assert "Next:" in screen, screen  # an infeasible preview says what to do
+    else:
+        pytest.fail(f"no feasible foothold for {limb}: {op.screen()}")
+    assert re.search(r"FEASIBLE · (NOT )?GRASPABLE", op.screen()), op.screen()
+    graspable = "FEASIBLE · GRASPABLE" in op.screen()
+    op.click("Confirm step")
+    if not graspable:
+        op.click("Really step onto NOT graspable rock")
+    page.wait_text("step ", 30)
+    for _ in range(MAX_WAYS_OUT):
+        wait(lambda: "reached the foothold" in console.app.teleop.preview.content
+             or "stopped at" in console.app.teleop.preview.content, WAIT_S,
+             f"{limb} at its foothold")
+        if "reached the foothold" in console.app.teleop.preview.content:
+            break
+        op.click("Resume step")  # a stall stopped the swing short: the strip offers this
+        wait(lambda: "stopped at" not in console.app.teleop.preview.content, 60,
+             "the resumed step")
+    page.wait_text("reached the foothold", 30)
+    op.click(f"Grip {limb}")
+    _until_grip(op, wait, limb, "held")
+
+
+def _base_move(op: Operator, wait: Any) -> float:
+    console = op.console
+    start = _base(console)
+    op.click("Move base up-slope")
+    wait(lambda: np.linalg.norm(_base(console) - start) > 0.015
+         and console.app.latest is not None and console.app.latest.primitive is None,
+         WAIT_S, "the base moved and settled")
+    return float(np.linalg.norm(_base(console) - start))
+
+
+def test_a_gait_cycle_through_the_ui_without_tab_switches(
+    start_sim: Any, helpers: Any, open_page: Any, port: int, artifacts: Path,
+) -> None:
+    sim: SimServer = start_sim()
+    wait_until, _grip_of, console_with_acks = helpers
+    console, acks = console_with_acks(sim, port)
+    logs: list[StepLog] = []
+    try:
+        page = open_page(console.url)
+        page.wait_text("You control the robot", 60)
+        op = Operator(page, console, acks)
+        wait = _waiter(wait_until, op)
+        wait(lambda: console.app.terrain.terrain is not None, WAIT_S, "the scored map")
+        wait(lambda: all(_grip(console, limb) == "gripped" for limb in GAIT_ORDER), 60,
+             "four grips at start")
+        tabs_clicked = []
+        original_tab = page.tab
+        page.tab = lambda name: tabs_clicked.append(name) or original_tab(name)
+        for limb in GAIT_ORDER:
+            op.log = StepLog(f"step {limb}")
+            t0 = time.monotonic()
+            _step(op, wait, limb)
+            op.log.seconds = time.monotonic() - t0
+            logs.append(op.log)
+        op.log = StepLog("base move up-slope")
+        t0 = time.monotonic()
+        moved = _base_move(op, wait)
+        op.log.seconds = time.monotonic() - t0
+        logs.append(op.log)
+        page.settle(1.0)
+        page.screenshot(artifacts / "teleop_gait_cycle.png")
+        assert not tabs_clicked
+        refusals = op.refusals()
+        assert not [r for r in refusals if r[0] not in {"preview_foothold"}], refusals
+    finally:
+        console.close()
+        for log in logs:
+            print(f"gait: {log.what}: {log.actions} operator actions, {log.seconds:.1f} s "
+                  f"({'; '.join(log.notes)})")
+    steps = logs[:4]
+    print(f"gait: per step mean {np.mean([s.actions for s in steps]):.2f} actions, "
+          f"{np.mean([s.seconds for s in steps]):.1f} s; base moved {moved * 1000:.0f} mm "
+          f"in {logs[4].actions} action(s)")
+    assert all(s.actions >= 5 for s in steps)  # select, release, pick, confirm, grip
