@@ -35,6 +35,8 @@ REACHED_MM = 15.0
 """A finished swing whose foot is this close to the foothold has reached it [mm]."""
 SWING_START_WAIT_S = 30.0
 """How long an accepted step may take to show its swing in telemetry (a busy host) [s]."""
+HELD_STATES = frozenset({"gripped", "verified", "unverified", "slipping"})
+"""Grip states of a closed gripper (the old and the #11 vocabulary)."""
 QUIET_ACCEPTS = frozenset({"heartbeat", "jog_limb", "preview_foothold", "select_swing_limb"})
 """Accepted commands the strip does not announce (too frequent, or shown elsewhere)."""
 
@@ -136,6 +138,9 @@ class TeleopApp:
         self._steps: dict[str, tuple[str, tuple[float, float, float],
                                      npt.NDArray[np.float64]]] = {}
         self._active: ActiveStep | None = None
+        self._release: tuple[str, str] | None = None
+        """(limb, the robot's last event when its release was accepted): watched until the
+        limb is open, or the robot stops it half-way and the gripper closes again."""
         self._last_step: ActiveStep | None = None
         self.latest: protocol.Telemetry | None = None
         self._telemetry_event = threading.Event()
@@ -417,6 +422,10 @@ class TeleopApp:
             elif kind == "stop":
                 self._notify("Stopped", "Motion frozen; grippers stay closed, torque stays on.",
                              "blue")
+            elif kind == "release" and limb is not None:
+                with self._lock:
+                    event = self.latest.last_event if self.latest is not None else ""
+                    self._release = (limb, event)
             if kind not in QUIET_ACCEPTS:
                 who = f" {limb}" if limb else ""
                 self.strip.show_accepted(
@@ -491,15 +500,39 @@ class TeleopApp:
         self.limbs.update(telemetry)
         self.faults.update(telemetry.faults)
         self._show_reach(telemetry)
+        self._watch_release(telemetry)
         self.strip.update(telemetry)
         self.plots.refresh()
         self._list_clusters()
         self.footholds.mark_initial({
             limb.limb: limb.foot_world_m for limb in telemetry.limbs
-            if limb.foot_world_m is not None and limb.grip == "gripped"
+            if limb.foot_world_m is not None and limb.grip in {"gripped", "verified"}
         })
         if telemetry.T_world_base is not None:
             self.camera.update_base(np.asarray(telemetry.T_world_base)[:3, 3])
+
+    def _watch_release(self, telemetry: protocol.Telemetry) -> None:
+        """A release the robot stopped half-way (a stall, a fault stop) leaves the gripper
+        closed again with nothing on screen to say so: offer Release again."""
+        with self._lock:
+            release = self._release
+        if release is None:
+            return
+        limb, event_then = release
+        grip = next((t.grip for t in telemetry.limbs if t.limb == limb), None)
+        if grip in {"open", "opening"}:
+            if grip == "open":
+                with self._lock:
+                    self._release = None
+            return
+        if telemetry.last_event != event_then and grip in HELD_STATES:
+            with self._lock:
+                self._release = None
+            self.strip.show_refusal(Advice(
+                f"Release of {limb} did not finish",
+                "the robot stopped during it and closed the gripper again",
+                f"press **Release again ({limb})**.", ("release_again",),
+                telemetry.last_event), limb)
 
     def _show_reach(self, telemetry: protocol.Telemetry) -> None:
         """The step line: moving (how far to go), reached (press Grip), or stopped short

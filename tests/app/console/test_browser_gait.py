@@ -124,11 +124,16 @@ def _until_grip(op: Operator, wait: Any, limb: str, want: str) -> None:
         def settled() -> bool:
             grip = _grip(console, limb)
             return ((grip == "open") if want == "open" else (grip in held)) \
-                or _offered(console, "grip_again", limb)
+                or _offered(console, "grip_again", limb) \
+                or (want == "open" and _offered(console, "release_again", limb)
+                    and not _offered(console, "grip_again", limb))
         wait(settled, WAIT_S, f"{limb} {want} (or a way out offered)")
         grip = _grip(console, limb)
         if (grip == "open") if want == "open" else (grip in held):
             return
+        if not _offered(console, "grip_again", limb):
+            op.click(f"Release again ({limb})")  # the release stopped half-way
+            continue
         op.click(f"Grip again ({limb})")
         if want == "open":
             wait(lambda: _grip(console, limb) in held, WAIT_S, f"{limb} closed again")

@@ -344,3 +344,23 @@ def test_the_climbing_view_sees_the_terrain_up_slope_of_a_foot() -> None:
     old = foot + (axes["away"] * 0.9 + axes["down-slope"] * 0.45) * 0.9
     target = foot + axes["up-slope"] * 0.05
     assert _clearance(old, target, foot, axes["away"]) < 0.012
+
+
+def test_a_release_stopped_half_way_offers_release_again(
+    app: tuple[TeleopApp, list[Any]],
+) -> None:
+    """Seen in the gait test at load 20: a host stall froze a release, the gripper closed
+    again, and the strip still said the release was accepted."""
+    teleop, sent = app
+    teleop._on_telemetry(_telemetry(grips=("gripped",) * 4))
+    teleop._limb_of["c5"] = "limb_0"
+    teleop._on_ack(protocol.Ack(id="c5", command="release", accepted=True, message="ok"),
+                   "release")
+    teleop._watch_release(_telemetry(grips=("opening", "gripped", "gripped", "gripped")))
+    assert not teleop.strip.buttons["release_again"].visible
+    teleop._watch_release(_telemetry(grips=("gripped",) * 4, last_event=(
+        "servo fault on bus (no fresh servo readings for 2.1 s): motion stopped")))
+    assert teleop.strip.buttons["release_again"].visible
+    assert "did not finish" in teleop.strip.text.content
+    teleop.strip._way_out_callback("release_again")(None)  # type: ignore[arg-type]
+    assert isinstance(sent[-1], protocol.Release) and sent[-1].limb == "limb_0"
