@@ -53,8 +53,8 @@ def grip_words(grip: str) -> str:
 def margin_words(margin_m: float | None, limit_m: float = MIN_STABILITY_MARGIN_M) -> str:
     """The stability margin against its limit, and what the number means."""
     if margin_m is None:
-        return ("stability margin: **n/a** (fewer than three grips hold: the robot hangs on "
-                "what grips)")
+        return ("stability margin: **n/a** (fewer than three verified grips: the robot hangs "
+                "on what grips)")
     verdict = ("**UNSTABLE**" if margin_m <= 0 else
                "**below the limit**" if margin_m < limit_m else "ok")
     return (f"stability margin **{margin_m * 1000:.0f} mm** (limit {limit_m * 1000:.0f} mm, "
@@ -93,19 +93,39 @@ def stuck_limbs(state: StripState, now_s: float) -> dict[str, str]:
             if grip in {"closing", "opening"} and now_s - since >= STUCK_AFTER_S}
 
 
+PULL_WORDS: dict[str | None, str] = {"passed": "✔ passed", "failed": "✘ **FAILED**", None: "—"}
+
+
+def pull_test_words(limb: protocol.LimbTelemetry,
+                    primitive: protocol.PrimitiveStatus | None) -> str:
+    """The limb's pull test: running (its phase and what it measured so far) or its result."""
+    if primitive is not None and primitive.name.startswith("pull_test") \
+            and primitive.limb == limb.limb:
+        detail = f": {primitive.detail}" if primitive.detail else ""
+        return f"⏳ running {primitive.progress * 100:.0f} %{detail}"
+    return PULL_WORDS.get(limb.pull_test, str(limb.pull_test))
+
+
 def _robot_lines(telemetry: protocol.Telemetry, state: StripState, now_s: float) -> list[str]:
     """The limbs table, motion, margin, step line, stuck grippers and the robot's event."""
     swing = telemetry.swing_limb
-    cells = []
+    cells, reasons = [], []
     for limb in telemetry.limbs:
         name = LIMB_LABELS.get(limb.limb, limb.limb)
         if limb.limb == swing:
             name = f"**▶ {name}**"
-        cells.append(f"| {name} | {grip_words(limb.grip)} | {'yes' if limb.contact else 'no'} |")
-    lines = ["| limb | grip | contact |", "| --- | --- | --- |", *cells, ""]
+        cells.append(f"| {name} | {grip_words(limb.grip)} | "
+                     f"{pull_test_words(limb, telemetry.primitive)} | "
+                     f"{'yes' if limb.contact else 'no'} |")
+        if limb.grip_reason and limb.grip not in {"open", "verified", "gripped"}:
+            reasons.append(f"{limb.limb}: _{limb.grip_reason}_  ")
+    lines = ["| limb | grip | pull test | contact |", "| --- | --- | --- | --- |", *cells, "",
+             *reasons]
     if telemetry.primitive is not None:
         p = telemetry.primitive
-        lines.append(f"moving: **{p.name}** {p.limb or 'base'} {p.progress * 100:.0f} %  ")
+        detail = f" ({p.detail})" if p.detail else ""
+        lines.append(f"moving: **{p.name}** {p.limb or 'base'} {p.progress * 100:.0f} %"
+                     f"{detail}  ")
     else:
         lines.append("moving: nothing  ")
     lines.append(margin_words(telemetry.stability_margin_m) + "  ")

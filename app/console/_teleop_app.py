@@ -13,6 +13,7 @@ import numpy.typing as npt
 import viser
 
 from app import protocol
+from graspability import WallFrame
 
 from ._camera import CameraRig
 from ._cluster_choices import UP_SLOPE_SEARCH_M, cluster_choices, cluster_point, nearest_graspable
@@ -127,7 +128,7 @@ class TeleopApp:
             self.terrain = TerrainPanel(server)
         self.camera = CameraRig(server, order=-90, overview=self.overview,
                                 swing_foot=self._swing_foot,
-                                axes=lambda: wall_axes(self.teleop.t_world_base))
+                                axes=self._axes)
         self.robot = RobotView(server, urdf_text)
         self.footholds = FootholdMarks(server)
         self._target: tuple[str, npt.NDArray[np.float64], npt.NDArray[np.float64]] | None = None
@@ -138,6 +139,8 @@ class TeleopApp:
         self._steps: dict[str, tuple[str, tuple[float, float, float],
                                      npt.NDArray[np.float64]]] = {}
         self._active: ActiveStep | None = None
+        self._grip_watch: str | None = None
+        """The limb whose grip (or asked-for pull test) is followed to its verdict."""
         self._release: tuple[str, str] | None = None
         """(limb, the robot's last event when its release was accepted): watched until the
         limb is open, or the robot stops it half-way and the gripper closes again."""
@@ -223,14 +226,25 @@ class TeleopApp:
         self._clusters_key = key
         with self._lock:
             pose = self.teleop.t_world_base
-        choices = cluster_choices(terrain, foot, wall_axes(pose), limb)
+        choices = cluster_choices(terrain, foot, self._axes(pose), limb)
         self.teleop.set_clusters(tuple(label for _, label in choices))
 
     # ------------------------------------------------------------------ foothold flow
+    def _axes(self, pose: npt.NDArray[np.float64] | None = None
+              ) -> dict[str, npt.NDArray[np.float64]]:
+        """The operator's directions: the wall frame of the welcome, else the base pose."""
+        if self.teleop.wall is None and self.link.welcome is not None \
+                and self.link.welcome.wall_incline_deg is not None:
+            self.teleop.wall = WallFrame(self.link.welcome.wall_incline_deg)
+        if pose is None:
+            with self._lock:
+                pose = self.teleop.t_world_base
+        return wall_axes(pose, self.teleop.wall)
+
     def _wall_normal(self) -> npt.NDArray[np.float64]:
         with self._lock:
             pose = self.teleop.t_world_base
-        return wall_axes(pose)["away"]
+        return self._axes(pose)["away"]
 
     def request_preview(self, point_world: npt.ArrayLike, limb: str | None = None) -> str | None:
         """Ask the server what a step of ``limb`` (default: the selected one, read now) to
@@ -282,7 +296,7 @@ class TeleopApp:
             return
         with self._lock:
             pose = self.teleop.t_world_base
-        target = np.asarray(foot) + wall_axes(pose)["up-slope"] * distance_m
+        target = np.asarray(foot) + self._axes(pose)["up-slope"] * distance_m
         index = nearest_graspable(terrain, target, max_distance_m=UP_SLOPE_SEARCH_M)
         if index is None:
             self._notify("No graspable point there",
@@ -422,6 +436,9 @@ class TeleopApp:
             elif kind == "stop":
                 self._notify("Stopped", "Motion frozen; grippers stay closed, torque stays on.",
                              "blue")
+            elif kind in {"grip", "pull_test"} and limb is not None:
+                with self._lock:
+                    self._grip_watch = limb
             elif kind == "release" and limb is not None:
                 with self._lock:
                     event = self.latest.last_event if self.latest is not None else ""
@@ -496,11 +513,14 @@ class TeleopApp:
 
     def _render(self, telemetry: protocol.Telemetry) -> None:
         self.teleop.follow_robot_selection(telemetry.swing_limb)
+        if self.teleop.wall is None:
+            self._axes()  # takes the wall frame from the welcome once it is there
         self.robot.update(telemetry)
         self.limbs.update(telemetry)
         self.faults.update(telemetry.faults)
         self._show_reach(telemetry)
         self._watch_release(telemetry)
+        self._watch_grip(telemetry)
         self.strip.update(telemetry)
         self.plots.refresh()
         self._list_clusters()
@@ -510,6 +530,44 @@ class TeleopApp:
         })
         if telemetry.T_world_base is not None:
             self.camera.update_base(np.asarray(telemetry.T_world_base)[:3, 3])
+
+    def _watch_grip(self, telemetry: protocol.Telemetry) -> None:
+        """The grip as a step with its result: closing, pull test running (what it has
+        measured), then verified, or slipped with the way out (release, pick again)."""
+        with self._lock:
+            limb = self._grip_watch
+        if limb is None:
+            return
+        state = next((t for t in telemetry.limbs if t.limb == limb), None)
+        if state is None:
+            return
+        p = telemetry.primitive
+        testing = p is not None and p.limb == limb and p.name.startswith("pull_test")
+        done = False
+        if testing and p is not None:
+            line = (f"{limb}: **pull test** {p.progress * 100:.0f} %"
+                    + (f" ({p.detail})" if p.detail else ""))
+        elif state.grip in {"closing", "opening"}:
+            line = f"{limb}: gripper {state.grip}…"
+        elif state.grip == "unverified":
+            line = f"{limb}: closed, **unverified**: the pull test comes next"
+        elif state.grip in {"verified", "gripped"}:
+            why = f" ({state.grip_reason})" if state.grip_reason else ""
+            line = f"{limb}: **{state.grip}**{why}: pick the next limb"
+            done = True
+        elif state.grip in {"slipped", "slipping"}:
+            line = f"{limb}: **grip {state.grip.upper()}**"
+            self.strip.show_refusal(Advice(
+                f"Grip of {limb} does not hold", state.grip_reason or "the pull test failed",
+                f"press **Release again ({limb})**, then pick another foothold (a magenta ◆).",
+                ("release_again",), state.grip_reason), limb)
+            done = True
+        else:
+            line, done = f"{limb}: {state.grip}", True
+        self.strip.set_step_line(line)
+        if done:
+            with self._lock:
+                self._grip_watch = None
 
     def _watch_release(self, telemetry: protocol.Telemetry) -> None:
         """A release the robot stopped half-way (a stall, a fault stop) leaves the gripper

@@ -19,6 +19,7 @@ import numpy.typing as npt
 import viser
 
 from app import protocol
+from graspability import WallFrame
 
 from ._limbs_panel import LIMB_LABELS
 
@@ -28,22 +29,23 @@ JOG_RENEW_HZ = 5.0
 JOG_RELEASE_S = 0.3
 """No renewal for this long means the button was released: send zero velocity."""
 
-INCLINE_DEG_DEFAULT = 60.0
 SELECT_WAIT_S = 3.0
 """How long the operator's selection wins over telemetry that does not show it yet [s]."""
 
 
-def wall_axes(t_world_base: npt.ArrayLike | None) -> dict[str, npt.NDArray[np.float64]]:
-    """Operator directions (unit, W) from the base pose: up-slope is base x, left base y,
-    away from the wall base z. Without a pose, the default 60° wall of docs/architecture."""
-    if t_world_base is None:
-        a = np.deg2rad(INCLINE_DEG_DEFAULT)
-        x = np.array([0.0, np.cos(a), np.sin(a)])
-        z = np.array([0.0, -np.sin(a), np.cos(a)])
-        y = np.cross(z, x)
-    else:
+def wall_axes(t_world_base: npt.ArrayLike | None,
+              wall: WallFrame | None = None) -> dict[str, npt.NDArray[np.float64]]:
+    """Operator directions (unit, W). With the wall frame the server sent (its incline in
+    the welcome): up-slope and away from the wall are the wall's, left is base y of a robot
+    on it. Without it, from the base pose (base x up-slope, y left, z away from the wall);
+    with neither, graspability's default wall frame."""
+    if wall is None and t_world_base is not None:
         r = np.asarray(t_world_base, dtype=np.float64).reshape(4, 4)[:3, :3]
         x, y, z = r[:, 0], r[:, 1], r[:, 2]
+    else:
+        frame = wall if wall is not None else WallFrame()
+        x, z = frame.up_slope, frame.normal
+        y = np.cross(z, x)
     return {"up-slope": x, "down-slope": -x, "left": y, "right": -y, "away": z, "toward": -z}
 
 
@@ -81,6 +83,9 @@ class TeleopPanel:
         """The swing limb the robot last reported (telemetry); a command for another limb
         selects it first, in the same ordered stream."""
         self.t_world_base: npt.NDArray[np.float64] | None = None
+        self.wall: WallFrame | None = None
+        """The wall frame from the server's welcome (None until it came, or from an old
+        server): the operator's directions follow the wall."""
         gui = server.gui
         self.stop = gui.add_button("STOP: freeze and hold", color="red",
                                    icon=viser.Icon.HAND_STOP, order=-100,
@@ -112,6 +117,11 @@ class TeleopPanel:
                                            icon=viser.Icon.HAND_GRAB)
                 self.release = gui.add_button("Release limb_0", color="orange",
                                               icon=viser.Icon.HAND_MOVE)
+                self.pull_test = gui.add_button(
+                    "Pull test limb_0", icon=viser.Icon.ARROW_BAR_TO_DOWN,
+                    hint="Load the closed grip a little and watch the foot and the joint "
+                         "loads; only a passed test makes it verified (the robot runs one by "
+                         "itself after every grip).")
                 self.override = gui.add_checkbox(
                     "Allow release with fewer than 3 grips (once)", False,
                     hint="Still refused unless the remaining grips keep the robot stable; "
@@ -119,6 +129,7 @@ class TeleopPanel:
                 )
             self.grip.on_click(self._on_grip)
             self.release.on_click(self._on_release)
+            self.pull_test.on_click(self._on_pull_test)
             # The base move sits in the Step tab too: a gait cycle needs no tab switch.
             with gui.add_folder("Base (all grips hold)"):
                 self.base_step_mm = gui.add_number("Base step (mm)", 20.0, min=1.0, max=99.0,
@@ -166,6 +177,7 @@ class TeleopPanel:
             self.selected.content = f"swing limb: **{limb} ({label})**"
             self.grip.label = f"Grip {limb}"
             self.release.label = f"Release {limb}"
+            self.pull_test.label = f"Pull test {limb}"
 
     def follow_robot_selection(self, swing_limb: str | None, now_s: float | None = None) -> None:
         """Take the robot's swing limb when the robot changes it. While the operator's own
@@ -235,6 +247,13 @@ class TeleopPanel:
         """Close ``limb``'s gripper (the limb fixed by the caller, at the click)."""
         return self.send_for_limb(protocol.Grip(id=self._next_id(), limb=limb))  # type: ignore[arg-type]
 
+    def _on_pull_test(self, _event: viser.GuiEvent) -> None:
+        self.pull_test_limb(self.limb_now())
+
+    def pull_test_limb(self, limb: str) -> str:
+        """Ask for a pull test of ``limb``'s closed grip."""
+        return self.send_for_limb(protocol.PullTest(id=self._next_id(), limb=limb))  # type: ignore[arg-type]
+
     def release_limb(self, limb: str) -> str:
         """Open ``limb``'s gripper; the fewer-grips override applies to this release only."""
         override = bool(self.override.value)
@@ -261,7 +280,7 @@ class TeleopPanel:
         def callback(_event: viser.GuiEvent) -> None:
             step_m = float(np.clip(self.base_step_mm.value / 1000.0, 0.0,
                                    protocol.MAX_BASE_STEP_M * 0.999))
-            d = wall_axes(self.t_world_base)[key] * step_m
+            d = wall_axes(self.t_world_base, self.wall)[key] * step_m
             self._send(protocol.MoveBase(
                 id=self._next_id(),
                 displacement_world_m=(float(d[0]), float(d[1]), float(d[2])),
@@ -270,7 +289,7 @@ class TeleopPanel:
 
     def _jog_callback(self, key: str) -> Callable[[viser.GuiEvent], None]:
         def callback(_event: viser.GuiEvent) -> None:
-            v = jog_velocity(wall_axes(self.t_world_base)[key],
+            v = jog_velocity(wall_axes(self.t_world_base, self.wall)[key],
                              float(self.jog_speed_mm_s.value) / 1000.0)
             limb = self.limb_now()
             with self._jog_lock:

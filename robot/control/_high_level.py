@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from robot._description import RobotDescription
 from robot.control import safety
 from robot.control._estimator import HOLDING_STATES, GripIntent, GripState
+from robot.control._grip_belief import COUNTED_STATES
 from robot.control._low_level import LowLevelController
 from robot.control._prediction import StancePredictor
 from robot.control._primitives import (
@@ -31,8 +32,11 @@ from robot.control._primitives import (
     Primitive,
     ServoReading,
 )
+from robot.control._pull_test import PullOutcome, PullTestPrimitive
 from robot.control._settings import ControlSettings
-from robot.control._task_space import vector_world_to_base
+from robot.control._support import stance_support_margin_m
+from robot.control._task_space import translated, vector_world_to_base
+from robot.control._terrain import KnownSurface
 from robot.control._trajectory import JointPath
 from robot.control.commands import (
     LIMB_NAMES,
@@ -41,6 +45,7 @@ from robot.control.commands import (
     Grip,
     JogLimb,
     MoveBase,
+    PullTest,
     RebootJoint,
     Release,
     SelectSwingLimb,
@@ -50,11 +55,25 @@ from robot.control.commands import (
     TorqueOn,
 )
 from robot.errors import UnreachableError
+from robot.kinematics import (
+    foot_torques_for_chain,
+    gravity_torques_for_chain,
+    limb_chain,
+    limb_forward,
+)
 
 logger = logging.getLogger(__name__)
 
 FloatArray = NDArray[np.float64]
 OK = CommandResult.ok()
+
+
+def _limb_of(servo: str) -> str | None:
+    """The limb of a servo name, None for faults that are not a limb's (the silent bus)."""
+    try:
+        return safety.limb_of(servo)
+    except ValueError:
+        return None
 
 
 @dataclass(frozen=True)
@@ -71,6 +90,8 @@ class ControlView:
     grip: Mapping[str, GripState]
     faults: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
     torque_enabled: bool = True
+    torques_nm: Mapping[str, float] = field(default_factory=dict)
+    """Measured joint torques [N·m] (from the servo currents); empty when not known."""
 
     def limb_q(self, description: RobotDescription, limb: str) -> FloatArray:
         """Joint angles (4,) [rad] of one limb."""
@@ -82,8 +103,13 @@ class ControlView:
 
     @property
     def gripping(self) -> tuple[str, ...]:
-        """Limbs that hold firmly (``gripped``; a slipping grip is not counted on)."""
-        return tuple(limb for limb in LIMB_NAMES if self.grip.get(limb) == "gripped")
+        """Limbs whose grips are verified by a pull test: the only ones counted on."""
+        return tuple(limb for limb in LIMB_NAMES if self.grip.get(limb) in COUNTED_STATES)
+
+    @property
+    def closed(self) -> tuple[str, ...]:
+        """Limbs whose grippers are closed and bit (verified or not yet)."""
+        return tuple(limb for limb in LIMB_NAMES if self.grip.get(limb) in HOLDING_STATES)
 
 
 @dataclass(frozen=True)
@@ -118,9 +144,15 @@ class HighLevelController:
         description: RobotDescription,
         settings: ControlSettings,
         predictor: StancePredictor | None = None,
+        surface: KnownSurface | None = None,
     ) -> None:
         self.description = description
         self.settings = settings
+        self.surface = surface or KnownSurface(
+            60.0, palm_radius_m=description.gripper.grasp_search_radius_m
+        )
+        """The rock as the robot knows it (wall plane and scored map): footholds and base
+        moves are checked against it."""
         self.limits = settings.safety
         self.predictor = predictor or StancePredictor(description, settings.gravity_world)
         self.low_level = LowLevelController(description, settings)
@@ -132,6 +164,9 @@ class HighLevelController:
         self.goals: dict[str, float] = {}
         self.bus_requests: list[BusRequest] = []
         self.last_event = ""
+        self.pull_queue: list[str] = []
+        self.pull_results: dict[str, PullOutcome] = {}
+        self._pull_serial = 0
         gripper = description.gripper
         self._closed_rad = gripper.closed_joint_rad
         self.open_rad = (
@@ -154,14 +189,134 @@ class HighLevelController:
             if self.motion.finished:
                 if self.motion.failure:
                     self.last_event = f"{self.motion.name} failed: {self.motion.failure}"
+                if isinstance(self.motion, PullTestPrimitive):
+                    self._pull_finished(self.motion)
                 self.motion = None
         for limb, primitive in list(self.grippers.items()):
             self.goals.update(primitive.step(now_s, measured))
             if primitive.finished:
                 if primitive.failure:
                     self.last_event = f"{primitive.name} {limb} failed: {primitive.failure}"
+                elif primitive.name == "grip" and self.settings.pull_test_after_grip:
+                    self.queue_pull_tests([limb])
                 del self.grippers[limb]
         return dict(self.goals)
+
+    # ---- pull tests ------------------------------------------------------------------------
+    def queue_pull_tests(self, limbs: list[str]) -> None:
+        """Pull-test these limbs by themselves, one at a time, as soon as nothing else moves."""
+        for limb in limbs:
+            if limb not in self.pull_queue:
+                self.pull_queue.append(limb)
+
+    @property
+    def busy_limbs(self) -> tuple[str, ...]:
+        """Limbs whose loads change on purpose now (a pull test or a swing)."""
+        if self.motion is not None and self.motion.limb is not None:
+            return (self.motion.limb,)
+        return ()
+
+    def after_estimate(self, view: ControlView) -> None:
+        """Start the next queued pull test once nothing moves and its grip waits for one."""
+        if not self.pull_queue or self.motion is not None:
+            return
+        limb = self.pull_queue[0]
+        if limb in self.grippers:
+            return  # still closing
+        if view.grip.get(limb) != "unverified":
+            self.pull_queue.pop(0)  # opened, closed on nothing, or verified meanwhile
+            return
+        result = self._pull_ready(limb, view)
+        if result.code in ("fault", "torque_off", "busy"):
+            return  # wait until the robot is healthy and idle again
+        self.pull_queue.pop(0)
+        if not result.accepted:
+            self.last_event = f"{limb}'s pull test cannot run: {result.message}"
+            logger.warning(self.last_event)
+            return
+        self._start_pull_test(limb, view)
+
+    def _pull_ready(self, limb: str, view: ControlView) -> CommandResult:
+        if not view.torque_enabled:
+            return CommandResult.refuse("torque_off", "torque is off; turn it on first")
+        faults = safety.check_no_faults(view.faults)
+        if not faults.accepted:
+            return faults
+        if view.grip.get(limb) not in HOLDING_STATES:
+            return CommandResult.refuse(
+                "limb_not_gripping",
+                f"{limb} is {view.grip.get(limb, 'open')}: only a closed grip that bit can be "
+                "pull-tested",
+            )
+        others = [name for name in view.closed if name != limb]
+        if len(others) < 2:
+            return CommandResult.refuse(
+                "too_few_grips",
+                f"a pull test of {limb} needs two other closed grips to pull against "
+                f"({', '.join(others) or 'none'} closed)",
+            )
+        if limb in self.grippers:
+            return CommandResult.refuse("busy", f"{limb}'s gripper is still moving")
+        return self._idle()
+
+    def _pull_test(self, command: PullTest, view: ControlView) -> CommandResult:
+        result = self._pull_ready(command.limb, view)
+        if not result.accepted:
+            return result
+        self._start_pull_test(command.limb, view)
+        return CommandResult.ok(
+            f"pull test of {command.limb}: loading it to "
+            f"{self.settings.pull_test.target_force_n:.0f} N in "
+            f"{self.settings.pull_test.steps} steps"
+        )
+
+    def _start_pull_test(self, limb: str, view: ControlView) -> None:
+        controller = self.limbs[limb]
+        spec = self.description.limb(limb)
+        chain = limb_chain(spec, view.limb_q(self.description, limb))
+        reference = [name for name in view.closed if name != limb]
+        description = self.description
+
+        def feet_base(measured: Mapping[str, ServoReading]) -> dict[str, FloatArray]:
+            feet = {}
+            for name in [limb, *reference]:
+                limb_spec = description.limb(name)
+                q = np.array([measured[j].position_rad for j in limb_spec.joint_names])
+                feet[name] = limb_forward(limb_spec, q).foot_in_base
+            return feet
+
+        def push_map(q: FloatArray) -> FloatArray:
+            c = limb_chain(spec, q)
+            return np.column_stack(
+                [foot_torques_for_chain(c, e, np.zeros(3)) for e in np.eye(3)]
+            )
+
+        gravity_base = view.T_world_base[:3, :3].T @ np.asarray(self.settings.gravity_world)
+
+        def own_weight(q: FloatArray) -> FloatArray:
+            return np.asarray(gravity_torques_for_chain(spec, limb_chain(spec, q), gravity_base))
+
+        self.motion = PullTestPrimitive(
+            limb, controller.joint_names, solve=controller.solve, feet_base=feet_base,
+            push_map=push_map, own_weight=own_weight, reference=reference,
+            foot_base=chain.foot_in_base,
+            normal_base=chain.palm_normal_in_base, start_s=view.now_s,
+            settings=self.settings.pull_test,
+        )
+        logger.info("pull test of %s started", limb)
+
+    def _pull_finished(self, test: PullTestPrimitive) -> None:
+        assert test.limb is not None
+        if test.result is None:
+            self.last_event = f"pull test of {test.limb} stopped before a verdict: {test.detail}"
+            return
+        passed, reason = test.result
+        self._pull_serial += 1
+        self.pull_results[test.limb] = PullOutcome(self._pull_serial, passed, reason)
+        if passed:  # news only when it went wrong; the limb's telemetry says it passed
+            logger.info("%s pull test passed: %s", test.limb, reason)
+        else:
+            self.last_event = f"{test.limb} pull test failed: no hold ({reason})"
 
     def hold(self, measured: Mapping[str, ServoReading], servos: list[str] | None = None) -> None:
         """Make the present positions of ``servos`` (default all) their goals."""
@@ -169,10 +324,18 @@ class HighLevelController:
             if name in measured:
                 self.goals[name] = measured[name].position_rad
 
-    def freeze(self, reason: str, now_s: float | None = None) -> None:
+    def freeze(self, reason: str, now_s: float | None = None, *,
+               keep_pull_tests: bool = False) -> None:
         """Stop all motion where it is and keep the grips: closing grippers finish closing, and
         a gripper still opening closes again (from ``now_s`` [s]; without a time it stops)."""
-        if self.motion is not None:
+        if not keep_pull_tests:  # an operator's stop or a slip: nothing starts by itself
+            self.pull_queue.clear()
+        if isinstance(self.motion, PullTestPrimitive) and now_s is not None:
+            logger.info("stopping the pull test of %s: %s", self.motion.limb, reason)
+            self.motion.abort(reason, now_s)  # it unloads the foot, then ends
+            if keep_pull_tests and self.motion.limb is not None:
+                self.pull_queue.insert(0, self.motion.limb)  # again once recovered
+        elif self.motion is not None:
             logger.info("stopping %s: %s", self.motion.name, reason)
             self.motion = None
         for limb, primitive in list(self.grippers.items()):
@@ -204,6 +367,7 @@ class HighLevelController:
             TorqueOff: self._torque_off,
             TorqueOn: self._torque_on,
             RebootJoint: self._reboot,
+            PullTest: self._pull_test,
         }
         handler = handlers.get(type(command))
         if handler is None:
@@ -215,10 +379,62 @@ class HighLevelController:
             logger.info("refused %s: %s %s", command, result.code, result.message)
         return result
 
-    def _can_move(self, view: ControlView) -> CommandResult:
+    def _can_move(self, view: ControlView, limb: str | None = None) -> CommandResult:
+        """Torque on and no fault; a free ``limb`` may also move while servos of *other* limbs
+        are faulted, as long as the healthy grips carry the robot (the way back to four grips:
+        swing the free limb to a foothold and grip it)."""
         if not view.torque_enabled:
             return CommandResult.refuse("torque_off", "torque is off; turn it on before moving")
-        return safety.check_no_faults(view.faults)
+        if limb is None:
+            return safety.check_no_faults(view.faults)
+        elsewhere = {j: f for j, f in view.faults.items() if _limb_of(j) not in (None, limb)}
+        own = {j: f for j, f in view.faults.items() if j not in elsewhere}
+        result = safety.check_no_faults(own)
+        if not result.accepted or not elsewhere:
+            return result
+        carried = self.healthy_carry(limb, view)
+        if not carried.accepted:
+            fault = safety.check_no_faults(elsewhere)
+            return CommandResult.refuse(
+                "fault", f"{fault.message}; {limb} may move only while the healthy grips carry "
+                f"the robot, and {carried.message}",
+            )
+        return OK
+
+    def faulted_limbs(self, view: ControlView) -> set[str]:
+        """Limbs with a faulted servo: limp, so their grip anchors the foot but carries nothing."""
+        return {limb for limb in map(_limb_of, view.faults) if limb is not None}
+
+    def healthy_grips(self, view: ControlView, without: str | None = None) -> list[str]:
+        """The firm grips of limbs without a faulted servo (those that carry load), less
+        ``without``."""
+        faulted = self.faulted_limbs(view)
+        return [name for name in view.gripping if name != without and name not in faulted]
+
+    def healthy_carry(self, without: str, view: ControlView) -> CommandResult:
+        """Whether the healthy grips other than ``without``'s carry the robot now: enough of
+        them, stable with margin (``_support`` below three) and every joint within its
+        torque limit by the safety factor."""
+        stance = self.healthy_grips(view, without)
+        if len(stance) < 2:
+            return CommandResult.refuse(
+                "too_few_grips",
+                f"only {len(stance)} healthy grip(s) ({', '.join(stance) or 'none'}) would "
+                "carry the robot",
+            )
+        T, q = view.T_world_base, view.q_by_limb(self.description)
+        names = ", ".join(stance)
+        return safety.first_refusal(
+            safety.check_stability(
+                stance_support_margin_m(self.predictor, T, q, stance),
+                self.limits.min_stability_margin_m, f"{names} alone would not hold the robot",
+            ),
+            safety.check_torques(
+                self.predictor.torques_nm(T, q, stance), self.predictor.torque_limits_nm,
+                self.limits.torque_safety_factor, f"with only {names} carrying the robot",
+            ),
+            CommandResult.ok(f"{names} carry the load"),
+        )
 
     def _select(self, command: SelectSwingLimb, view: ControlView) -> CommandResult:
         if self.motion is not None and self.motion.limb not in (None, command.limb):
@@ -245,7 +461,7 @@ class HighLevelController:
         if not selected.accepted:
             return selected
         grip = view.grip.get(limb, "open")
-        if grip in HOLDING_STATES or grip == "closing":
+        if grip in HOLDING_STATES or grip in ("closing", "slipped"):
             return CommandResult.refuse(
                 "limb_gripping", f"{limb} is {grip}; release it before you {action}"
             )
@@ -259,18 +475,24 @@ class HighLevelController:
     ) -> SwingPlan:
         """Check and time a swing of ``limb`` to a foothold [m, W] with its normal (W).
 
-        Reach and joint limits along the whole path, the torques of the stance that carries
+        The foothold against the known rock surface (not inside the rock, not off the scan),
+        reach and joint limits along the whole path, the torques of the stance that carries
         the robot meanwhile, and its stability with the limb at the foothold.
         """
         T = view.T_world_base
+        on_surface = safety.check_foothold_surface(
+            limb, self.surface.depth_below_surface(point_world),
+            self.settings.foothold_depth_tolerance_m, scanned=self.surface.scanned,
+        )
         result, segments = self.low_level.swing(
             limb, view.limb_q(self.description, limb), T, point_world, normal_world
         )
         if not segments:
-            return SwingPlan(result, reachable=False)
+            return SwingPlan(safety.first_refusal(on_surface, result), reachable=False)
         q_goal = segments[-1][1].goal
         q_by_limb = view.q_by_limb(self.description)
-        stance = [name for name in view.gripping if name != limb]
+        stance = self.healthy_grips(view, limb)  # a faulted (limp) limb carries nothing
+        recovering = bool(self.faulted_limbs(view) - {limb})
         worst_torques: dict[str, float] = {}
         for _, path in segments:  # the stance carries the swinging limb along its path
             q_by_limb[limb] = path.goal
@@ -280,8 +502,10 @@ class HighLevelController:
                     worst_torques[name] = tau
         margins = self.predictor.margins_nm(worst_torques)
         q_by_limb[limb] = q_goal
-        stability = self.predictor.margin_m(T, q_by_limb, stance)
+        stability = stance_support_margin_m(self.predictor, T, q_by_limb, stance)
+        enough = len(stance) >= 3 or (recovering and len(stance) >= 2)
         result = safety.first_refusal(
+            on_surface,
             safety.check_torques(
                 worst_torques, self.predictor.torque_limits_nm,
                 self.limits.torque_safety_factor, "during the swing",
@@ -289,7 +513,7 @@ class HighLevelController:
             safety.check_stability(
                 stability, self.limits.min_stability_margin_m, f"while {limb} swings"
             )
-            if len(stance) >= 3
+            if enough
             else CommandResult.refuse(
                 "too_few_grips",
                 f"only {len(stance)} grip(s) ({', '.join(stance) or 'none'}) would hold the "
@@ -301,13 +525,13 @@ class HighLevelController:
         )
         return SwingPlan(
             result, True, q_goal, tuple(segments), margins,
-            None if math.isnan(stability) else stability,
+            None if not math.isfinite(stability) else stability,
         )
 
     def swing_readiness(self, limb: str, view: ControlView) -> CommandResult:
         """Whether ``limb`` may swing now: torque on, no fault, selected, released, idle."""
         return safety.first_refusal(
-            self._can_move(view), self._free_limb(limb, view, "swing it"), self._idle()
+            self._can_move(view, limb), self._free_limb(limb, view, "swing it"), self._idle()
         )
 
     def _set_foothold(self, command: SetFoothold, view: ControlView) -> CommandResult:
@@ -335,7 +559,7 @@ class HighLevelController:
     def _jog(self, command: JogLimb, view: ControlView) -> CommandResult:
         velocity_world = np.array(command.velocity_world)
         result = safety.first_refusal(
-            self._can_move(view),
+            self._can_move(view, command.limb),
             self._free_limb(command.limb, view, "jog it"),
             safety.check_jog_speed(float(np.linalg.norm(velocity_world)), self.limits),
         )
@@ -375,14 +599,18 @@ class HighLevelController:
             return CommandResult.refuse(
                 "busy", f"{', '.join(sorted(self.grippers))} gripper(s) still moving"
             )
-        loose = [limb for limb in LIMB_NAMES if view.grip.get(limb) != "gripped"]
+        loose = [limb for limb in LIMB_NAMES if limb not in view.gripping]
         if loose:
             states = ", ".join(f"{limb} {view.grip.get(limb, 'open')}" for limb in loose)
             return CommandResult.refuse(
-                "too_few_grips", f"the base moves only with all four grippers engaged ({states})"
+                "too_few_grips",
+                f"the base moves only with all four grips verified by a pull test ({states})",
             )
         displacement_world = np.array(command.displacement_world)
         distance = float(np.linalg.norm(displacement_world))
+        clear = self.check_base_path(view.T_world_base, displacement_world)
+        if not clear.accepted:
+            return clear
         reach, plan = self.low_level.base_move(
             view.q_by_limb(self.description), view.T_world_base, displacement_world,
             command.duration_s or 0.0,
@@ -410,6 +638,21 @@ class HighLevelController:
             f"moving the base {100 * distance:.1f} cm in {path.duration_s:.1f} s"
         )
 
+    def check_base_path(
+        self, T_world_base: FloatArray, displacement_world: FloatArray
+    ) -> CommandResult:
+        """The base's clearance from the known rock (map and wall plane) along a straight move
+        of ``displacement_world`` [m, W], sampled every ``path_spacing_m``."""
+        distance = float(np.linalg.norm(displacement_world))
+        size = self.description.base.size_m
+        samples = max(2, math.ceil(distance / self.settings.path_spacing_m) + 1)
+        start = self.surface.box_clearance_m(T_world_base, size)
+        along = min(
+            self.surface.box_clearance_m(translated(T_world_base, s * displacement_world), size)
+            for s in np.linspace(0.0, 1.0, samples)
+        )
+        return safety.check_base_clearance(along, start, self.settings.base_clearance_m, distance)
+
     # ---- grippers ---------------------------------------------------------------------------
     def _grip(self, command: Grip, view: ControlView) -> CommandResult:
         limb = command.limb
@@ -420,6 +663,12 @@ class HighLevelController:
             return safety.check_no_faults({gripper: view.faults[gripper]})
         if view.grip.get(limb) in HOLDING_STATES:
             return CommandResult.refuse("limb_gripping", f"{limb} is already gripping")
+        if view.grip.get(limb) == "slipped":
+            return CommandResult.refuse(
+                "limb_gripping",
+                f"{limb}'s gripper is closed but holds nothing (slipped); release it, place it "
+                "and grip again",
+            )
         if self.motion is not None and self.motion.limb == limb:
             return CommandResult.refuse("busy", f"{limb} is still moving ({self.motion.name})")
         self._start_grip(limb, view.now_s)
@@ -435,9 +684,12 @@ class HighLevelController:
         )
 
     def margin_without(self, limb: str, view: ControlView) -> float:
-        """Stability margin [m] of the firm grips other than ``limb``'s, at the present pose."""
+        """Stability margin [m] of the firm grips other than ``limb``'s, at the present pose
+        (below three grips the margin of their line or point, ``_support``)."""
         stance = [name for name in view.gripping if name != limb]
-        return self.predictor.margin_m(view.T_world_base, view.q_by_limb(self.description), stance)
+        return stance_support_margin_m(
+            self.predictor, view.T_world_base, view.q_by_limb(self.description), stance
+        )
 
     def _release(self, command: Release, view: ControlView) -> CommandResult:
         limb = command.limb
@@ -450,8 +702,8 @@ class HighLevelController:
         if limb in self.grippers:
             return CommandResult.refuse("busy", f"{limb}'s gripper is still moving")
         holding = set(view.gripping)
-        if view.grip.get(limb) == "slipping":
-            holding.add(limb)  # a slipping grip may be opened if the firm ones are enough
+        if view.grip.get(limb) in ("unverified", "slipped"):
+            holding.add(limb)  # a grip not counted on may open if the verified ones suffice
         rule = safety.check_release(
             limb, holding, self.margin_without(limb, view), self.limits,
             override=command.override,
@@ -484,15 +736,42 @@ class HighLevelController:
             "torque on"
         )
 
+    def loaded_grips(self, view: ControlView) -> list[str]:
+        """Holding limbs that carry load: a joint's measured torque at least
+        ``hanging_torque_nm`` (every holding limb when the torques are not known)."""
+        loaded = []
+        for limb in LIMB_NAMES:
+            if view.grip.get(limb) not in HOLDING_STATES:
+                continue
+            joints = self.description.limb(limb).joint_names
+            torques = [view.torques_nm.get(joint) for joint in joints]
+            if any(tau is None or abs(tau) >= self.settings.hanging_torque_nm
+                   for tau in torques):
+                loaded.append(limb)
+        return loaded
+
     def _torque_off(self, command: TorqueOff, view: ControlView) -> CommandResult:
-        if not command.confirm:
+        if command.confirm is not True:
             return CommandResult.refuse(
                 "not_confirmed",
                 "cutting torque lets the joints go limp; send it again with confirm=true",
             )
+        hanging = self.loaded_grips(view) if view.torque_enabled else []
+        if hanging and command.held_by_person is not True:
+            return CommandResult.refuse(
+                "hanging",
+                f"the robot hangs on the wall ({', '.join(hanging)} grip and carry its weight): "
+                "torque off would let the limbs sag and wrench the grips; put it on a support "
+                "first, or hold it and send torque_off again with held_by_person=true",
+            )
         self.freeze("torque off")
         self.grippers.clear()
         self.bus_requests.append(BusRequest("torque_off"))
+        if hanging:
+            return CommandResult.ok(
+                "torque off on every servo while a person holds the robot (the worm-geared "
+                "grips keep holding)"
+            )
         return CommandResult.ok("torque off on every servo (the worm-geared grips keep holding)")
 
     def _torque_on(self, command: TorqueOn, view: ControlView) -> CommandResult:
@@ -502,14 +781,61 @@ class HighLevelController:
         return CommandResult.ok("torque on, holding the present positions")
 
     def _reboot(self, command: RebootJoint, view: ControlView) -> CommandResult:
+        """The ways a faulted servo may come back (docs/architecture.md, "Ways back"): a
+        gripper at any time (its worm holds the grip unpowered); a joint while the healthy
+        grips of the other limbs carry the robot; or, for a gripping limb, when the stance its
+        torque comes back into (its grip and the healthy others) carries the robot within
+        every torque limit and with margin."""
         joint = command.joint
         if joint not in view.positions_rad:
             return CommandResult.refuse("unknown_joint", f"no servo named {joint!r}")
         limb = safety.limb_of(joint)
-        rule = safety.check_reboot(
-            joint, view.faults, view.gripping, self.margin_without(limb, view), self.limits
-        )
-        if not rule.accepted:
-            return rule
+        if joint not in view.faults:
+            return CommandResult.refuse(
+                "bad_command", f"{joint} is not faulted; nothing to recover"
+            )
+        if joint == self.description.limb(limb).gripper_name:
+            result = CommandResult.ok(
+                f"rebooting {joint}: its worm gear holds {limb}'s gripper where it is meanwhile"
+            )
+        else:
+            result = self._reboot_rule(joint, limb, view)
+        if not result.accepted:
+            return result
         self.bus_requests.append(BusRequest("reboot", joint))
-        return rule
+        return result
+
+    def _reboot_rule(self, joint: str, limb: str, view: ControlView) -> CommandResult:
+        carried = self.healthy_carry(limb, view)
+        if carried.accepted:
+            return CommandResult.ok(f"rebooting {joint}: {carried.message}")
+        if limb in view.gripping:
+            stance = [*self.healthy_grips(view, limb), limb]
+            T, q = view.T_world_base, view.q_by_limb(self.description)
+            back = safety.first_refusal(
+                safety.check_stability(
+                    stance_support_margin_m(self.predictor, T, q, stance),
+                    self.limits.min_stability_margin_m, f"once {joint} holds again",
+                ),
+                safety.check_torques(
+                    self.predictor.torques_nm(T, q, stance), self.predictor.torque_limits_nm,
+                    self.limits.torque_safety_factor, f"once {joint} holds again",
+                ),
+            )
+            if back.accepted:
+                return CommandResult.ok(
+                    f"rebooting {joint}: once its torque is back, {', '.join(stance)} carry "
+                    f"the robot within their limits ({carried.message} meanwhile, as now)"
+                )
+            return CommandResult.refuse(
+                back.code, f"cannot reboot {joint}: {carried.message}, and {back.message}; "
+                "grip the free limb first (set_foothold, then grip)",
+            )
+        loose = [name for name in LIMB_NAMES if name != limb and name not in view.gripping]
+        hint = (f"grip {', '.join(loose)} first (set_foothold, then grip)" if loose
+                else "let the healthy limbs carry more first")
+        return CommandResult.refuse(
+            "too_few_grips",
+            f"cannot reboot {joint}: the other limbs do not carry {limb}'s load "
+            f"({carried.message}); {hint}",
+        )

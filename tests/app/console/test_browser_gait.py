@@ -31,6 +31,8 @@ GAIT_ORDER = ("limb_0", "limb_3", "limb_1", "limb_2")
 STEP_TRIES_MM = ("40", "30", "50", "20", "60")
 """The up-slope distances an operator tries, in order, until a preview is feasible."""
 WAIT_S = 300.0
+HELD = frozenset({"verified", "gripped"})
+"""A grip the robot counts on (verified by a pull test; 'gripped' from a pre-#11 robot)."""
 MAX_WAYS_OUT = 6
 """How many times the operator takes a way out the strip offers before giving up."""
 
@@ -119,7 +121,7 @@ def _until_grip(op: Operator, wait: Any, limb: str, want: str) -> None:
     status strip offers when the gripper is stuck (a host stall freezes a release half-way
     and the gripper closes again: Grip again, then Release; a stuck close: Grip again)."""
     console = op.console
-    held = {"gripped", "verified"}
+    held = HELD
     for _ in range(MAX_WAYS_OUT):
         def settled() -> bool:
             grip = _grip(console, limb)
@@ -204,7 +206,7 @@ def test_a_gait_cycle_through_the_ui_without_tab_switches(
         op = Operator(page, console, acks)
         wait = _waiter(wait_until, op)
         wait(lambda: console.app.terrain.terrain is not None, WAIT_S, "the scored map")
-        wait(lambda: all(_grip(console, limb) == "gripped" for limb in GAIT_ORDER), 60,
+        wait(lambda: all(_grip(console, limb) in HELD for limb in GAIT_ORDER), 120,
              "four grips at start")
         tabs_clicked = []
         original_tab = page.tab

@@ -364,3 +364,64 @@ def test_a_release_stopped_half_way_offers_release_again(
     assert "did not finish" in teleop.strip.text.content
     teleop.strip._way_out_callback("release_again")(None)  # type: ignore[arg-type]
     assert isinstance(sent[-1], protocol.Release) and sent[-1].limb == "limb_0"
+
+
+# ---------------------------------------------------------------- grip truth (#11)
+
+
+def _with_limb0(t: protocol.Telemetry, **fields: Any) -> protocol.Telemetry:
+    limbs = list(t.limbs)
+    limbs[0] = limbs[0].model_copy(update=fields)
+    return t.model_copy(update={"limbs": tuple(limbs)})
+
+
+def test_the_grip_and_its_pull_test_show_as_a_step_with_its_result(
+    app: tuple[TeleopApp, list[Any]],
+) -> None:
+    teleop, sent = app
+    teleop.teleop.pull_test_limb("limb_0")
+    assert isinstance(sent[-1], protocol.PullTest) and sent[-1].limb == "limb_0"
+    teleop._limb_of["c9"] = "limb_0"
+    teleop._on_ack(protocol.Ack(id="c9", command="grip", accepted=True, message="closing"),
+                   "grip")
+    base = _telemetry(grips=("unverified", "verified", "verified", "verified"))
+    testing = _with_limb0(base.model_copy(update={"primitive": protocol.PrimitiveStatus(
+        name="pull_test", limb="limb_0", progress=0.5, detail="step 2/4: foot moved 0.3 mm")}),
+        grip_reason="closed on rock, firm bite")
+    teleop._watch_grip(testing)
+    teleop.strip.update(testing)
+    text = teleop.strip.text.content
+    assert "**pull test** 50 % (step 2/4: foot moved 0.3 mm)" in text
+    assert "⏳ running 50 %" in text and "🟡 **unverified**" in text
+    passed = _with_limb0(base, grip="verified", pull_test="passed",
+                         grip_reason="pull test passed: foot moved 0.4 mm")
+    teleop._watch_grip(passed)
+    teleop.strip.update(passed)
+    assert "limb_0: **verified** (pull test passed: foot moved 0.4 mm)" in \
+        teleop.strip.text.content
+    assert "✔ passed" in teleop.strip.text.content
+
+
+def test_a_failed_pull_test_says_slipped_and_offers_release(
+    app: tuple[TeleopApp, list[Any]],
+) -> None:
+    teleop, sent = app
+    teleop._limb_of["c9"] = "limb_0"
+    teleop._on_ack(protocol.Ack(id="c9", command="grip", accepted=True), "grip")
+    slipped = _with_limb0(_telemetry(grips=("slipped", "verified", "verified", "verified")),
+                          pull_test="failed", grip_reason="pull test failed: foot moved 6 mm")
+    teleop._watch_grip(slipped)
+    teleop.strip.update(slipped)
+    text = teleop.strip.text.content
+    assert "🔴 **SLIPPED**" in text and "✘ **FAILED**" in text
+    assert "Grip of limb_0 does not hold" in text and "foot moved 6 mm" in text
+    assert teleop.strip.buttons["release_again"].visible
+
+
+def test_operator_directions_follow_the_wall_frame_of_the_welcome() -> None:
+    from graspability import WallFrame  # noqa: PLC0415
+
+    axes = wall_axes(np.eye(4), WallFrame(45.0))
+    np.testing.assert_allclose(axes["up-slope"], (0, np.sqrt(0.5), np.sqrt(0.5)))
+    np.testing.assert_allclose(axes["away"], (0, -np.sqrt(0.5), np.sqrt(0.5)))
+    np.testing.assert_allclose(axes["left"], (-1, 0, 0), atol=1e-12)
