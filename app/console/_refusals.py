@@ -189,6 +189,17 @@ def fault_advice(fault: protocol.FaultReport) -> Advice:
                       "fell behind); the robot froze and holds",
                       "wait: it clears when readings come back; nothing to reboot. If it "
                       "stays, check the servo cable and power.", (), fault.message)
+    if "fall" in flags:
+        return Advice(f"Fault: {fault.source}",
+                      "the robot detected a fall (its base dropped onto the safety rope); it "
+                      "froze and holds",
+                      "check each limb's grip on the strip; Grip again every limb shown open "
+                      "or SLIPPED before moving anything.", (), fault.message)
+    if "grip_slipped" in flags:
+        return Advice(f"Fault: {fault.source}",
+                      f"{fault.source}'s grip slipped and no longer counts; the robot froze",
+                      f"press Release again ({fault.source}), then step it onto a graspable "
+                      "point (a magenta ◆) and grip.", (), fault.message)
     if fault.source in protocol.JOINT_NAMES and flags & _SERVO_FAULTS:
         limb = fault.source.rsplit("_", 1)[0]
         return Advice(f"Fault: {fault.source}", f"the servo reports {', '.join(sorted(flags))}"

@@ -99,6 +99,11 @@ def test_a_host_stall_is_not_a_servo_to_reboot() -> None:
     servo = fault_advice(protocol.FaultReport(source="limb_1_wrist", code="overload",
                                               message="x"))
     assert "reboot limb_1_wrist" in servo.next and "limb_1's load" in servo.next
+    fall = fault_advice(protocol.FaultReport(source="base", code="fall", message="x"))
+    assert "fall" in fall.why and "Grip again" in fall.next
+    slip = fault_advice(protocol.FaultReport(source="limb_2", code="grip_slipped",
+                                             message="x"))
+    assert "Release again (limb_2)" in slip.next
 
 
 def test_strip_shows_grips_swing_margin_with_its_limit_and_motion() -> None:
