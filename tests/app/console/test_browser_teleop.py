@@ -66,6 +66,11 @@ def test_click_a_foothold_step_grip_refusal_stop_then_play_it_back(  # noqa: PLR
         point = graspable[nearest_point(graspable, target)]
         camera = next(iter(console.server.get_clients().values())).camera
         fx, fy = screen_of(camera, point)
+        # What a click there takes: a graspable marker the ray passes through wins.
+        picked = console.app.terrain.pick(np.asarray(camera.position),
+                                          point - np.asarray(camera.position))
+        assert picked is not None
+        point = picked
         t0 = time.monotonic()
         page.click_canvas(fx, fy)
         page.wait_text("Foothold for limb_0", 10)
