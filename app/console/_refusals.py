@@ -159,6 +159,11 @@ def advise(  # noqa: PLR0911, PLR0912 (one table of cases, read top to bottom)
     if code == "torque_off":
         return out("torque is off, so nothing can move",
                    "press **Torque on** (it holds the present positions).", ("torque_on",))
+    if code == "fault" and ("no fresh servo readings" in message or "fault on bus" in message):
+        return out("the robot has not read its servos for a while (the host or the bus fell "
+                   "behind), so motion waits",
+                   "wait until the strip lists the bus fault as cleared, then press the command "
+                   "again; nothing to reboot.")
     if code == "fault":
         return out("a servo fault stops every motion",
                    "read the fault in the status strip; reboot that servo (Faults tab) once "

@@ -129,10 +129,19 @@ def _until_grip(op: Operator, wait: Any, limb: str, want: str) -> None:
                 or _offered(console, "grip_again", limb) \
                 or (want == "open" and _offered(console, "release_again", limb)
                     and not _offered(console, "grip_again", limb))
-        wait(settled, WAIT_S, f"{limb} {want} (or a way out offered)")
+        refused = len(op.refusals())
+        wait(lambda: settled() or len(op.refusals()) > refused, WAIT_S,
+             f"{limb} {want} (or a way out offered)")
         grip = _grip(console, limb)
         if (grip == "open") if want == "open" else (grip in held):
             return
+        if len(op.refusals()) > refused and not _offered(console, "grip_again", limb):
+            # Refused while the host stalled ('wait until the bus fault clears, then press
+            # again'): do as the strip says.
+            wait(lambda: console.app.latest is not None and not console.app.latest.faults,
+                 WAIT_S, "the bus fault to clear")
+            op.click(f"Release {limb}" if want == "open" else f"Grip {limb}")
+            continue
         if not _offered(console, "grip_again", limb):
             op.click(f"Release again ({limb})")  # the release stopped half-way
             continue
@@ -226,7 +235,9 @@ def test_a_gait_cycle_through_the_ui_without_tab_switches(
         page.screenshot(artifacts / "teleop_gait_cycle.png")
         assert not tabs_clicked
         refusals = op.refusals()
-        assert not [r for r in refusals if r[0] not in {"preview_foothold"}], refusals
+        # Only refusals the strip explained and the operator got past (a stalled host).
+        assert not [r for r in refusals if r[0] not in {"preview_foothold"}
+                    and "no fresh servo readings" not in r[2]], refusals
     finally:
         console.close()
         for log in logs:

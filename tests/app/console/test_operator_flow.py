@@ -87,6 +87,9 @@ def test_refusals_say_why_and_what_to_press() -> None:
     base = advise("move_base", "too_few_grips", "the base moves only with all four ...")
     assert "all four grippers" in base.why and "Grip" in base.next
     assert advise("set_foothold", "stability", "m").why.startswith("the robot would be")
+    stalled = advise("release", "fault", "fault on bus (no fresh servo readings for 3.8 s): "
+                     "motion is stopped until it is recovered", "limb_0")
+    assert "nothing to reboot" in stalled.next and "reboot that servo" not in stalled.next
     assert advise("x", "something_new", "the robot's words").why == "the robot's words"
 
 
