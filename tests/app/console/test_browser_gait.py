@@ -23,6 +23,7 @@ import pytest
 from app.console._cli_console import ConsoleSession
 from app.console._demo import SimServer
 from app.console._limbs_panel import LIMB_LABELS
+from app.console._status_strip import STUCK_AFTER_S
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow, pytest.mark.timeout(3000)]
 
@@ -147,8 +148,13 @@ def _until_grip(op: Operator, wait: Any, limb: str, want: str) -> None:
             continue
         op.click(f"Grip again ({limb})")
         if want == "open":
-            wait(lambda: _grip(console, limb) in held, WAIT_S, f"{limb} closed again")
-            op.click(f"Release {limb}")
+            # Closed again, or stuck again (another stall): then the loop takes the way out.
+            since = time.monotonic()
+            wait(lambda: _grip(console, limb) in held or (
+                time.monotonic() - since > 2 * STUCK_AFTER_S
+                and _offered(console, "grip_again", limb)), WAIT_S, f"{limb} closed again")
+            if _grip(console, limb) in held:
+                op.click(f"Release {limb}")
     pytest.fail(f"{limb} not {want} after {MAX_WAYS_OUT} ways out: {op.screen()}")
 
 
