@@ -9,11 +9,13 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
 
+import numpy as np
 from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
 from app import protocol
 from app.server import (
+    _routes_protocol,
     _routes_recordings,
     _routes_robot,
     _routes_session,
@@ -26,7 +28,6 @@ from app.server._recorder import SessionRecorder, point_cloud_message
 from app.server._robot_link import RobotLink
 from app.server._settings import ServerSettings
 from app.server._terrain import ScoredMap, TerrainService
-from robot.urdf import build_urdf
 
 __all__ = ["STATIC_DIR", "create_app"]
 
@@ -34,6 +35,14 @@ logger = logging.getLogger(__name__)
 
 STATIC_DIR = Path(__file__).resolve().parents[2] / "static"
 """The status page (``static/index.html`` and its script), served at ``/``."""
+
+
+_API_DESCRIPTION = (
+    "The LIMBERO robot server. REST for status, settings, the robot description, terrain "
+    "scoring and recordings; routes that change the server need the control token as a bearer "
+    "token. The robot is commanded over the WebSocket `/ws`: JSON messages of `app/protocol.py`, "
+    "whose JSON Schema is served at `GET /api/protocol/schema`."
+)
 
 
 def _record_start(hub: ServerHub, robot: RobotLink, terrain: TerrainService) -> None:
@@ -44,23 +53,23 @@ def _record_start(hub: ServerHub, robot: RobotLink, terrain: TerrainService) -> 
             "session_id": hub.session_id, "protocol_version": protocol.PROTOCOL_VERSION,
             "started_s": time.time(), "settings": settings.model_dump(mode="json",
                                                                       exclude={"token"})})
-        recorder.log("/robot/description", {
-            "urdf": build_urdf(robot.description),
-            "description": robot.description.model_dump(mode="json")})
+        recorder.log_robot(robot.description)
     if robot.terrain is not None and robot.terrain_points_m is not None:
         scored = robot.terrain
-        terrain.latest = ScoredMap("simulated wall", scored.points_input, scored.score_float,
-                                   scored.graspable, dict(scored.seconds),
-                                   float(scored.voxel_size))
+        latest = ScoredMap("simulated wall", scored.points_input, scored.score_float,
+                           scored.graspable, dict(scored.seconds), float(scored.voxel_size),
+                           np.asarray(scored.clusters_input, dtype=np.float32).reshape(-1, 3))
+        terrain.latest = latest
         if recorder is not None:
             recorder.log("/terrain/points", point_cloud_message(robot.terrain_points_m))
             recorder.log("/terrain/scores", point_cloud_message(
                 scored.points_input, fields={"score": scored.score_float,
                                              "graspable": scored.graspable}))
-            recorder.log("/terrain/summary", {"name": "simulated wall",
-                                              "scan_points": len(robot.terrain_points_m),
-                                              "points": len(scored.points_input),
-                                              "graspable": int(scored.graspable.sum())})
+            recorder.log("/terrain/summary", {
+                "name": "simulated wall", "scan_points": len(robot.terrain_points_m),
+                "points": len(scored.points_input), "graspable": int(scored.graspable.sum()),
+                "voxel_size_m": latest.voxel_size_m,
+                "clusters_m": latest.clusters_m.round(5).tolist()})
 
 
 def create_app(settings: ServerSettings | None = None) -> FastAPI:
@@ -104,13 +113,13 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
                 await asyncio.to_thread(recorder.stop)
 
     app = FastAPI(title="limbero robot server", version=str(protocol.PROTOCOL_VERSION),
-                  lifespan=lifespan)
+                  description=_API_DESCRIPTION, lifespan=lifespan)
     app.state.settings = settings
     app.state.hub = hub
     app.state.robot = robot
     app.state.terrain = terrain
     for module in (_routes_session, _routes_robot, _routes_settings, _routes_terrain,
-                   _routes_recordings, _routes_ws):
+                   _routes_recordings, _routes_protocol, _routes_ws):
         app.include_router(module.router)
     app.mount("/", StaticFiles(directory=STATIC_DIR, html=True), name="static")
     return app

@@ -4,7 +4,10 @@ It sees the robot through a :class:`ControlView` (the latest estimate), checks a
 the safety rules on it, and if accepted installs a primitive: a swing (lift, transfer, descend,
 align), a jog, a grip, a release or a base move. Every tick :meth:`HighLevelController.step`
 runs the primitives and returns the goal of every servo. Requests that need the bus itself
-(torque, reboot) are queued in :attr:`HighLevelController.bus_requests` for the bus's thread.
+(torque, reboot) are queued for the bus's thread; the owner of the bus takes them with
+:meth:`HighLevelController.take_bus_requests` and hands news back with
+:meth:`~HighLevelController.report` and :meth:`~HighLevelController.request`, never by writing
+the controller's fields.
 Nothing here waits on hardware, so checks are synchronous and cheap.
 """
 
@@ -167,6 +170,7 @@ class HighLevelController:
         self.pull_queue: list[str] = []
         self.pull_results: dict[str, PullOutcome] = {}
         self._pull_serial = 0
+        self._pull_not_before_s = -math.inf
         gripper = description.gripper
         self._closed_rad = gripper.closed_joint_rad
         self.open_rad = (
@@ -203,8 +207,11 @@ class HighLevelController:
         return dict(self.goals)
 
     # ---- pull tests ------------------------------------------------------------------------
-    def queue_pull_tests(self, limbs: list[str]) -> None:
-        """Pull-test these limbs by themselves, one at a time, as soon as nothing else moves."""
+    def queue_pull_tests(self, limbs: list[str], *, not_before_s: float | None = None) -> None:
+        """Pull-test these limbs by themselves, one at a time, as soon as nothing else moves
+        (and not before ``not_before_s`` [s]: the start lets the readings settle first)."""
+        if not_before_s is not None:
+            self._pull_not_before_s = not_before_s
         for limb in limbs:
             if limb not in self.pull_queue:
                 self.pull_queue.append(limb)
@@ -218,7 +225,7 @@ class HighLevelController:
 
     def after_estimate(self, view: ControlView) -> None:
         """Start the next queued pull test once nothing moves and its grip waits for one."""
-        if not self.pull_queue or self.motion is not None:
+        if not self.pull_queue or self.motion is not None or view.now_s < self._pull_not_before_s:
             return
         limb = self.pull_queue[0]
         if limb in self.grippers:
@@ -317,6 +324,20 @@ class HighLevelController:
             logger.info("%s pull test passed: %s", test.limb, reason)
         else:
             self.last_event = f"{test.limb} pull test failed: no hold ({reason})"
+
+    # ---- what the owner of the bus hands in and takes out -------------------------------
+    def request(self, request: BusRequest) -> None:
+        """Queue a request only the bus's thread may run (the owner's own, e.g. a re-arm)."""
+        self.bus_requests.append(request)
+
+    def take_bus_requests(self) -> list[BusRequest]:
+        """The queued bus requests, oldest first; the queue is empty afterwards."""
+        taken, self.bus_requests = self.bus_requests, []
+        return taken
+
+    def report(self, event: str) -> None:
+        """Make ``event`` (words an operator reads: a slip, a finished reboot) the last event."""
+        self.last_event = event
 
     def hold(self, measured: Mapping[str, ServoReading], servos: list[str] | None = None) -> None:
         """Make the present positions of ``servos`` (default all) their goals."""
@@ -592,7 +613,13 @@ class HighLevelController:
 
     # ---- base motion ------------------------------------------------------------------------
     def _move_base(self, command: MoveBase, view: ControlView) -> CommandResult:
-        result = safety.first_refusal(self._can_move(view), self._idle())
+        displacement_world = np.array(command.displacement_world)
+        distance = float(np.linalg.norm(displacement_world))
+        # a move into the rock is refused for what it is, whatever else is going on
+        result = safety.first_refusal(
+            self._can_move(view), self.check_base_path(view.T_world_base, displacement_world),
+            self._idle(),
+        )
         if not result.accepted:
             return result
         if self.grippers:
@@ -606,11 +633,6 @@ class HighLevelController:
                 "too_few_grips",
                 f"the base moves only with all four grips verified by a pull test ({states})",
             )
-        displacement_world = np.array(command.displacement_world)
-        distance = float(np.linalg.norm(displacement_world))
-        clear = self.check_base_path(view.T_world_base, displacement_world)
-        if not clear.accepted:
-            return clear
         reach, plan = self.low_level.base_move(
             view.q_by_limb(self.description), view.T_world_base, displacement_world,
             command.duration_s or 0.0,
