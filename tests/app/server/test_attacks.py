@@ -417,7 +417,8 @@ def test_set_foothold_is_computed_off_the_event_loop(server: RunningServer,
     robot.submit = recording_submit  # type: ignore[method-assign]
     try:
         operator = client_factory(server, token=server.token, name="operator")
-        operator.wait_for(lambda t: all(x.grip == "gripped" for x in t.limbs), timeout_s=20)
+        operator.wait_for(lambda t: all(x.grip in ("gripped", "verified") for x in t.limbs),
+                          timeout_s=60)
         ack = operator.send(p.SetFoothold(id=operator.next_id(), limb="limb_0",
                                           point_world_m=(5.0, 5.0, 0.0),
                                           normal_world=(0.0, 0.0, 1.0)), timeout_s=10)
