@@ -67,13 +67,13 @@ class ServerHub:
         self._tasks: list[asyncio.Task[None]] = []
         self._preview_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="preview")
         self._previews_pending = 0
-        self.planner: PlanExecutor | None = None
-        """Supervised climbing (planner, #12); made in :meth:`start` once the wall is scored."""
         self._command_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="commands")
         self._commands_pending = 0
         self.tokens = TokenGuard(settings.bad_token_limit, settings.bad_token_window_s)
         self.frames_refused = 0
         """Frames the app read and refused as invalid (a frame uvicorn refused is not one)."""
+        self.planner: PlanExecutor | None = None
+        """Supervised climbing (planner, #12); made in :meth:`start` once the wall is scored."""
 
     # ------------------------------------------------------------------ lifecycle
 
