@@ -1,11 +1,13 @@
 # One entry point for people and CI. `make demo` and `make test` work on a fresh Debian machine:
-# they install the system packages that are missing, build .venv and run.
+# they install the system packages that are missing, build .venv and run. The venv is installed
+# from constraints.txt (every package of the tree at an exact version); `make lock` rewrites it
+# from the current .venv after pyproject.toml's ranges change.
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
-APT_PKGS := libusb-1.0-0 chromium
+APT_PKGS := python3-venv libusb-1.0-0 chromium
 
-.PHONY: setup system-deps demo test lint typecheck pytest bench clean
+.PHONY: setup system-deps demo test lint typecheck pytest bench lock clean
 
 setup: system-deps $(STAMP)
 
@@ -17,10 +19,10 @@ system-deps:
 	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $$missing; \
 	fi
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml constraints.txt
 	python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[dev]'
+	$(PY) -m pip install -q -c constraints.txt -e '.[dev,synth]'
 	touch $(STAMP)
 
 demo: setup
@@ -39,6 +41,9 @@ test: lint typecheck pytest
 
 bench: setup
 	$(PY) bench/scoring.py
+
+lock: setup
+	$(PY) .ci/lock.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

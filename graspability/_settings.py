@@ -8,6 +8,7 @@ gripper and every voxel size.
 
 from __future__ import annotations
 
+import importlib.resources
 import logging
 import os
 import tomllib
@@ -18,9 +19,9 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 logger = logging.getLogger(__name__)
 
-# Repository root / configs / grippers. The project is used from its source tree (editable
-# install), so the presets sit next to the package rather than inside it.
-GRIPPER_CONFIG_DIR: Path = Path(__file__).resolve().parents[1] / "configs" / "grippers"
+GRIPPER_CONFIG_DIR: Path = Path(str(importlib.resources.files("graspability") / "grippers"))
+"""The shipped presets: package data ``graspability/grippers`` (in the source tree a link to
+the top-level ``configs/grippers``, in a wheel the files themselves)."""
 
 
 class GripperGeometry(BaseModel):

@@ -8,6 +8,7 @@ its numbers from a :class:`RobotDescription`, so a real robot's values replace t
 
 from __future__ import annotations
 
+import importlib.resources
 import logging
 import math
 import tomllib
@@ -23,9 +24,11 @@ from robot.errors import ConfigError, UnknownNameError
 
 logger = logging.getLogger(__name__)
 
-DEFAULT_DESCRIPTION_PATH = (
-    Path(__file__).resolve().parents[1] / "configs" / "robot" / "limbero.toml"
+DEFAULT_DESCRIPTION_PATH: Path = Path(
+    str(importlib.resources.files("robot") / "config" / "limbero.toml")
 )
+"""LIMBERO's description: package data ``robot/config`` (in the source tree a link to the
+top-level ``configs/robot``, in a wheel the file itself)."""
 
 LIMB_NAMES: tuple[str, ...] = ("limb_0", "limb_1", "limb_2", "limb_3")
 """Contract names: 0 front-left, 1 rear-left, 2 rear-right, 3 front-right."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import importlib.resources
 import logging
 import time
 from collections.abc import AsyncIterator
@@ -32,8 +33,9 @@ __all__ = ["STATIC_DIR", "create_app"]
 
 logger = logging.getLogger(__name__)
 
-STATIC_DIR = Path(__file__).resolve().parents[2] / "static"
-"""The status page (``static/index.html`` and its script), served at ``/``."""
+STATIC_DIR = Path(str(importlib.resources.files("app.server") / "static"))
+"""The status page (``static/index.html`` and its script), served at ``/``: package data
+``app/server/static`` (in the source tree a link to the top-level ``static/``)."""
 
 
 def _record_start(hub: ServerHub, robot: RobotLink, terrain: TerrainService) -> None:
