@@ -14,6 +14,9 @@ from pydantic import ValidationError
 
 logger = logging.getLogger(__name__)
 
+LOG_LEVEL = "warning"
+"""The default ``--log-level``."""
+
 _PROG = "limbero score"
 # Show the stage progress line on stderr when the run is long enough to wonder about.
 _PROGRESS_AFTER_S = 0.5

@@ -16,6 +16,9 @@ from pathlib import Path
 
 logger = logging.getLogger(__name__)
 
+LOG_LEVEL = "warning"
+"""The default ``--log-level``."""
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``synth`` action and its options to ``parser``."""

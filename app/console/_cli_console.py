@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import sys
 import threading
 from pathlib import Path
 
@@ -17,13 +18,17 @@ from ._teleop_app import TeleopApp
 
 logger = logging.getLogger(__name__)
 
+LOG_LEVEL = "info"
+"""The default ``--log-level``."""
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Robot URL, control token, console port."""
     parser.add_argument("--robot", default="ws://127.0.0.1:8000/ws",
                         help="robot server WebSocket (default ws://127.0.0.1:8000/ws)")
     parser.add_argument("--token", default=None, help="control token (without it: observe)")
-    parser.add_argument("--port", type=int, default=8080, help="console port (default 8080)")
+    parser.add_argument("--port", type=int, default=8080,
+                        help="HTTP port of the console (default 8080)")
     parser.add_argument("--terrain", type=Path, default=None,
                         help="a prescanned map to show and pick on (scored here) instead of "
                              "the server's")
@@ -84,11 +89,10 @@ class ConsoleSession:
 
 def run(args: argparse.Namespace) -> int:
     """Serve the console until Ctrl+C; 2 when the robot URL is bad or the server is away."""
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     try:
         session = ConsoleSession(args.robot, args.token, args.port, terrain_file=args.terrain)
     except (ValueError, ServerUnavailableError) as exc:
-        print(f"limbero console: {exc}")
+        print(f"limbero console: {exc}", file=sys.stderr)
         return 2
     print(f"console: {session.url}", flush=True)
     try:

@@ -4,25 +4,29 @@ from __future__ import annotations
 
 import argparse
 import logging
+import sys
 
 from ._demo import Demo
 from ._serve import wait_until_interrupted
 
 logger = logging.getLogger(__name__)
 
+LOG_LEVEL = "warning"
+"""The default ``--log-level``."""
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Console port."""
-    parser.add_argument("--port", type=int, default=8080, help="console port (default 8080)")
+    parser.add_argument("--port", type=int, default=8080,
+                        help="HTTP port of the console (default 8080)")
 
 
 def run(args: argparse.Namespace) -> int:
     """Start both, print the one URL and the token, serve until Ctrl+C."""
-    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
         demo = Demo(args.port)
     except (RuntimeError, ValueError, OSError) as exc:
-        print(f"limbero demo: {exc}")
+        print(f"limbero demo: {exc}", file=sys.stderr)
         return 1
     # The URL first: the page loads while the robot server boots (the console shows
     # "connecting…" until it answers).
@@ -32,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
         try:
             demo.wait_ready()
         except RuntimeError as exc:
-            print(f"limbero demo: {exc}", flush=True)
+            print(f"limbero demo: {exc}", file=sys.stderr)
             return 1
         wait_until_interrupted()
     finally:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import sys
 from pathlib import Path
 
 import graspability
@@ -14,12 +15,16 @@ from ._serve import start_viser, url_of, wait_until_interrupted
 
 logger = logging.getLogger(__name__)
 
+LOG_LEVEL = "info"
+"""The default ``--log-level``."""
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """FILE (optional: the built-in synthetic test field), port and the starting knobs."""
     parser.add_argument("file", nargs="?", type=Path,
                         help="scan (.pcd/.ply/.xyz/.csv); default: the synthetic test field")
-    parser.add_argument("--port", type=int, default=8080, help="console port (default 8080)")
+    parser.add_argument("--port", type=int, default=8080,
+                        help="HTTP port of the console (default 8080)")
     parser.add_argument("--gripper", default="limbero", choices=GRIPPER_PRESETS)
     parser.add_argument("--voxel", type=float, default=0.002, help="voxel size [m]")
     parser.add_argument("--z-threshold", type=float, default=0.0, help="z-threshold [m]")
@@ -29,7 +34,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Load, start the console, score, and serve until Ctrl+C; 2 on a bad file or knob."""
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     try:
         knobs = ScoringKnobs(gripper=args.gripper, voxel_size_m=args.voxel,
                              z_threshold_m=args.z_threshold,
@@ -43,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
             if args.file.suffix.lower() == ".pcd":
                 viewpoint = graspability.read_pcd_viewpoint(args.file)
     except ValueError as exc:
-        print(f"limbero inspect: {exc}")
+        print(f"limbero inspect: {exc}", file=sys.stderr)
         return 2
     server = start_viser(args.port)
     app = InspectApp(server, points, label=label, knobs=knobs, viewpoint_m=viewpoint,

@@ -22,6 +22,9 @@ from robot.sim._emulator import EmulatedChain
 
 logger = logging.getLogger(__name__)
 
+LOG_LEVEL = "warning"
+"""The default ``--log-level``."""
+
 
 def plain_chain_servos() -> dict[int, str]:
     """The 20 IDs of docs/architecture.md: limb i joints 10(i+1)+1..+4, gripper 10(i+1)+5."""
@@ -36,7 +39,7 @@ def plain_chain_servos() -> dict[int, str]:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``limbero sim-bus``."""
     parser.add_argument("--robot", type=Path, default=None,
-                        help="robot description TOML (default configs/robot/limbero.toml)")
+                        help="robot description TOML (default: LIMBERO's, shipped in the package)")
     parser.add_argument("--terrain", type=Path, default=None,
                         help="terrain point cloud; grips hold only where it is graspable "
                              "(default: a flat wall that holds everywhere)")
@@ -79,13 +82,13 @@ def run(args: argparse.Namespace) -> int:
     try:
         if args.plain:
             if args.robot is not None or args.terrain is not None:
-                print("sim-bus: --plain takes no --robot or --terrain", file=sys.stderr)
+                print("limbero sim-bus: --plain takes no --robot or --terrain", file=sys.stderr)
                 return 2
             chain = EmulatedChain(plain_chain_servos(), baudrate=args.baudrate)
         else:
             chain = _climbing_chain(args)
     except (OSError, ValueError, KeyError) as exc:
-        print(f"sim-bus: {exc}", file=sys.stderr)
+        print(f"limbero sim-bus: {exc}", file=sys.stderr)
         return 2
     stop = threading.Event()
 

@@ -29,5 +29,6 @@ def test_bad_input_is_refused_in_words(tmp_path: Path, args: tuple[str, ...],
     (tmp_path / "not_a_session.mcap").write_bytes(b"hello")
     result = _run(*args, cwd=tmp_path)
     assert result.returncode == 2, result.stdout + result.stderr
-    assert expected in result.stdout
+    assert expected in result.stderr  # errors go to stderr, stdout stays for the URL
+    assert result.stdout == ""
     assert "Traceback" not in result.stdout + result.stderr

@@ -1,6 +1,6 @@
 """``limbero server`` as a process: prints its URL and token, serves, refuses bad arguments.
 
-The hardware path (``--port``) runs against ``limbero sim-bus``, the emulated chain on a pty in a
+The hardware path (``--device``) runs against ``limbero sim-bus``, the emulated chain on a pty in a
 process of its own, exactly as it would open a U2D2's ``/dev/ttyUSB0``.
 """
 
@@ -50,7 +50,7 @@ def _start_server(processes: list[subprocess.Popen[str]], tmp_path: Path,
                   *args: str) -> tuple[subprocess.Popen[str], str, str]:
     port = _free_port()
     process = subprocess.Popen(
-        [*LIMBERO, "server", *args, "--http-port", str(port), "--recordings",
+        [*LIMBERO, "server", *args, "--port", str(port), "--recordings",
          str(tmp_path / "rec")], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         env={**os.environ, "PYTHONUNBUFFERED": "1"})
     processes.append(process)
@@ -100,7 +100,7 @@ def test_hardware_path_on_the_emulated_chain(processes: list[subprocess.Popen[st
     assert bus.stdout is not None
     device = bus.stdout.readline().strip()
     assert device.startswith("/dev/"), device
-    _, url, token = _start_server(processes, tmp_path, "--port", device, "--baud", "4000000",
+    _, url, token = _start_server(processes, tmp_path, "--device", device, "--baudrate", "4000000",
                                   "--token", "a-token-of-my-own")
     assert token == "a-token-of-my-own"
     status = httpx.get(url + "api/status", timeout=5).json()
@@ -117,7 +117,9 @@ def test_hardware_path_on_the_emulated_chain(processes: list[subprocess.Popen[st
 @pytest.mark.parametrize(
     ("args", "fragment"),
     [
-        (["--sim", "--baud", "12345"], "baudrate"),
+        (["--sim", "--baudrate", "12345"], "baudrate"),
+        (["--sim", "--port", "/dev/ttyUSB0"], "the serial device of the chain is --device"),
+        ([], "choose the robot: --sim, or --device"),
         (["--sim", "--host", "example.org"], "IP address"),
         (["--sim", "--token", "short"], "token"),
         (["--sim", "--terrain", "/nonexistent.pcd"], "does not exist"),
@@ -127,11 +129,46 @@ def test_bad_arguments_exit_2_with_a_reason(args: list[str], fragment: str) -> N
     done = subprocess.run([*LIMBERO, "server", *args], capture_output=True, text=True, check=False,
                           timeout=60)
     assert done.returncode == 2
-    assert fragment in done.stdout + done.stderr
+    assert fragment in done.stderr and "Traceback" not in done.stderr
+    assert done.stdout == ""
 
 
-def test_sim_and_port_are_exclusive() -> None:
-    done = subprocess.run([*LIMBERO, "server", "--sim", "--port", "/dev/null"],
+def test_sim_and_device_are_exclusive() -> None:
+    done = subprocess.run([*LIMBERO, "server", "--sim", "--device", "/dev/null"],
                           capture_output=True, text=True, timeout=60, check=False)
     assert done.returncode == 2
     assert "not allowed with" in done.stderr
+
+
+def _settings_of(args: list[str], environ: dict[str, str]) -> dict[str, object]:
+    from app.cli import sub_parser  # noqa: PLC0415
+    from app.server import _cli  # noqa: PLC0415
+
+    return _cli.load_settings_values(sub_parser("server", _cli).parse_args(args), environ)
+
+
+def test_a_toml_file_sets_what_the_command_line_and_environment_leave(tmp_path: Path) -> None:
+    config = tmp_path / "server.toml"
+    config.write_text('sim = true\nhttp_port = 8123\ntoken = "from-the-file-1"\n'
+                      'telemetry_rate_hz = 20.0\n')
+    values = _settings_of(["--config", str(config), "--port", "9000"],
+                          {"LIMBERO_TOKEN": "from-the-environment"})
+    # the file's sim and rate stay; the flag beats the file's port; the variable its token
+    assert values == {"sim": True, "http_port": 9000, "telemetry_rate_hz": 20.0}
+
+
+@pytest.mark.parametrize(
+    ("text", "fragment"),
+    [
+        ("sim = true\nhttp_prot = 8000\n", "http_prot"),  # a misspelt key is named
+        ("sim = true\ntelemetry_rate_hz = 1000.0\n", "telemetry_rate_hz"),
+        ("sim = \n", "not valid TOML"),
+    ],
+)
+def test_a_bad_toml_file_is_refused_in_words(tmp_path: Path, text: str, fragment: str) -> None:
+    config = tmp_path / "server.toml"
+    config.write_text(text)
+    done = subprocess.run([*LIMBERO, "server", "--config", str(config)], capture_output=True,
+                          text=True, timeout=60, check=False)
+    assert done.returncode == 2, done.stderr
+    assert fragment in done.stderr and "Traceback" not in done.stderr
