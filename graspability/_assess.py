@@ -12,6 +12,7 @@ import numpy as np
 from ._cluster import euclidean_clusters
 from ._downsample import voxel_downsample
 from ._errors import TerrainError
+from ._input_checks import check_coordinates, check_extent, density_warning
 from ._mask import GripperMask, build_gripper_mask
 from ._occlusion_fill import fill_occlusions
 from ._plane_frame import PlaneFrame, fit_plane_frame
@@ -92,6 +93,8 @@ class ScoredTerrain:
     start_k: int
     terrain_shape: tuple[int, int, int]
     gripper: str = field(default="")
+    warnings: tuple[str, ...] = field(default=())
+    """Valid input that likely gives a poor map (voxels much finer than the scan), in words."""
 
     @property
     def frame(self) -> PlaneFrame:
@@ -155,12 +158,15 @@ def assess(
     Raises
     ------
     TerrainError
-        When the cloud cannot be scored (degenerate plane, nothing inside the fill, no
-        candidate windows fit inside the map...). The message says why.
+        When the cloud cannot be scored (not float coordinates, a bulk spanning more than
+        100 m (other units), stray points far outside the scan, degenerate plane, nothing
+        inside the fill, ...). The message says why and what to do.
     """
     cloud = np.asarray(points)
     if cloud.ndim != 2 or cloud.shape[1] != 3:
         raise ValueError(f"points must be (N, 3), got {cloud.shape}")
+    check_coordinates(cloud)
+    check_extent(cloud[np.isfinite(cloud).all(axis=1)])
     voxel = settings.voxel_size_m
     clock = _StageClock(progress)
 
@@ -186,6 +192,10 @@ def assess(
             "the occlusion fill produced no points (every grid node interpolates to exactly "
             "0, which the reference drops: a perfectly flat scan)"
         )
+
+    hints = [hint for hint in (density_warning(filled.grid_spacing_m, voxel),) if hint]
+    for hint in hints:
+        logger.info("%s", hint)
 
     clock.begin("voxelize")
     terrain = voxelize(filled.points, voxel, plane)
@@ -249,4 +259,5 @@ def assess(
         start_k=scores.start_k,
         terrain_shape=terrain.shape,
         gripper=gripper.name,
+        warnings=tuple(hints),
     )

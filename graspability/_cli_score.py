@@ -149,6 +149,8 @@ def run(args: argparse.Namespace) -> int:
 
     if out is not None:
         (save_npz if out.suffix.lower() == ".npz" else save_ply)(scored, out)
+    for hint in scored.warnings:
+        print(f"{_PROG}: {source}: warning: {hint}", file=sys.stderr)
 
     counts = {
         "points": scored.counts["input_points"],
@@ -165,6 +167,7 @@ def run(args: argparse.Namespace) -> int:
             **counts,
             "max_score": int(scored.score.max()) if scored.score.size else None,
             "seconds": {k: round(v, 6) for k, v in scored.seconds.items()},
+            "warnings": list(scored.warnings),
         }
         if out is not None:
             payload["out"] = str(out)
