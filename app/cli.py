@@ -33,6 +33,12 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("app.console._cli_demo", "simulated robot + console on the synthetic test field"),
 }
 
+OPTIONAL_MODULES: dict[str, str] = {
+    "open3d": "this needs open3d (the synthetic test field, unusual PLY layouts): "
+              "pip install 'limbero-console[synth]'",
+}
+"""Modules of an extra, and what to install when one is missing."""
+
 LOG_LEVELS: tuple[str, ...] = ("debug", "info", "warning", "error")
 LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
 
@@ -97,6 +103,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(module.run(parsed))
     except KeyboardInterrupt:
         return 130
+    except ModuleNotFoundError as exc:
+        if exc.name not in OPTIONAL_MODULES:
+            raise
+        print(f"{PROG} {name}: {OPTIONAL_MODULES[exc.name]}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -1,10 +1,15 @@
 """Benchmark of the graspability engine: seconds per stage and peak memory (spec A3).
 
 Each configuration runs in a fresh interpreter so that memory peaks do not mix: the child
-loads the scan, runs ``assess`` once to warm numba's on-disk caches, then ``--repeat`` timed
-runs (median per stage), and reports the peak traced by ``tracemalloc`` (numpy buffers) and the
-process's ``ru_maxrss`` before and after. Finally the whole ``limbero score`` process is timed,
-interpreter start and imports included. Figures are printed as a table; nothing is asserted.
+imports the engine (timed), loads the scan, runs ``assess`` once cold (the first map in a new
+process: numba's CPU target starts and the compiled kernels load from numba's on-disk cache),
+then ``--repeat`` warm runs (median per stage), and reports the peak traced by ``tracemalloc``
+(numpy buffers) and the process's ``ru_maxrss`` before and after. Cold and warm figures are
+printed side by side with the reference's ratio for each. Finally the whole ``limbero score``
+process is timed, interpreter start and imports included. Every figure block starts with the
+host's load average (the machine is shared; a busy neighbour inflates every wall time): the
+CPU seconds of the process are printed beside the wall seconds for that reason. Nothing is
+asserted.
 
     .venv/bin/python bench/scoring.py [--repeat 3] [--quick]
 """
@@ -43,8 +48,11 @@ STAGE_COLUMNS = ("downsample", "plane_frame", "fill", "voxelize", "score", "clus
 def _child(scan: str, voxel: float, repeat: int) -> dict[str, object]:
     """Measure one configuration in this (fresh) process."""
     # Imported here so the parent never loads the engine.
+    import_start, import_cpu = time.perf_counter(), time.process_time()
     engine = importlib.import_module("graspability")
     assess = engine.assess
+    import_s = time.perf_counter() - import_start
+    import_cpu_s = time.process_time() - import_cpu
     load_point_cloud = engine.load_point_cloud
     load_gripper = engine.load_gripper
     MatchingSettings = engine.MatchingSettings  # noqa: N806
@@ -53,9 +61,10 @@ def _child(scan: str, voxel: float, repeat: int) -> dict[str, object]:
     gripper = load_gripper("limbero")
     settings = MatchingSettings(voxel_size_m=voxel)
     rss_before_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    start = time.perf_counter()
-    scored = assess(points, gripper, settings)  # warm-up: loads the compiled kernels
+    start, cpu_start = time.perf_counter(), time.process_time()
+    scored = assess(points, gripper, settings)  # cold: numba starts, the kernels load
     first_s = time.perf_counter() - start
+    first_cpu_s = time.process_time() - cpu_start
     runs: list[dict[str, float]] = []
     cpu: list[float] = []
     tracemalloc.start()
@@ -72,7 +81,11 @@ def _child(scan: str, voxel: float, repeat: int) -> dict[str, object]:
         "candidates": scored.counts["candidates"],
         "graspable": scored.counts["graspable"],
         "terrain_shape": list(scored.terrain_shape),
+        "import_s": import_s,
+        "import_cpu_s": import_cpu_s,
         "first_run_s": first_s,
+        "first_cpu_s": first_cpu_s,
+        "first_stages_s": dict(scored.seconds),
         "median_s": median,
         "best_s": {k: min(r[k] for r in runs) for k in runs[0]},
         "best_cpu_s": min(cpu),
@@ -141,18 +154,26 @@ def _run_child(scan: str, voxel: float, repeat: int) -> dict[str, object]:
     return result
 
 
-def _whole_process_s(scan: str, runs: int) -> float:
-    """Median wall time of ``limbero score FILE --json``, process start to exit."""
+def _whole_process_s(scan: str, runs: int) -> tuple[float, float]:
+    """Median wall and CPU seconds of ``limbero score FILE --json``, process start to exit."""
     limbero = Path(sys.executable).with_name("limbero")
-    times = []
+    times, cpu = [], []
     for _ in range(runs):
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         start = time.perf_counter()
         subprocess.run(
             [str(limbero), "score", str(TERRAIN / scan), "--json"],
             capture_output=True, check=True, timeout=600,
         )
         times.append(time.perf_counter() - start)
-    return statistics.median(times)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu.append(after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime)
+    return statistics.median(times), statistics.median(cpu)
+
+
+def _load() -> str:
+    one, five, _ = os.getloadavg()
+    return f"[load average {one:.2f} (1 min), {five:.2f} (5 min) on {os.cpu_count()} cpus]"
 
 
 def _reference_seconds() -> tuple[float, float]:
@@ -186,7 +207,7 @@ def main(argv: list[str] | None = None) -> int:
         + " ".join(f"{c:>10}" for c in STAGE_COLUMNS)
         + f" {'cpu':>6} {'traced MB':>9} {'rss0 MB':>8} {'maxrss MB':>9}"
     )
-    print(f"machine: {os.cpu_count()} cpus; load average {os.getloadavg()[0]:.2f} at start")
+    print(f"machine: {os.cpu_count()} cpus; at start {_load()}")
     print("seconds are medians of", args.repeat, "in-process runs after one warm-up run;")
     print("traced MB = tracemalloc peak (numpy), rss0 = ru_maxrss after imports and loading,")
     print("maxrss = ru_maxrss peak of the whole child process; cpu = process CPU s per run")
@@ -210,6 +231,19 @@ def main(argv: list[str] | None = None) -> int:
         f"\nreference, fastest figures: total {ref_total:.2f} s (spec A3), "
         f"voxel matching {ref_matching:.2f} s (fastest run in summary.json)"
     )
+    r2 = results["testfield 2 mm"]
+    cold, cold_cpu, warm = r2["first_run_s"], r2["first_cpu_s"], two_mm["total"]
+    warm_cpu = r2["median_cpu_s"]
+    assert isinstance(cold, float) and isinstance(cold_cpu, float) and isinstance(warm_cpu, float)
+    print(f"\ncold and warm at 2 mm, in-process {_load()}")
+    print(f"  import graspability + assess: {r2['import_s']:.3f} s wall, "
+          f"{r2['import_cpu_s']:.3f} s CPU")
+    print(f"  {'':<28} {'wall s':>8} {'CPU s':>8} {'vs reference':>13}")
+    print(f"  {'cold (first map)':<28} {cold:>8.3f} {cold_cpu:>8.3f} {ref_total / cold:>12.0f}x")
+    print(f"  {'warm (median)':<28} {warm:>8.3f} {warm_cpu:>8.3f} {ref_total / warm:>12.0f}x")
+    first_stages = r2["first_stages_s"]
+    assert isinstance(first_stages, dict)
+    print("  cold stages: " + " ".join(f"{k} {v:.3f}" for k, v in first_stages.items()))
     print(
         f"speed-up at 2 mm (median wall): end to end {ref_total / two_mm['total']:.0f}x, "
         f"voxel matching {ref_matching / two_mm['score']:.0f}x"
@@ -228,9 +262,11 @@ def main(argv: list[str] | None = None) -> int:
         f"rasterizer {cmp['raster_s']:.3f}; same triangles: {bool(cmp['same_triangles'])}, "
         f"same float32 values: {bool(cmp['same_float32_values'])}"
     )
-    whole = _whole_process_s("limbero_testfield.pcd", runs=3)
-    print(f"whole `limbero score limbero_testfield.pcd --json` process: {whole:.2f} s (median, 3)")
-    print(f"load average {os.getloadavg()[0]:.2f} at end")
+    print(f"\nwhole process {_load()}")
+    whole, whole_cpu = _whole_process_s("limbero_testfield.pcd", runs=3)
+    print(f"  `limbero score limbero_testfield.pcd --json`: {whole:.2f} s wall, {whole_cpu:.2f} s "
+          f"CPU (median of 3), {ref_total / whole:.0f}x the reference's total")
+    print(f"load average at end {_load()}")
     return 0
 
 

@@ -6,8 +6,8 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from ._jit import njit
 from ._plane_frame import PlaneFrame
 
 logger = logging.getLogger(__name__)

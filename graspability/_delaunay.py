@@ -13,9 +13,9 @@ import logging
 import math
 
 import numpy as np
-from numba import njit
 
 from ._errors import TerrainError
+from ._jit import njit
 
 logger = logging.getLogger(__name__)
 

@@ -14,9 +14,11 @@ import logging
 
 import numpy as np
 from llvmlite import ir
-from numba import njit, types
+from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
+
+from ._jit import njit
 
 logger = logging.getLogger(__name__)
 

@@ -14,7 +14,8 @@ import logging
 
 import numba
 import numpy as np
-from numba import njit, prange
+
+from ._jit import njit, prange
 
 logger = logging.getLogger(__name__)
 

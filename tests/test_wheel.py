@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -47,12 +48,18 @@ def _can_build_without_isolation() -> bool:
 def venv(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
     """A fresh venv with only the wheel of this checkout installed (dependencies by .pth)."""
     root = tmp_path_factory.mktemp("wheel")
+    # A copy of the checkout (links kept as links): setuptools builds in the source folder, and
+    # a build/ left there from an earlier build would put since-deleted modules in the wheel.
+    source = root / "source"
+    shutil.copytree(REPO, source, symlinks=True, ignore=shutil.ignore_patterns(
+        ".git", ".venv", "build", "*.egg-info", "__pycache__", "artifacts", "recordings",
+        ".*_cache"))
     dist = root / "dist"
     # Without the backend here, pip builds in isolation (and fetches setuptools for it).
     no_isolation = ["--no-build-isolation"] if _can_build_without_isolation() else []
     subprocess.run(
         [sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", *no_isolation,
-         "--wheel-dir", str(dist), str(REPO)],
+         "--wheel-dir", str(dist), str(source)],
         check=True, timeout=600, cwd=root, env=_clean_env(),
     )
     (wheel,) = dist.glob("limbero_console-*.whl")
