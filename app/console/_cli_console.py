@@ -21,6 +21,10 @@ logger = logging.getLogger(__name__)
 LOG_LEVEL = "info"
 """The default ``--log-level``."""
 
+_FIRST_START_S = 600.0
+"""How long the demo's console waits to draw the robot: a new install's first server start
+compiles the engine's kernels (numba), over a minute on a busy machine."""
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Robot URL, control token, console port."""
@@ -65,7 +69,7 @@ class ConsoleSession:
 
     def _draw_robot_when_up(self, base: str, token: str | None, timeout_s: float) -> None:
         try:
-            urdf = fetch_urdf(base, timeout_s=max(timeout_s, 120.0), token=token)
+            urdf = fetch_urdf(base, timeout_s=max(timeout_s, _FIRST_START_S), token=token)
         except ServerUnavailableError as exc:
             logger.warning("robot model not drawn: %s", exc)
             return

@@ -11,6 +11,11 @@ from ._serve import wait_until_interrupted
 
 logger = logging.getLogger(__name__)
 
+SERVER_START_TIMEOUT_S = 600.0
+"""How long the demo waits for its robot server. Usually a few seconds; the first run of a new
+install also compiles the engine's kernels (numba, cached afterwards): about 20 s on an idle
+machine, over a minute on a busy one."""
+
 LOG_LEVEL = "warning"
 """The default ``--log-level``."""
 
@@ -34,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
           flush=True)
     try:
         try:
-            demo.wait_ready()
+            demo.wait_ready(timeout_s=SERVER_START_TIMEOUT_S)
         except RuntimeError as exc:
             print(f"limbero demo: {exc}", file=sys.stderr)
             return 1
