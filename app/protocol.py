@@ -41,6 +41,7 @@ from typing import Annotated, Any, Literal
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 
 __all__ = [
+    "ACK_CODES",
     "CLIENT_TYPES",
     "CLOSE_REFUSED",
     "HEARTBEAT_TIMEOUT_S",
@@ -50,13 +51,17 @@ __all__ = [
     "MAX_BASE_STEP_M",
     "MAX_COORDINATE_M",
     "MAX_JOG_SPEED_M_S",
+    "PROTOCOL_ONLY_GRIP_STATES",
     "PROTOCOL_VERSION",
+    "ROBOT_REFUSAL_CODES",
     "UNIT_NORMAL_TOLERANCE",
     "Ack",
     "ClientMessage",
     "Command",
     "FaultReport",
     "FootholdPreview",
+    "GRIP_STATES",
+    "BiteState",
     "GripState",
     "Grip",
     "Heartbeat",
@@ -72,6 +77,8 @@ __all__ = [
     "PreviewFoothold",
     "PrimitiveStatus",
     "ProtocolError",
+    "PullTest",
+    "PullTestResult",
     "RebootJoint",
     "RefusalCode",
     "Release",
@@ -86,6 +93,7 @@ __all__ = [
     "TorqueOn",
     "Welcome",
     "encode",
+    "json_schemas",
     "parse_client_message",
     "parse_server_message",
 ]
@@ -131,8 +139,26 @@ JOINT_NAMES: tuple[JointName, ...] = tuple(
 )
 
 Role = Literal["controller", "observer"]
-GripState = Literal["open", "opening", "closing", "gripped", "slipping", "unknown"]
-"""As robot.control estimates it; ``gripped`` and ``slipping`` hold the rock."""
+# ---- grip belief (branch belief, issue #11: what the robot believes about its grips) -------
+GripState = Literal[
+    "open", "closing", "unverified", "verified", "slipped", "opening", "unknown",
+    "gripped", "slipping",
+]
+"""As robot.control estimates it (:data:`GRIP_STATES`, the one vocabulary): ``open``;
+``closing``; ``unverified`` (closed and bitten, pull test not yet passed: not counted on);
+``verified`` (a pull test passed: the only state the release interlock, the stability margin
+and the reboot check count); ``slipped`` (closed on nothing, a failed pull test or a detected
+slip: holds nothing); ``opening``; ``unknown`` (a value this protocol does not know).
+``gripped`` and ``slipping`` are the pre-#11 words, only read from old recordings."""
+GRIP_STATES: tuple[str, ...] = (
+    "open", "closing", "unverified", "verified", "slipped", "opening",
+)
+"""The grip states the robot sends now (robot.control's vocabulary, tested equal)."""
+BiteState = Literal["none", "weak", "firm"]
+"""What the gripper servo felt while closing: no current rise (closed on nothing), a current
+rise that never reached the stop current before full closure (weak), or the stop current (firm)."""
+PullTestResult = Literal["passed", "failed"]
+# ---- end grip belief
 
 Coordinate = Annotated[float, Field(allow_inf_nan=False, ge=-MAX_COORDINATE_M, le=MAX_COORDINATE_M)]
 PointM = tuple[Coordinate, Coordinate, Coordinate]
@@ -184,6 +210,32 @@ class RefusalCode(StrEnum):
     LEASE_TAKEN = "lease_taken"  # another client holds control
     ROBOT_UNAVAILABLE = "robot_unavailable"  # the robot system is not running
     BUSY = "busy"  # the command queue is full; nothing was enqueued
+    INTERNAL_ERROR = "internal_error"  # the server failed on the command (a bug); nothing moved
+
+
+# ------------------------------------------------------------- api: one vocabulary (issue 13)
+# robot.control's own words, written out here because the protocol never imports ``robot``;
+# tests/app/test_vocabulary.py pins each to robot.control's, so neither side drifts alone.
+
+ROBOT_REFUSAL_CODES: frozenset[str] = frozenset({
+    "bad_command", "unknown_limb", "unknown_joint", "unreachable", "joint_limit", "torque_limit",
+    "stability", "too_few_grips", "limb_not_selected", "limb_gripping", "limb_not_gripping",
+    "too_fast", "busy", "fault", "not_confirmed", "torque_off", "not_running",
+    # safety (#11): the checks against the rock, and torque off while hanging
+    "inside_terrain", "off_scan", "terrain_clearance", "hanging",
+})
+"""The refusal codes of robot.control's checks (``robot.control.commands.REFUSAL_CODES`` less
+``"ok"``), passed through in :attr:`Ack.code` and :attr:`FootholdPreview.code`."""
+
+ACK_CODES: frozenset[str] = frozenset(code.value for code in RefusalCode) | ROBOT_REFUSAL_CODES
+"""Every code a refused :class:`Ack` may carry: the server's :class:`RefusalCode` and the
+robot's :data:`ROBOT_REFUSAL_CODES`."""
+
+PROTOCOL_ONLY_GRIP_STATES: frozenset[str] = frozenset({"unknown", "gripped", "slipping"})
+"""Grip states the protocol has and robot.control does not: ``unknown`` is what the server sends
+for a state it cannot name (a newer robot); ``gripped`` and ``slipping`` are the pre-#11 words,
+read from old recordings only (merge of belief and api). Every other :data:`GripState` is
+robot.control's."""
 
 
 class _Message(BaseModel):
@@ -292,10 +344,17 @@ class Stop(_Command):
 
 
 class TorqueOff(_Command):
-    """Cut torque on every servo. Deliberate: ``confirm`` must be ``true``."""
+    """Cut torque on every servo. Deliberate: ``confirm`` must be ``true``.
+
+    While the robot hangs on the wall the robot refuses it (code ``hanging``) unless
+    ``held_by_person`` is ``true``: the operator says explicitly that a person holds the robot.
+    """
 
     type: Literal["torque_off"] = "torque_off"
     confirm: Literal[True]
+    # --- safety (#11): torque off while hanging needs an explicit word that a person holds it
+    held_by_person: bool = False
+    """Strictly a JSON boolean (the model is strict: ``1`` or ``"true"`` is refused)."""
 
 
 class TorqueOn(_Command):
@@ -311,6 +370,16 @@ class RebootJoint(_Command):
     joint: JointName
 
 
+# ---- grip belief (branch belief, issue #11)
+class PullTest(_Command):
+    """Load ``limb``'s closed grip step by step and watch its foot and joint loads; only a
+    passed pull test makes a grip ``verified``. The robot runs one by itself after every grip."""
+
+    type: Literal["pull_test"] = "pull_test"
+    limb: LimbName
+# ---- end grip belief
+
+
 class Heartbeat(_Command):
     """Keeps the lease alive; send at least every 0.2 s (timeout :data:`HEARTBEAT_TIMEOUT_S`)."""
 
@@ -319,14 +388,14 @@ class Heartbeat(_Command):
 
 Command = Annotated[
     TakeControl | SelectSwingLimb | SetFoothold | PreviewFoothold | JogLimb | MoveBase | Grip
-    | Release | Stop | TorqueOff | TorqueOn | RebootJoint | Heartbeat,
+    | Release | Stop | TorqueOff | TorqueOn | RebootJoint | Heartbeat | PullTest,
     Field(discriminator="type"),
 ]
 """Every client message that carries an ``id`` and gets an :class:`Ack`."""
 
 ClientMessage = Annotated[
     Hello | TakeControl | SelectSwingLimb | SetFoothold | PreviewFoothold | JogLimb | MoveBase
-    | Grip | Release | Stop | TorqueOff | TorqueOn | RebootJoint | Heartbeat,
+    | Grip | Release | Stop | TorqueOff | TorqueOn | RebootJoint | Heartbeat | PullTest,
     Field(discriminator="type"),
 ]
 """Anything a client may send."""
@@ -345,6 +414,10 @@ class Welcome(_Message):
     telemetry_rate_hz: float
     limbs: tuple[LimbName, ...] = LIMB_NAMES
     joints: tuple[JointName, ...] = JOINT_NAMES
+    # -- world (#11, the one wall frame): the console builds graspability.WallFrame from this
+    wall_incline_deg: float | None = Field(default=None, ge=0.0, le=90.0)
+    """Incline of the wall through W's origin [deg] (``graspability.WallFrame``); None when the
+    server does not know it (an old server)."""
 
 
 class HelloRefused(_Message):
@@ -418,6 +491,16 @@ class LimbTelemetry(_Message):
     contact: bool
     grip: GripState
     foot_world_m: tuple[float, float, float] | None = None
+    # ---- grip belief (branch belief, issue #11)
+    bite: BiteState | None = None
+    """What the gripper felt while it last closed (None while open)."""
+    pull_test: PullTestResult | None = None
+    """The last pull test of this grip (None: none since it closed)."""
+    grip_reason: str = ""
+    """Why the grip is in its state, in words (``pull test passed: foot moved 0.4 mm ...``)."""
+    drift_m: float | None = None
+    """How far the foot moved from where it gripped, relative to the other anchored feet [m]."""
+    # ---- end grip belief
 
 
 class FaultReport(_Message):
@@ -434,6 +517,8 @@ class PrimitiveStatus(_Message):
     name: str
     limb: str | None = None
     progress: Annotated[float, Field(ge=0.0, le=1.0)]
+    # ---- grip belief (branch belief, issue #11): a pull test's step and what it measured
+    detail: str = ""
 
 
 class Telemetry(_Message):
@@ -469,7 +554,8 @@ _SERVER_ADAPTER: TypeAdapter[Any] = TypeAdapter(ServerMessage)
 CLIENT_TYPES: frozenset[str] = frozenset(
     model.model_fields["type"].default
     for model in (Hello, TakeControl, SelectSwingLimb, SetFoothold, PreviewFoothold, JogLimb,
-                  MoveBase, Grip, Release, Stop, TorqueOff, TorqueOn, RebootJoint, Heartbeat)
+                  MoveBase, Grip, Release, Stop, TorqueOff, TorqueOn, RebootJoint, Heartbeat,
+                  PullTest)
 )
 _MAX_MESSAGE_CHARS = 16_384
 
@@ -534,6 +620,18 @@ def parse_server_message(raw: str | bytes) -> Welcome | HelloRefused | LeaseStat
         _SERVER_ADAPTER.validate_json(raw)
     )
     return result
+
+
+# ------------------------------------------------------- api: the protocol described (issue 13)
+
+
+def json_schemas() -> dict[str, dict[str, Any]]:
+    """JSON Schema (2020-12) of the protocol, generated from the models: ``client`` for every
+    message a client may send (:data:`ClientMessage`, as the server validates it) and
+    ``server`` for every message the server sends (:data:`ServerMessage`, as it is encoded).
+    Each message is one ``oneOf`` branch, told apart by its ``type`` constant."""
+    return {"client": TypeAdapter(ClientMessage).json_schema(mode="validation"),
+            "server": TypeAdapter(ServerMessage).json_schema(mode="serialization")}
 
 
 def encode(message: BaseModel) -> str:

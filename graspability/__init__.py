@@ -20,6 +20,7 @@ if TYPE_CHECKING:
     from ._errors import TerrainError
     from ._export import save_npz, save_ply, score_colours
     from ._io import PointCloudError, load_point_cloud, read_pcd_viewpoint, write_pcd
+    from ._lookup import GraspabilityLookup
     from ._mask import GripperMask, build_gripper_mask, round_half_away
     from ._occlusion_fill import FilledHeightField, fill_occlusions
     from ._plane_frame import PlaneFrame, fit_plane_frame
@@ -36,6 +37,7 @@ if TYPE_CHECKING:
     from ._synth import synthetic_scan_origin, synthetic_test_field, wall_rotation
     from ._threshold import GraspableSelection, select_graspable
     from ._voxelize import TerrainVoxels, voxelize
+    from ._wall import WallFrame
 
 _HOMES: dict[str, str] = {
     "STAGES": "._assess",
@@ -54,6 +56,7 @@ _HOMES: dict[str, str] = {
     "load_point_cloud": "._io",
     "read_pcd_viewpoint": "._io",
     "write_pcd": "._io",
+    "GraspabilityLookup": "._lookup",
     "GripperMask": "._mask",
     "build_gripper_mask": "._mask",
     "round_half_away": "._mask",
@@ -77,6 +80,7 @@ _HOMES: dict[str, str] = {
     "select_graspable": "._threshold",
     "TerrainVoxels": "._voxelize",
     "voxelize": "._voxelize",
+    "WallFrame": "._wall",
 }
 
 __all__ = [
@@ -86,6 +90,7 @@ __all__ = [
     "Clusters",
     "DownsampledCloud",
     "FilledHeightField",
+    "GraspabilityLookup",
     "GraspableSelection",
     "GripperConfigError",
     "GripperGeometry",
@@ -97,6 +102,7 @@ __all__ = [
     "ScoredTerrain",
     "TerrainError",
     "TerrainVoxels",
+    "WallFrame",
     "assess",
     "available_grippers",
     "build_gripper_mask",
