@@ -14,6 +14,9 @@ from pydantic import ValidationError
 
 logger = logging.getLogger(__name__)
 
+LOG_LEVEL = "warning"
+"""The default ``--log-level``."""
+
 _PROG = "limbero score"
 # Show the stage progress line on stderr when the run is long enough to wonder about.
 _PROGRESS_AFTER_S = 0.5
@@ -146,6 +149,8 @@ def run(args: argparse.Namespace) -> int:
 
     if out is not None:
         (save_npz if out.suffix.lower() == ".npz" else save_ply)(scored, out)
+    for hint in scored.warnings:
+        print(f"{_PROG}: {source}: warning: {hint}", file=sys.stderr)
 
     counts = {
         "points": scored.counts["input_points"],
@@ -162,6 +167,7 @@ def run(args: argparse.Namespace) -> int:
             **counts,
             "max_score": int(scored.score.max()) if scored.score.size else None,
             "seconds": {k: round(v, 6) for k, v in scored.seconds.items()},
+            "warnings": list(scored.warnings),
         }
         if out is not None:
             payload["out"] = str(out)

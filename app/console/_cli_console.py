@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import sys
 import threading
 from pathlib import Path
 
@@ -19,13 +20,21 @@ from ._teleop_app import TeleopApp
 
 logger = logging.getLogger(__name__)
 
+LOG_LEVEL = "info"
+"""The default ``--log-level``."""
+
+_FIRST_START_S = 600.0
+"""How long the demo's console waits to draw the robot: a new install's first server start
+compiles the engine's kernels (numba), over a minute on a busy machine."""
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Robot URL, control token, console port."""
     parser.add_argument("--robot", default="ws://127.0.0.1:8000/ws",
                         help="robot server WebSocket (default ws://127.0.0.1:8000/ws)")
     parser.add_argument("--token", default=None, help="control token (without it: observe)")
-    parser.add_argument("--port", type=int, default=8080, help="console port (default 8080)")
+    parser.add_argument("--port", type=int, default=8080,
+                        help="HTTP port of the console (default 8080)")
     parser.add_argument("--terrain", type=Path, default=None,
                         help="a prescanned map to show and pick on (scored here) instead of "
                              "the server's")
@@ -65,7 +74,7 @@ class ConsoleSession:
 
     def _draw_robot_when_up(self, base: str, token: str | None, timeout_s: float) -> None:
         try:
-            urdf = fetch_urdf(base, timeout_s=max(timeout_s, 120.0), token=token)
+            urdf = fetch_urdf(base, timeout_s=max(timeout_s, _FIRST_START_S), token=token)
         except ServerUnavailableError as exc:
             logger.warning("robot model not drawn: %s", exc)
             return
@@ -100,11 +109,10 @@ class ConsoleSession:
 
 def run(args: argparse.Namespace) -> int:
     """Serve the console until Ctrl+C; 2 when the robot URL is bad or the server is away."""
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     try:
         session = ConsoleSession(args.robot, args.token, args.port, terrain_file=args.terrain)
     except (ValueError, ServerUnavailableError) as exc:
-        print(f"limbero console: {exc}")
+        print(f"limbero console: {exc}", file=sys.stderr)
         return 2
     # one-time login link: the browser that opens it may command (others log in with the token)
     print(f"console: {session.url}", flush=True)
