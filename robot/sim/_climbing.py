@@ -72,6 +72,9 @@ GripTruth = Literal["gripped", "open", "slipped"]
 _TICKS_PER_RAD = 4096.0 / (2.0 * math.pi)
 
 
+_MOVED_RAD = 0.1 * 2.0 * math.pi / 4096.0
+"""A horn change smaller than this [rad] (a tenth of a tick) does not re-settle the chain."""
+
 _COLLAPSE_SOLVES = 3
 """Solves in a row that do not settle before the chain counts as collapsing (a joint yields)."""
 
@@ -281,6 +284,9 @@ class ClimbingModel:
             for joint, q in zip(limb.joints, self._q[limb.name], strict=True)
         }
         self._rope_anchor = T[:3, 3] + self.rope_anchor_up_m * self.wall.up_slope
+        # placed, the robot settles on its grips at once (the servos at the factory gains):
+        # the start pose is the settled one, not the IK pose it sags from
+        self._accept(self._chain.settle(self._T, self._springs, dict(self._anchor), self._q))
 
     def start_joint_positions(self) -> dict[str, np.ndarray]:
         """The ``(4,)`` joint angles [rad] per limb of the hand-placed start stance."""
@@ -370,10 +376,14 @@ class ClimbingModel:
             horns = dict(horn_positions_rad)
             enabled = dict(torque_enabled)
             stiffness = dict(stiffness_nm_per_rad or {})
-            moved = (horns != self._last_horns or enabled != self._last_enabled
-                     or stiffness != self._last_stiffness)
-            self._last_horns, self._last_enabled = horns, enabled
-            self._last_stiffness = stiffness
+            last = self._last_horns
+            # a change the encoders could see (a tenth of a tick), not rounding noise
+            moved = (last is None or horns.keys() != last.keys()
+                     or any(abs(h - last[i]) > _MOVED_RAD for i, h in horns.items())
+                     or enabled != self._last_enabled or stiffness != self._last_stiffness)
+            if moved:
+                self._last_horns = horns
+            self._last_enabled, self._last_stiffness = enabled, stiffness
             before = dict(self._closure)
             if moved:
                 self._read_servos(horns, enabled, stiffness)

@@ -327,12 +327,17 @@ class EmulatedChain:
     def _physics_loop(self) -> None:
         """The physics' own thread: the serving thread only answers packets, so a slow world
         solve never keeps a reply waiting (beyond the interpreter's thread switch)."""
+        pause = self.max_step_s
         while self._running:
-            time.sleep(self.max_step_s)
+            time.sleep(pause)
+            started = time.thread_time()
             try:
                 self._advance_physics()
             except Exception:  # a broken load model must not silence the whole chain
                 logger.exception("physics step failed; servos keep their last state")
+            # at most half the interpreter for the physics: the serving thread, the bus and
+            # the control share its lock (a slow solve makes the next wake-up come later)
+            pause = max(self.max_step_s, time.thread_time() - started)
 
     def _write(self, master: int, data: bytes) -> None:
         view = memoryview(data)

@@ -390,5 +390,7 @@ class EmulatedServo:
         gain_p = self.get("Position_P_Gain")
         if gain_i <= 0 or gain_p <= 0 or self.get("Operating_Mode") not in (3, 4, 5):
             return
+        if abs(self.deflection_tick) < 0.5:
+            return  # within half a tick: the encoder cannot tell, the integrator rests
         rate = (gain_i / 65536.0) * 1000.0 / (gain_p / 128.0)
         self.integral_tick -= min(1.0, rate * dt_s) * self.deflection_tick

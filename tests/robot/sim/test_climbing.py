@@ -95,8 +95,9 @@ def test_starts_placed_on_the_wall_all_gripped(description: RobotDescription) ->
     model = ClimbingModel(description)
     _, up, n = wall_axes(60.0)
     T = model.base_pose_world()
-    np.testing.assert_allclose(T[:3, 2], n, atol=1e-12)
-    np.testing.assert_allclose(T[:3, 0], up, atol=1e-12)
+    # placed flat on the wall, then settled on its compliant servos (a milliradian of sag)
+    np.testing.assert_allclose(T[:3, 2], n, atol=2e-3)
+    np.testing.assert_allclose(T[:3, 0], up, atol=2e-3)
     for foot in model.foot_positions_world().values():
         assert float(foot @ n) == pytest.approx(0.0, abs=1e-9)
     assert model.grip_states() == {f"limb_{i}": "gripped" for i in range(4)}
