@@ -87,24 +87,14 @@ def fault_flags(states: JointStates) -> dict[str, tuple[str, ...]]:
     }
 
 
-POSITION_I_GAIN = 1600
-"""Position I Gain of every joint servo (factory 0). With the factory P-only loop a loaded servo
-stays deflected from its goal (about 1 degree per 0.3 N·m at an XM430's horn); this integral
-winds a steady load's deflection out within about a second (KPI x 1000 / KPP = 3.9 per second
-at the factory P gain 800), so goals are reached while a changing load still shows in the
-encoders."""
-
-
 def configure_servos(bus: DynamixelBus, description: RobotDescription) -> None:
-    """Operating modes and joint position limits from the description (torque-off servos only),
-    and every joint's :data:`POSITION_I_GAIN` (a RAM register: written whatever the torque).
+    """Operating modes and joint position limits from the description (torque-off servos only).
 
     A servo that already holds torque (a robot placed on the wall and holding) is left alone:
     its EEPROM cannot change without letting go.
     """
     for limb in description.limbs:
         for joint in limb.joints:
-            bus.write("Position_I_Gain", joint.name, POSITION_I_GAIN)
             if bus.read_raw("Torque_Enable", joint.name, raise_on_fault=False):
                 logger.info("%s holds torque: its mode and limits are left as they are", joint.name)
                 continue
