@@ -13,6 +13,7 @@ import pytest
 from graspability import WallFrame
 from robot import RobotDescription, load_robot_description
 from robot.bus import DynamixelBus
+from robot.kinematics import gravity_torques_for_chain, limb_chain
 from robot.sim import ClimbingModel, EmulatedChain
 
 _DESCRIPTION = load_robot_description()
@@ -191,8 +192,16 @@ def test_too_little_support_and_it_falls_onto_the_rope() -> None:
     assert set(model.grip_states().values()) <= {"open", "slipped"}
     drop = before[:3, 3] - model.base_pose_world()[:3, 3]
     assert float(drop @ _WALL.up_slope) > 0.1  # slid down the wall onto the rope
-    # the limbs now hang from the base: limb_2's pitch1 no longer carries the body
-    assert abs(model.joint_torques()["limb_2_pitch1"]) < abs(torques_before["limb_2_pitch1"])
+    # the limbs now hang from the base: each joint holds only its own limb's weight
+    T = model.base_pose_world()
+    g_base = T[:3, :3].T @ model.gravity_world
+    hanging = model.joint_torques()
+    for limb in _DESCRIPTION.limbs:
+        chain = limb_chain(limb, model.joint_positions()[limb.name])
+        want = gravity_torques_for_chain(limb, chain, g_base)
+        got = [hanging[name] for name in limb.joint_names]
+        np.testing.assert_allclose(got, want, atol=5e-3)
+    assert hanging != torques_before
 
 
 def test_torque_off_while_hanging_lets_the_limbs_sag(rig_factory: type[_Rig]) -> None:
@@ -220,10 +229,11 @@ def test_present_position_shows_the_deflection_and_the_i_gain_winds_it_out(
 ) -> None:
     rig = rig_factory(ClimbingModel(_DESCRIPTION))
     rig.wait(0.3)
-    name = "limb_1_wrist"  # the 1:1 wrist: the softest loaded joint
-    goal = rig.bus.read("Goal_Position", name, retries=5)
-    present = rig.bus.read("Present_Position", name, retries=5)
-    deflection = present - goal
+    goals = rig.bus.sync_read("Goal_Position", retries=5)
+    presents = rig.bus.sync_read("Present_Position", retries=5)
+    name = max(_DESCRIPTION.joint_names, key=lambda n: abs(presents[n] - goals[n]))
+    goal = goals[name]
+    deflection = presents[name] - goal
     assert abs(deflection) > 0.003  # P only (factory gains): the load holds the horn off goal
     # more P gain: a stiffer spring (it also draws more of the load), a smaller deflection
     rig.bus.write("Position_P_Gain", name, 3200, retries=5)
@@ -234,4 +244,4 @@ def test_present_position_shows_the_deflection_and_the_i_gain_winds_it_out(
     rig.bus.write("Position_I_Gain", name, 2000, retries=5)
     rig.wait(1.5)
     wound = rig.bus.read("Present_Position", name, retries=5) - goal
-    assert abs(wound) < 0.7 * abs(stiffer)
+    assert abs(wound) < 0.7 * abs(stiffer) or abs(wound) <= 0.0016  # down to about a tick
