@@ -1,6 +1,6 @@
 """World benchmark: the simulated robot's supply power per phase, the physics' cost, the lag.
 
-Starts the simulated robot (``robot.control.simulated_system``: emulated chain + climbing world
+Starts the simulated robot (``robot.simulated.simulated_system``: emulated chain + climbing world
 on the flat 60 deg wall, through the real SDK) and samples the world's truth at 50 Hz through
 phases: standing on four grips, a base move of 2 cm up-slope on four grips, releasing limb_0
 (three grips), a base move on three grips, and gripping again. For each phase it prints the
@@ -24,8 +24,7 @@ import time
 from collections.abc import Callable
 
 from robot.control import commands as cmd
-from robot.control import simulated_system
-from robot.control._simulated import SimulatedRobotSystem
+from robot.simulated import SimulatedRobotSystem, simulated_system
 
 _BURN = "while True:\n    sum(i * i for i in range(10_000))\n"
 
@@ -65,8 +64,11 @@ def main() -> None:
     try:
         up = sim.world.base_pose_world()[:3, 0]
         print("supply power per phase (flat 60 deg wall):")
+        _print_phase("start-up (pull tests)", *_sample(sim, 30.0, lambda: all(
+            limb.grip == "verified" for limb in sim.state().limbs.values())))
         _print_phase("standing, four grips", *_sample(sim, 2.0))
-        assert sim.submit(cmd.MoveBase(tuple(0.02 * up), duration_s=2.0)).accepted
+        result = sim.submit(cmd.MoveBase(tuple(0.02 * up), duration_s=2.0))
+        print(f"  (base move on four grips: {result.code} {result.message})")
         _print_phase("base move, four grips", *_sample(sim, 6.0, _idle(sim)))
         sim.submit(cmd.SelectSwingLimb("limb_0"))
         result = sim.submit(cmd.Release("limb_0"))
