@@ -20,6 +20,8 @@ logger = logging.getLogger(__name__)
 GRAVITY_WORLD = np.array([0.0, 0.0, -9.81])
 """W's gravity (docs/architecture.md); the scan frame of the robot's terrain is W."""
 
+ROBOT_RGBA = (0.45, 0.52, 0.68, 0.45)
+"""The robot's colour and opacity: see-through, so nothing it stands over is hidden."""
 SUPPORT_RGB = (0, 200, 80)
 UNSTABLE_RGB = (230, 30, 30)
 GRIP_RGB: dict[str, tuple[int, int, int]] = {
@@ -28,6 +30,10 @@ GRIP_RGB: dict[str, tuple[int, int, int]] = {
     # grip belief (branch belief, #11): the robot's vocabulary now
     "verified": (0, 170, 60), "unverified": (240, 210, 0), "slipped": (230, 30, 30),
 }
+COUNTED_GRIPS = frozenset({"gripped", "verified"})
+"""Grips the robot counts on (the support polygon is drawn through them only)."""
+CLOSED_GRIPS = frozenset({"gripped", "slipping", "verified", "unverified", "slipped"})
+"""Closed grippers (their feet are dotted in their grip's colour)."""
 
 
 def load_urdf(urdf_text: str) -> object:
@@ -72,8 +78,9 @@ class RobotView:
         if self._urdf is not None:
             return
         try:
+            # Translucent: the footholds and markers under a leg or gripper stay visible.
             drawn = ViserUrdf(self._server, load_urdf(urdf_text),  # type: ignore[arg-type]
-                              root_node_name="/robot")
+                              root_node_name="/robot", mesh_color_override=ROBOT_RGBA)
         except Exception as exc:
             logger.warning("robot URDF not drawn: %s", exc)
             return
@@ -118,8 +125,7 @@ class RobotView:
     ) -> None:
         gripping = [
             limb for limb in telemetry.limbs
-            if limb.foot_world_m is not None
-            and limb.grip in {"gripped", "slipping", "verified", "unverified"}
+            if limb.foot_world_m is not None and limb.grip in CLOSED_GRIPS
         ]
         margin = telemetry.stability_margin_m
         stable = margin is not None and margin > 0.0
@@ -133,14 +139,18 @@ class RobotView:
         )
         if gripping:
             feet = np.array([limb.foot_world_m for limb in gripping], dtype=np.float64)
+            counted = np.array([limb.foot_world_m for limb in gripping
+                                if limb.grip in COUNTED_GRIPS], dtype=np.float64).reshape(-1, 3)
             # The hull is taken along gravity (what the margin is measured on) but drawn
             # through the feet themselves, just off the rock, where the eye expects it.
-            order = support_polygon_order(feet, GRAVITY_WORLD)
-            hull = feet[order] + out * 0.01
-            self._server.scene.add_line_segments(
-                "/support/polygon", polygon_segments(hull),
-                SUPPORT_RGB if stable else UNSTABLE_RGB, thickness=0.004,
-            )
+            if len(counted) >= 2:
+                hull = counted[support_polygon_order(counted, GRAVITY_WORLD)] + out * 0.01
+                self._server.scene.add_line_segments(
+                    "/support/polygon", polygon_segments(hull),
+                    SUPPORT_RGB if stable else UNSTABLE_RGB, thickness=0.004,
+                )
+            else:
+                self._server.scene.remove_by_name("/support/polygon")
             self._feet.points = feet.astype(np.float32)
             self._feet.colors = np.array(
                 [GRIP_RGB.get(limb.grip, (0, 0, 0)) for limb in gripping], dtype=np.uint8

@@ -8,6 +8,7 @@ from fastapi import Depends, HTTPException, status
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from starlette.requests import HTTPConnection
 
+from app.server._guard import printable
 from app.server._hub import ServerHub
 from app.server._lease import token_matches
 from app.server._robot_link import RobotLink
@@ -50,12 +51,21 @@ _BEARER = HTTPBearer(
 """The bearer scheme as OpenAPI shows it; the check itself is :func:`_authorized`."""
 
 
-def _authorized(settings: SettingsDep,
+def _authorized(connection: HTTPConnection, settings: SettingsDep, hub: HubDep,
                 credentials: Annotated[HTTPAuthorizationCredentials | None,
                                        Depends(_BEARER)] = None) -> None:
-    """Routes that change the server need ``Authorization: Bearer <control token>``."""
+    """Routes that change the server or read its recordings need ``Authorization: Bearer
+    <control token>``; an address past its wrong-token limit gets 429 without a comparison,
+    and every wrong token is counted and logged (sec, #9)."""
+    address = connection.client.host if connection.client is not None else "?"
+    if hub.tokens.throttled(address):
+        raise HTTPException(status.HTTP_429_TOO_MANY_REQUESTS,
+                            detail="too many wrong tokens from this address; try again later",
+                            headers={"Retry-After": str(int(settings.bad_token_window_s))})
     token = credentials.credentials if credentials is not None else ""
     if credentials is None or not token_matches(token, settings.token):
+        if credentials is not None:
+            hub.tokens.failed(address, printable(connection.url.path))
         raise HTTPException(status.HTTP_401_UNAUTHORIZED,
                             detail="send 'Authorization: Bearer <control token>'",
                             headers={"WWW-Authenticate": "Bearer"})

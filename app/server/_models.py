@@ -41,8 +41,9 @@ class ErrorResponse(_Response):
 def error_responses(*codes: int) -> dict[int | str, dict[str, Any]]:
     """The ``responses=`` of a route that may answer ``codes`` with an :class:`ErrorResponse`."""
     words = {401: "the control token is missing or wrong", 404: "no such item",
-             409: "not ready yet", 413: "the body is too large",
-             422: "a parameter or the body is invalid"}
+             408: "the body did not arrive in time", 409: "not ready yet",
+             413: "the body is too large", 422: "a parameter or the body is invalid",
+             429: "too many wrong tokens from this address", 503: "busy: try again later"}
     return {code: {"model": ErrorResponse, "description": words.get(code, "refused")}
             for code in codes}
 

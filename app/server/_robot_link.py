@@ -78,7 +78,7 @@ class RobotLink:
             logger.info("robot system running on %s", self._system.port)
 
     def _start_simulation(self) -> SimulatedRobotSystem:
-        if not self.settings.flat_wall:
+        if not self.settings.flat_wall and self.terrain is None:  # a retried start keeps it
             path = self.settings.terrain_path
             if path is not None:
                 points, viewpoint = load_scan(path)
@@ -113,6 +113,15 @@ class RobotLink:
             return start
         raise RobotError("no place within 0.3 m of the wall's origin where all four feet stand "
                          "on the terrain; give start_on_wall_m")
+
+    def climb_planner(self) -> Any:
+        """A :class:`robot.planner.ClimbPlanner` on the scored wall (planner, #12), or None
+        without a terrain (a flat wall or a real robot without a map)."""
+        if self.terrain is None:
+            return None
+        from robot.planner import ClimbPlanner  # noqa: PLC0415
+
+        return ClimbPlanner(self.description, self.terrain)
 
     def stop(self) -> None:
         """Stop the control loop, the bus and (in simulation) the chain."""

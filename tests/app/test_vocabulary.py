@@ -14,6 +14,7 @@ from typing import get_args
 
 from app import protocol
 from robot import LIMB_NAMES as DESCRIPTION_LIMBS
+from robot.control import GRIP_STATES as ROBOT_GRIP_STATES
 from robot.control import GripState as RobotGripState
 from robot.control import commands as robot_commands
 
@@ -27,6 +28,7 @@ def test_limb_and_joint_names_are_the_robots() -> None:
 
 
 def test_grip_states_are_the_robots_plus_the_protocols_own() -> None:
+    assert tuple(protocol.GRIP_STATES) == tuple(ROBOT_GRIP_STATES)  # what the robot sends now
     wire = set(get_args(protocol.GripState))
     robot = set(get_args(RobotGripState))
     assert robot <= wire, f"robot grip states the protocol cannot carry: {robot - wire}"
