@@ -139,7 +139,10 @@ def test_stop_freezes_motion_and_keeps_every_grip_closed(sim, wait_until, settle
     assert sim.submit(cmd.Stop()).accepted
     wait_until(sim, lambda s: s.primitive is None, 1.0, "the stop")
     frozen = settled(sim)
+    frozen_world = sim.world.base_pose_world()
     assert frozen.primitive is None and frozen.torque_enabled
+    # the robot's estimate is the world's within the compliant chain's sag (docs: 5 mm)
+    assert np.linalg.norm(frozen.T_world_base[:3, 3] - frozen_world[:3, 3]) < 5e-3
     time.sleep(0.5)
     later = sim.state()
     for name, joint in later.joints.items():
@@ -147,8 +150,8 @@ def test_stop_freezes_motion_and_keeps_every_grip_closed(sim, wait_until, settle
         assert joint.torque_enabled
     assert later.gripping == ("limb_0", "limb_1", "limb_2", "limb_3")
     assert sim.world.grip_states() == dict.fromkeys(later.limbs, "gripped")
-    moved = float((sim.world.base_pose_world()[:3, 3] - frozen.T_world_base[:3, 3]) @ up_slope)
-    assert abs(moved) < 1e-3
+    moved = float((sim.world.base_pose_world()[:3, 3] - frozen_world[:3, 3]) @ up_slope)
+    assert abs(moved) < 1e-3  # in the world, the base stayed where the stop left it
 
 
 def test_a_grip_closed_in_the_air_is_seen_holding_nothing(sim, release, settle, wait_until):

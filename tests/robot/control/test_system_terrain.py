@@ -8,18 +8,25 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from graspability import WallFrame
+from robot import load_robot_description
 from robot.control import ControlSettings
 from robot.control import commands as cmd
 from robot.control._terrain import GraspabilityLookup
+from robot.sim._start import nominal_footholds
 from robot.simulated import simulated_system
 
 pytestmark = pytest.mark.slow
 
 GOOD_BAND_M = (0.29, 0.33)  # up-slope coordinates where the rock scores 95 %; elsewhere 40 %
+START_HOLD_RADIUS_M = 0.008
+"""A 95 % hold this wide lies under each nominal start foot: the hand places the robot on holds
+(the world refuses a start on rock that cannot carry it); 3 cm down-slope of a foot stays 40 %."""
 
 
 def _band_terrain(incline_deg: float = 60.0, spacing_m: float = 0.005) -> SimpleNamespace:
-    """Points on the flat 60° wall (W), scored 95 inside an up-slope band and 40 outside."""
+    """Points on the flat 60° wall (W), scored 95 inside an up-slope band and on a small hold
+    under each nominal start foot, and 40 elsewhere."""
     a = math.radians(incline_deg)
     up = np.array([0.0, math.cos(a), math.sin(a)])
     xs = np.arange(-0.45, 0.45, spacing_m)
@@ -27,6 +34,9 @@ def _band_terrain(incline_deg: float = 60.0, spacing_m: float = 0.005) -> Simple
     grid_x, grid_u = np.meshgrid(xs, us, indexing="ij")
     points = grid_x.reshape(-1, 1) * np.array([1.0, 0.0, 0.0]) + grid_u.reshape(-1, 1) * up
     good = (grid_u.ravel() >= GOOD_BAND_M[0]) & (grid_u.ravel() <= GOOD_BAND_M[1])
+    wall = WallFrame(incline_deg)
+    for foot in nominal_footholds(load_robot_description(), wall, (0.0, 0.0)).values():
+        good |= np.linalg.norm(points - foot, axis=1) <= START_HOLD_RADIUS_M
     score = np.where(good, 95, 40).astype(np.int32)
     return SimpleNamespace(
         points_input=points.astype(np.float32), score=score,
@@ -54,6 +64,8 @@ def test_preview_shows_graspability_and_the_grip_holds_where_it_said(
         description, _band_terrain(), settings=ControlSettings(release_closure=0.8)
     )
     try:
+        wait_until(sim, lambda s: all(limb.grip == "verified" for limb in s.limbs.values()),
+                   120.0, "the start-up pull tests")
         T = sim.state().T_world_base
         up, normal = T[:3, 0], T[:3, 2]
         foot = sim.world.foot_positions_world()["limb_0"]
