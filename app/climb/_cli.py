@@ -142,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _climb_sim(args: argparse.Namespace, description: Any, terrain: Any,
                start: tuple[float, float], planner: Any) -> Any:
-    from app.climb._fast_climb import climb  # noqa: PLC0415
+    from app.climb._fast_climb import _settle, climb  # noqa: PLC0415
     from app.climb._planner_process import PlannerProcess  # noqa: PLC0415
     from app.climb._realtime import RealTimeRobot  # noqa: PLC0415
     from robot.simulated import simulated_system  # noqa: PLC0415
@@ -155,6 +155,7 @@ def _climb_sim(args: argparse.Namespace, description: Any, terrain: Any,
         try:
             robot = RealTimeRobot(system)
             robot.advance(0.3)
+            _settle(robot)  # type: ignore[arg-type]  # the start-up pull tests verify the grips
             return climb(robot, system.world, worker, up_m=args.up,  # type: ignore[arg-type]
                          max_steps=args.max_steps)
         finally:

@@ -71,8 +71,8 @@ def _settle(robot: FastRobot, limit_s: float = 120.0) -> None:
     waited = 0.0
     while waited < limit_s:
         state = robot.state()
-        if all(limb.grip != "unverified" for limb in state.limbs.values()) and \
-                state.primitive is None:
+        if all(limb.grip not in ("unverified", "closing") for limb in state.limbs.values()) \
+                and state.primitive is None:
             return
         robot.advance(0.2)
         waited += 0.2

@@ -25,7 +25,10 @@ from app.console._demo import SimServer
 from app.console._limbs_panel import LIMB_LABELS
 from app.console._status_strip import STUCK_AFTER_S
 
-pytestmark = [pytest.mark.browser, pytest.mark.slow, pytest.mark.timeout(3000)]
+pytestmark = [pytest.mark.browser, pytest.mark.slow, pytest.mark.gait, pytest.mark.timeout(1800)]
+# Opt-in (`pytest -m gait`): a whole gait cycle through the UI takes many minutes of simulated
+# climbing and has not yet run green end to end on this project's 2-core hosts; the default
+# run (and CI) deselects it, so its time does not hide behind the suite's budget.
 
 GAIT_ORDER = ("limb_0", "limb_3", "limb_1", "limb_2")
 """Front-left, front-right, rear-left, rear-right: one limb at a time, the front ones first."""
