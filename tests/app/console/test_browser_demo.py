@@ -23,8 +23,7 @@ def test_demo_prints_one_url_and_shows_the_scored_field(
     page.wait_text("You control the robot", 60)
     page.tab("Map")
     page.wait_text("candidates", 120)
-    page.tab("Limbs")
-    page.wait_text("gripping", 30)
+    page.wait_text("🟢 verified", 120)  # the status strip: grips pull-tested at the start
     page.settle(2.0)
     page.screenshot(artifacts / "demo.png")
     assert cli.stop() == 0
