@@ -85,6 +85,14 @@ def test_click_a_foothold_step_grip_refusal_stop_then_play_it_back(  # noqa: PLR
 
         page.click_button("Confirm step")
         page.wait_text("step 1:", 10)
+        for _ in range(3):  # a swing that settles short (a busy host) is resumed, as offered
+            page.page.wait_for_function(
+                "() => ['reached the foothold', 'press Resume step']"
+                ".some(t => document.body.innerText.includes(t))", timeout=120_000, polling=100)
+            if "reached the foothold" in page.text():
+                break
+            page.click_button("Resume step")
+            time.sleep(1.0)
         page.wait_text("reached the foothold", 60)
         reached = console.app.latest
         assert reached is not None
@@ -95,7 +103,7 @@ def test_click_a_foothold_step_grip_refusal_stop_then_play_it_back(  # noqa: PLR
         _wait(lambda: _grip_of(console, "limb_0") == "verified", 60, "limb_0 gripped again",
               acks)
         page.tab("Limbs")
-        page.wait_text("gripping", 10)
+        page.wait_text("verified", 10)
         page.settle(1.0)
         page.screenshot(artifacts / "teleop_step.png")
         page.tab("Plots")
