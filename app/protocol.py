@@ -120,7 +120,7 @@ __all__ = [
     "parse_server_message",
 ]
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 """Bumped on any incompatible change; checked in the hello."""
 
 HEARTBEAT_TIMEOUT_S = 0.5

@@ -2,7 +2,7 @@
 // sends a protocol "stop", which needs the control token (from #token=... or asked for once).
 "use strict";
 
-const PROTOCOL_VERSION = 1;
+const PROTOCOL_VERSION = 2;
 const $ = (id) => document.getElementById(id);
 let socket = null;
 let stopCount = 0;

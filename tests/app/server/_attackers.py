@@ -14,11 +14,13 @@ import httpx
 import numpy as np
 from websockets.sync.client import ClientConnection, connect
 
+from app.protocol import PROTOCOL_VERSION
+
 NESTED = "[" * 1000 + "]" * 1000
 
 
 def _hello(**extra: object) -> str:
-    return json.dumps({"type": "hello", "version": 1, **extra})
+    return json.dumps({"type": "hello", "version": PROTOCOL_VERSION, **extra})
 
 
 def _scan_bytes(seed: int) -> bytes:
@@ -41,7 +43,7 @@ def _flood_rest(base: str, stop: threading.Event, counts: dict[str, int]) -> Non
 
 def _flood_frames(url: str, stop: threading.Event, counts: dict[str, int]) -> None:
     frames = [NESTED, '{"type": "grip"', "x" * 16000, '{"type": "stop", "id": 5}',
-              json.dumps({"type": "hello", "version": 1, "token": "wrong-guess"})]
+              json.dumps({"type": "hello", "version": PROTOCOL_VERSION, "token": "wrong-guess"})]
     while not stop.is_set():
         with contextlib.suppress(Exception), connect(url, open_timeout=5, max_size=2**24) as ws:
             ws.send(_hello(client="fuzzer"))
