@@ -206,6 +206,10 @@ CLIENT_SAMPLES: list[BaseModel] = [
     p.RebootJoint(id="b1", joint="limb_2_wrist"),
     p.PullTest(id="pt1", limb="limb_1"),
     p.Heartbeat(id="h1"),
+    p.SuggestFootholds(id="sf1", limb="limb_0", up_m=0.3, count=3),
+    p.PlanClimb(id="pc1", goal_world_m=(0.0, 0.25, 0.43), max_steps=10),
+    p.ExecutePlan(id="ex1", mode="step"),
+    p.PlanControl(id="ct1", action="confirm"),
 ]
 SERVER_SAMPLES: list[BaseModel] = [
     p.Welcome(session_id="abc", role="controller", telemetry_rate_hz=50.0),
@@ -231,6 +235,16 @@ SERVER_SAMPLES: list[BaseModel] = [
                                      capacity_n=150.0, score=95.0, hold="sound"),),
                supply_power_w=30.0, joint_torques_nm={"limb_0_pitch1": 1.5},
                events=("limb_0 gripped",)),
+    p.FootholdSuggestions(id="sf1", limb="limb_0", options=(p.SuggestedFoothold(
+        point_world_m=(-0.27, 0.2, 0.3), normal_world=(0.0, -0.866, 0.5),
+        graspability_score=96.0, progress_m=0.04, stability_margin_m=0.5,
+        stability_after_m=0.55, min_torque_margin_nm=9.8, rank=0.9),)),
+    p.ClimbPlan(id="pc1", goal_world_m=(0.0, 0.25, 0.43), steps=(
+        p.PlannedStep(kind="swing", limb="limb_0", point_world_m=(-0.27, 0.2, 0.3),
+                      normal_world=(0.0, -0.866, 0.5), stability_margin_m=0.5,
+                      min_torque_margin_nm=9.8, graspability_score=96.0),
+        p.PlannedStep(kind="base", displacement_world_m=(0.0, 0.02, 0.035))),
+        remaining_m=0.26, stopped_because="ten steps planned"),
 ]
 
 
