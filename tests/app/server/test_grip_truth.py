@@ -171,6 +171,7 @@ def _connect(client_factory: Callable[..., ScriptClient], server: RunningServer)
     return client
 
 
+@pytest.mark.e2e
 @pytest.mark.xfail(
     reason="not yet green (branch belief, 21:00): on this loaded host the synthetic-field server's "
     "start (the world's placement on the strongest hold) stalled the chain (torque on failed, "
@@ -237,6 +238,7 @@ def test_a_grip_below_50_is_never_counted_and_the_release_it_would_need_is_refus
     assert _limb(client.latest(), "limb_1").grip == HOLDING  # nothing moved
 
 
+@pytest.mark.e2e
 @pytest.mark.xfail(
     reason="not yet run green (branch belief, 21:00): it needs a seeded hold that breaks under "
     "a later load; the detection itself is tested in tests/robot/control/test_slip.py",
@@ -295,6 +297,7 @@ def test_a_weak_hold_that_fails_mid_climb_is_detected_and_the_robot_holds(
     assert "/telemetry" in recorded, "the slip is not in the recording"
 
 
+@pytest.mark.e2e
 @pytest.mark.xfail(
     reason="not yet green (branch belief, 21:00): on this loaded host (load 15-20 on 2 cores) "
     "the emulated chain stalls for over 2 s within the first steps, a fault that freezes a "
