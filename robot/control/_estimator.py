@@ -17,58 +17,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robot.control._grip_belief import CLOSED_STATES, GripIntent, GripState
+from robot.kinematics import rigid_fit
 
 logger = logging.getLogger(__name__)
 
 HOLDING_STATES: frozenset[str] = CLOSED_STATES
 """Closed grips that bit (``unverified`` or ``verified``); only ``verified`` ones are counted."""
 __all__ = ["HOLDING_STATES", "BasePoseEstimator", "GripIntent", "GripState", "rigid_fit"]
-
-
-def rigid_fit(
-    points_base: NDArray[np.float64],
-    points_world: NDArray[np.float64],
-    *,
-    gravity_base: NDArray[np.float64] | None = None,
-    gravity_world: NDArray[np.float64] | None = None,
-    gravity_weight: float = 1.0,
-    prior_rotation: NDArray[np.float64] | None = None,
-) -> NDArray[np.float64]:
-    """``T_world_base`` (4, 4) that best maps ``points_base`` (N, 3) onto ``points_world`` [m].
-
-    Least squares (Kabsch). A measured gravity direction (``gravity_base`` ↔ ``gravity_world``)
-    adds one direction pair, weighted by ``gravity_weight`` [m²], so two feet and an IMU fix the
-    pose. When the points alone (and no gravity) leave the rotation undetermined, fewer than
-    three non-collinear points, the ``prior_rotation`` (3, 3) is kept and only the translation
-    is fitted.
-    """
-    base = np.asarray(points_base, dtype=float).reshape(-1, 3)
-    world = np.asarray(points_world, dtype=float).reshape(-1, 3)
-    if base.shape != world.shape or base.shape[0] == 0:
-        raise ValueError(
-            f"need matching non-empty (N, 3) point sets, got {base.shape}, {world.shape}"
-        )
-    centroid_base = base.mean(axis=0)
-    centroid_world = world.mean(axis=0)
-    cross = (base - centroid_base).T @ (world - centroid_world)
-    have_gravity = gravity_base is not None and gravity_world is not None
-    if have_gravity:
-        g_b = np.asarray(gravity_base, dtype=float)
-        g_w = np.asarray(gravity_world, dtype=float)
-        direction_pair = np.outer(g_b / np.linalg.norm(g_b), g_w / np.linalg.norm(g_w))
-        cross = cross + gravity_weight * direction_pair
-    singular = np.linalg.svd(cross, compute_uv=False)
-    determined = singular.size == 3 and singular[1] > 1e-9 * max(singular[0], 1e-12)
-    if determined:
-        u, _, vt = np.linalg.svd(cross)
-        d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
-        rotation = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
-    else:
-        rotation = np.eye(3) if prior_rotation is None else np.asarray(prior_rotation, dtype=float)
-    transform = np.eye(4)
-    transform[:3, :3] = rotation
-    transform[:3, 3] = centroid_world - rotation @ centroid_base
-    return transform
 
 
 @dataclass(frozen=True)
