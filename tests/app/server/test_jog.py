@@ -24,6 +24,8 @@ def _foot(t: p.Telemetry) -> np.ndarray:
 
 def test_jog_moves_the_foot_and_expires(server: RunningServer, client_factory: Factory) -> None:
     client = client_factory(server, token=server.token, name="jogger")
+    # the hand-placed grips count once the start-up pull tests verified them
+    client.wait_for(lambda t: all(x.grip == "verified" for x in t.limbs), timeout_s=120)
     assert client.send(p.SelectSwingLimb(id=client.next_id(), limb="limb_0")).accepted
     assert client.send(p.Release(id=client.next_id(), limb="limb_0")).accepted
     start = client.wait_for(lambda t: next(x for x in t.limbs if x.limb == "limb_0").grip
