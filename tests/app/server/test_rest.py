@@ -11,6 +11,8 @@ import httpx
 import numpy as np
 import pytest
 
+from app import protocol as p
+
 RunningServer = Any  # conftest.RunningServer
 
 
@@ -22,7 +24,7 @@ def test_status_reports_the_running_simulated_robot(shared_server: RunningServer
     status = _get(shared_server, "/api/status").json()
     assert status["robot_running"] is True
     assert status["mode"] == "sim"
-    assert status["protocol_version"] == 1
+    assert status["protocol_version"] == p.PROTOCOL_VERSION
     assert status["recording"].endswith(".mcap")
     assert len(status["limbs"]) == 4
 
