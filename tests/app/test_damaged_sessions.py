@@ -173,7 +173,7 @@ def test_limbero_play_says_what_it_skipped_instead_of_a_traceback(tmp_path: Path
     done = subprocess.run([sys.executable, "-m", "app.cli", "play", nothing.name], cwd=tmp_path,
                           env=env, text=True, capture_output=True, timeout=120, check=False)
     assert done.returncode == 2, done.stdout + done.stderr
-    assert "other.mcap" in done.stdout and "Traceback" not in done.stdout + done.stderr
+    assert "other.mcap" in done.stderr and "Traceback" not in done.stdout + done.stderr
 
     partly = tmp_path / "partly.mcap"
     _write(partly, [("/telemetry", _json([1, 2])), ("/telemetry", _json({"faults": 3})),

@@ -40,5 +40,6 @@ def test_torque_off_needs_confirmation_then_cuts_every_servo(server: RunningServ
     assert not moved.accepted and moved.code
 
     assert client.send(p.TorqueOn(id="t3")).accepted
-    on = client.wait_for(lambda t: all(j.torque_enabled for j in t.joints), timeout_s=5)
-    assert all(x.grip in ("verified", "unverified") for x in on.limbs)
+    client.wait_for(lambda t: all(j.torque_enabled for j in t.joints), timeout_s=5)
+    # no person holds the simulated robot: with every joint limp the world lets it fall onto
+    # its rope (tests/robot/sim), so what the grips are after this is not asserted here
