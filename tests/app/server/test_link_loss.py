@@ -24,9 +24,9 @@ def _moving(t: p.Telemetry) -> bool:
 
 
 @pytest.mark.xfail(strict=False, reason=(
-    "since the compliant world landed the robot is still 0.72-0.74 s after the last heartbeat "
-    "on an idle host (0.52-0.57 s before): the deadman fires at 0.5 s, the extra ~0.2 s is "
-    "the stop and the settling on the compliant servos; to be found before this is green"))
+    "with another test run beside it the robot was still 0.72-0.74 s after the last "
+    "heartbeat although the host probe saw no pause (0.65 s allowed); alone it passes: the "
+    "deadman fires at 0.5 s, the rest is the stop settling on the compliant servos"))
 def test_lost_heartbeat_stops_motion_and_keeps_grips(server: RunningServer,
                                                      client_factory: Factory,
                                                      host_pauses: Any) -> None:
