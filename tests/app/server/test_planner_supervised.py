@@ -42,6 +42,16 @@ def _verified(client: ScriptClient) -> None:
                     timeout_s=180.0)
 
 
+def _planned_client(server: RunningServer, client_factory: Factory) -> ScriptClient:
+    """The controller, once the start-up pull tests verified the grips and a 0.2 m plan is in."""
+    client = client_factory(server, token=server.token)
+    _verified(client)
+    request = p.PlanClimb(id=client.next_id(), up_m=0.2)
+    assert client.send(request).accepted
+    client.wait_plan(request.id)
+    return client
+
+
 def _until(client: ScriptClient, done: Callable[[p.ClimbProgress], bool],
            timeout_s: float) -> p.Telemetry:
     """Wait for ``done``; a pause for a silent chain (this host stalls the emulator for seconds
@@ -92,11 +102,7 @@ def test_plan_and_suggestions_come_back_with_margins(
 def test_step_mode_waits_for_each_confirmation(
     climbing_server: RunningServer, client_factory: Factory
 ) -> None:
-    client = client_factory(climbing_server, token=climbing_server.token)
-    _verified(client)
-    request = p.PlanClimb(id=client.next_id(), up_m=0.2)
-    assert client.send(request).accepted
-    client.wait_plan(request.id)
+    client = _planned_client(climbing_server, client_factory)
     before = _planned(climbing_server)
     assert client.send(p.ExecutePlan(id=client.next_id(), mode="step")).accepted
     client.wait_for(lambda t: t.climb is not None and t.climb.phase == "waiting_confirmation")
@@ -119,11 +125,7 @@ def test_step_mode_waits_for_each_confirmation(
 def test_run_mode_pauses_on_stop_and_resumes_only_when_told(
     climbing_server: RunningServer, client_factory: Factory
 ) -> None:
-    client = client_factory(climbing_server, token=climbing_server.token)
-    _verified(client)
-    request = p.PlanClimb(id=client.next_id(), up_m=0.2)
-    assert client.send(request).accepted
-    client.wait_plan(request.id)
+    client = _planned_client(climbing_server, client_factory)
     assert client.send(p.ExecutePlan(id=client.next_id(), mode="run")).accepted
     client.wait_for(lambda t: t.climb is not None and t.climb.current is not None,
                     timeout_s=30.0)
@@ -148,11 +150,7 @@ def test_run_mode_pauses_on_stop_and_resumes_only_when_told(
 def test_a_lost_heartbeat_pauses_the_run(
     climbing_server: RunningServer, client_factory: Factory
 ) -> None:
-    client = client_factory(climbing_server, token=climbing_server.token)
-    _verified(client)
-    request = p.PlanClimb(id=client.next_id(), up_m=0.2)
-    assert client.send(request).accepted
-    client.wait_plan(request.id)
+    client = _planned_client(climbing_server, client_factory)
     assert client.send(p.ExecutePlan(id=client.next_id(), mode="run")).accepted
     client.wait_for(lambda t: t.climb is not None and t.climb.phase == "running")
     client.stop_heartbeat()
