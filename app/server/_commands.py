@@ -7,8 +7,12 @@ from robot.control import commands as robot_commands
 
 __all__ = ["SERVER_ONLY_TYPES", "to_robot_command"]
 
-SERVER_ONLY_TYPES: frozenset[str] = frozenset({"heartbeat", "take_control", "preview_foothold"})
-"""Client commands the server answers itself; nothing of them reaches the robot."""
+SERVER_ONLY_TYPES: frozenset[str] = frozenset({
+    "heartbeat", "take_control", "preview_foothold",
+    "suggest_footholds", "plan_climb", "execute_plan", "plan_control",  # the planner's (#12)
+})
+"""Client commands the server answers itself; none reaches ``RobotSystem.submit`` as it is (a
+running plan submits its own steps, which the hub counts as ``planner:<command>``)."""
 
 
 def to_robot_command(message: protocol.Command) -> robot_commands.Command:

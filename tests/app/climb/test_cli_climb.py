@@ -75,6 +75,7 @@ def test_a_climb_cut_short_exits_1_and_says_why() -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.e2e  # opt-in: minutes of real time, and it falls where the --fast climb falls
 def test_a_short_sim_climb_on_the_real_time_stack() -> None:
     done = _climb("--sim", "--up", "0.03", "--json", timeout=900)
     assert done.returncode == 0, done.stderr + done.stdout

@@ -84,7 +84,7 @@ def test_random_frames_never_reach_the_robot_invalid(patient_server: RunningServ
                                                      fuzz_client: ScriptClient,
                                                      frames: list[str | bytes]) -> None:
     hub = patient_server.hub
-    before = sum(hub.submitted.values())
+    before = _direct_submissions(hub)
     expected = 0
     for frame in frames:
         message_id = _ack_id(frame)
@@ -99,7 +99,12 @@ def test_random_frames_never_reach_the_robot_invalid(patient_server: RunningServ
             pytest.fail("the fuzzing client lost control")
     _count["frames"] += len(frames)
     _count["valid"] += expected
-    assert sum(hub.submitted.values()) - before == expected
+    assert _direct_submissions(hub) - before == expected
+
+
+def _direct_submissions(hub: Any) -> int:
+    """Commands the hub submitted for a client frame (a plan's own steps are ``planner:*``)."""
+    return sum(n for kind, n in hub.submitted.items() if not kind.startswith("planner:"))
 
 
 def _ack_id(frame: str | bytes) -> str | None:
@@ -137,4 +142,5 @@ def test_frame_ids_are_read_back_like_the_server_reads_them() -> None:
     assert _reaches_robot('{"type": "stop", "id": "a"}')
     assert not _reaches_robot('{"type": "heartbeat", "id": "a"}')
     assert not _reaches_robot('{"type": "stop", "id": "a", "x": 1}')
+    assert not _reaches_robot('{"type": "plan_climb", "id": "a"}')  # the planner answers it
 

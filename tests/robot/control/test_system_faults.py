@@ -31,6 +31,7 @@ def test_overload_mid_motion_stops_everything_and_a_reboot_recovers(
     assert sim.submit(cmd.MoveBase(0.02 * up_slope, duration_s=3.0)).accepted
     wait_until(sim, lambda s: s.primitive is not None, 2.0, "the base move")
     time.sleep(0.8)
+    at_fault = sim.world.base_pose_world()[:3, 3]
     sim.chain.inject_overload(LIMB_1_PITCH1_ID)
     state = wait_until(sim, lambda s: "limb_1_pitch1" in s.faults, 2.0, "the fault report")
     # labelled from the register (read again until it answers), never "unknown bits"
@@ -39,20 +40,35 @@ def test_overload_mid_motion_stops_everything_and_a_reboot_recovers(
     state = wait_until(sim, lambda s: s.primitive is None, 1.0, "motion to stop")
     assert "servo fault on limb_1_pitch1" in state.last_event
     assert not state.joints["limb_1_pitch1"].torque_enabled
-    state = settled(sim)  # the servos reach the goals they were last given...
-    assert _still(sim)  # ...and stay there: the base move did not go on
-    moved = float((sim.world.base_pose_world()[:3, 3] - state.T_world_base[:3, 3]) @ up_slope)
-    assert abs(moved) < 2e-3
+    settled(sim)  # the servos reach the goals they were last given...
+    # ...and stay there once the closed chain has taken up the limp joint's share (the
+    # compliant world settles over a few tenths of a second): the base move did not go on,
+    # which would carry the base ~13 mm further up the slope in the move's remaining 2 s
+    deadline = time.monotonic() + 3.0
+    while not _still(sim):
+        assert time.monotonic() < deadline, "the joints never came to rest after the fault"
+    moved = float((sim.world.base_pose_world()[:3, 3] - at_fault) @ up_slope)
+    assert abs(moved) < 3e-3
+    state = sim.state()
     refused = sim.submit(cmd.MoveBase(0.01 * up_slope))
     assert refused.code == "fault" and "limb_1_pitch1" in refused.message
     assert sim.world.grip_states() == dict.fromkeys(state.limbs, "gripped")
     # limb_0, limb_2 and limb_3 grip and carry limb_1: the reboot may go ahead
+    before_reboot = sim.state().joint_positions()
     result = sim.submit(cmd.RebootJoint("limb_1_pitch1"))
     assert result.accepted, result.message
     state = wait_until(sim, lambda s: not s.faults, 5.0, "the fault to clear")
     state = wait_until(sim, lambda s: "reboot of limb_1_pitch1 done" in s.last_event, 2.0, "done")
     assert state.joints["limb_1_pitch1"].torque_enabled
-    assert _still(sim)  # torque came back on the present position: no jump
+    # torque came back on the present position: the rebooted joint does not jump; the chain
+    # takes up its share again, which moves the soft unreduced yaws back by the ~10-20 mrad
+    # they gave when it went limp
+    deadline = time.monotonic() + 3.0
+    while not _still(sim):
+        assert time.monotonic() < deadline, "the joints never came to rest after the reboot"
+    after_reboot = sim.state().joint_positions()
+    assert abs(after_reboot["limb_1_pitch1"] - before_reboot["limb_1_pitch1"]) < 3e-3
+    assert max(abs(after_reboot[n] - before_reboot[n]) for n in before_reboot) < 0.03
     result = sim.submit(cmd.MoveBase(0.005 * up_slope))
     assert result.accepted, result.message
     settle(sim, 10.0)
