@@ -36,6 +36,7 @@ from robot.control._primitives import (
     ServoReading,
 )
 from robot.control._pull_test import PullOutcome, PullTestPrimitive
+from robot.control._sag import Offset, free_limb_sag_offset
 from robot.control._settings import ControlSettings
 from robot.control._support import stance_support_margin_m
 from robot.control._task_space import translated, vector_world_to_base
@@ -585,8 +586,15 @@ class HighLevelController:
         self.motion = JointPathPrimitive(
             "swing", command.limb, self.limbs[command.limb].joint_names, plan.segments, view.now_s,
             compliance_rad_per_nm=self.compliance_rad_per_nm,
+            goal_offset=self._sag_offset(command.limb, view),
         )
         return plan.result
+
+    def _sag_offset(self, limb: str, view: ControlView) -> Offset:
+        """The goal offset that cancels ``limb``'s sag under its own weight (``_sag``)."""
+        gravity_base = view.T_world_base[:3, :3].T @ np.asarray(self.settings.gravity_world)
+        return free_limb_sag_offset(self.description, limb, self.compliance_rad_per_nm,
+                                    gravity_base)
 
     def _idle(self) -> CommandResult:
         if self.motion is not None:
@@ -624,6 +632,7 @@ class HighLevelController:
             unreachable=UnreachableError, foot_start_base=start.foot_base,
             normal_base=start.normal_base, velocity_base=start.velocity_base,
             start_s=view.now_s, expiry_s=self.settings.jog_expiry_s,
+            goal_offset=self._sag_offset(command.limb, view),
         )
         return CommandResult.ok(
             f"jog {command.limb} at {100 * float(np.linalg.norm(velocity_world)):.1f} cm/s "

@@ -88,6 +88,7 @@ class JointPathPrimitive(Primitive):
         settle_tolerance_rad: float = 0.01,
         compliance_rad_per_nm: Mapping[str, float] | None = None,
         settle_timeout_s: float = 3.0,
+        goal_offset: Callable[[FloatArray], FloatArray] | None = None,
     ) -> None:
         if not segments:
             raise ValueError("a joint-path primitive needs at least one segment")
@@ -103,11 +104,19 @@ class JointPathPrimitive(Primitive):
         self.settle_tolerance_rad = settle_tolerance_rad
         self.compliance_rad_per_nm = dict(compliance_rad_per_nm or {})
         self.settle_timeout_s = settle_timeout_s
+        self.goal_offset = goal_offset
+        """Wanted angles -> what to add to the goals so a compliant servo lands on them (a
+        free limb's sag, ``robot.control._sag``); None: the path's angles are the goals."""
+
+    def _commanded(self, q: FloatArray) -> dict[str, float]:
+        if self.goal_offset is not None:
+            q = q + self.goal_offset(q)
+        return dict(zip(self.servos, q.tolist(), strict=True))
 
     @property
     def goal(self) -> dict[str, float]:
-        """Where the last segment ends [rad], by joint."""
-        return dict(zip(self.servos, self.segments[-1][1].goal.tolist(), strict=True))
+        """The goals [rad] that end the last segment, by joint (offset included)."""
+        return self._commanded(self.segments[-1][1].goal)
 
     def step(self, now_s: float, measured: Mapping[str, ServoReading]) -> dict[str, float]:
         elapsed = now_s - self.start_s
@@ -115,7 +124,7 @@ class JointPathPrimitive(Primitive):
             if elapsed <= path.duration_s:
                 self.phase = phase
                 q, _ = path.sample(max(elapsed, 0.0))
-                return dict(zip(self.servos, q.tolist(), strict=True))
+                return self._commanded(q)
             elapsed -= path.duration_s
         goal = self.goal
         errors = {  # a loaded servo stands off its goal by its load over its stiffness
@@ -165,8 +174,11 @@ class JogPrimitive(Primitive):
         velocity_base: FloatArray,
         start_s: float,
         expiry_s: float,
+        goal_offset: Callable[[FloatArray], FloatArray] | None = None,
     ) -> None:
         super().__init__(limb, joints, start_s)
+        self.goal_offset = goal_offset
+        """As :attr:`JointPathPrimitive.goal_offset`: the free limb's sag, added to goals."""
         self._solve = solve
         self._unreachable = unreachable
         self.foot_base = np.asarray(foot_start_base, dtype=float).copy()
@@ -201,7 +213,8 @@ class JogPrimitive(Primitive):
         if now_s >= deadline:
             self.phase = "expired"
             self.finished = True
-        return dict(zip(self.servos, self._q.tolist(), strict=True))
+        q = self._q if self.goal_offset is None else self._q + self.goal_offset(self._q)
+        return dict(zip(self.servos, q.tolist(), strict=True))
 
     def progress(self, now_s: float) -> float:
         """Fraction of the expiry window used since the last renewal."""

@@ -14,6 +14,12 @@ from robot.control._settings import ControlSettings
 from robot.control._task_space import point_base_to_world
 from robot.control.safety import SafetyLimits
 from robot.kinematics import limb_forward
+from robot.sim._compliance import (
+    DEFAULT_P_GAIN,
+    ClosedChain,
+    JointSprings,
+    horn_stiffness_nm_per_rad,
+)
 
 LIMBS = cmd.LIMB_NAMES
 
@@ -47,17 +53,42 @@ def _positions(description, gripper_rad=0.0):
     return positions
 
 
+def _springs(description, spec, q_motor):
+    """The world's servo springs of one limb about ``q_motor`` (robot/sim/_compliance.py)."""
+    stiffness, limits = [], []
+    for joint in spec.joints:
+        stall = description.servo_model(joint.model).stall_torque_nm
+        horn = horn_stiffness_nm_per_rad(stall, DEFAULT_P_GAIN)
+        stiffness.append(horn * joint.reduction ** 2 * joint.efficiency)
+        limits.append(stall * joint.reduction * joint.efficiency)
+    return JointSprings(np.asarray(q_motor, dtype=float), np.array(stiffness), np.array(limits))
+
+
 def _view(description, positions, grip=None, now_s=0.0, **kwargs):
     grip = grip or dict.fromkeys(LIMBS, "verified")
     return ControlView(now_s, dict(positions), T_WALL, grip, **kwargs)
 
 
-def _run(controller, positions, t0, t1, dt=0.01):
-    """Perfect servos: every goal is reached at once."""
+def _sag_like_the_world(description, positions, limb):
+    """Make ``limb`` hang from its goals in ``positions`` as the simulated world's compliant
+    servos hold a free limb under its own weight (the controller's goals carry the offset
+    that cancels the sag, ``robot/control/_sag.py``)."""
+    spec = description.limb(limb)
+    world = ClosedChain(description, np.array(ControlSettings().gravity_world))
+    goals = np.array([positions[j] for j in spec.joint_names])
+    sagged, _, _ = world.swing_angles(spec, _springs(description, spec, goals), T_WALL[:3, :3])
+    positions.update(zip(spec.joint_names, sagged.tolist(), strict=True))
+
+
+def _run(controller, positions, t0, t1, dt=0.01, *, free=None):
+    """Servos that reach every goal at once; the ``free`` limb's sag as the world's."""
     t = t0
     while t <= t1:
         measured = {n: ServoReading(q) for n, q in positions.items()}
         positions.update(controller.step(t, measured))
+        if free is not None:
+            _sag_like_the_world(description=controller.description, positions=positions,
+                                limb=free)
         t += dt
     return t
 
@@ -126,6 +157,7 @@ def test_swing_reaches_the_foothold(description, hlc):
     while hlc.motion is not None and t < 20:
         measured = {n: ServoReading(q) for n, q in positions.items()}
         positions.update(hlc.step(t, measured))
+        _sag_like_the_world(description, positions, "limb_0")
         foot = _foot_world(description, positions, "limb_0")
         peak_lift = max(peak_lift, float((foot - start) @ normal))
         t += 0.01
@@ -165,7 +197,7 @@ def test_jog_moves_the_foot_in_world_and_expires(description, hlc):
     assert hlc.submit(cmd.JogLimb("limb_0", (0.0, 0.0, 0.2)), view).code == "too_fast"
     start = _foot_world(description, positions, "limb_0")
     assert hlc.submit(cmd.JogLimb("limb_0", (0.0, 0.0, 0.02)), view).accepted
-    _run(hlc, positions, 0.0, 1.0)
+    _run(hlc, positions, 0.0, 1.0, free="limb_0")
     moved = _foot_world(description, positions, "limb_0") - start
     assert hlc.motion is None  # expired
     assert moved == pytest.approx([0.0, 0.0, 0.02 * 0.5], abs=3e-4)

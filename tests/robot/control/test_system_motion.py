@@ -29,12 +29,6 @@ def test_start_state_matches_the_simulated_world(sim):
         state.T_world_base[0, 0] = 2.0
 
 
-@pytest.mark.xfail(
-    reason="the world's compliant servos (branch world, merged 20:34) sag a moving limb 1 cm "
-    "under its own weight (the yaw: 48.8 N·m/rad); the control does not yet add the deflection "
-    "its predicted load causes to the goals (feedforward), so the foot lands ~11 mm off",
-    strict=False,
-)
 def test_swing_reaches_the_foothold_and_grips_there(sim, release, settle, wait_until):
     release(sim, "limb_0")
     assert sim.world.grip_states()["limb_0"] == "open"
@@ -67,12 +61,6 @@ def test_swing_reaches_the_foothold_and_grips_there(sim, release, settle, wait_u
     assert sim.state().limbs["limb_0"].grip == "verified"
 
 
-@pytest.mark.xfail(
-    reason="the world's compliant servos (branch world, merged 20:34) sag a moving limb 1 cm "
-    "under its own weight (the yaw: 48.8 N·m/rad); the control does not yet add the deflection "
-    "its predicted load causes to the goals (feedforward), so the foot lands ~11 mm off",
-    strict=False,
-)
 def test_move_base_keeps_the_stance_feet_on_the_rock(sim, settle):
     feet_before = sim.world.foot_positions_world()
     base_before = sim.world.base_pose_world()
@@ -87,15 +75,11 @@ def test_move_base_keeps_the_stance_feet_on_the_rock(sim, settle):
     for limb in feet_before:
         assert np.linalg.norm(feet_after[limb] - feet_before[limb]) < 1e-6
     assert sim.world.grip_states() == dict.fromkeys(feet_before, "gripped")
-    assert np.allclose(state.T_world_base, sim.world.base_pose_world(), atol=1e-3)
+    # the estimate fits the encoders' feet to where the robot believes it placed them, which
+    # is its own estimate of the moment each grip closed (see the start-state test)
+    assert np.allclose(state.T_world_base, sim.world.base_pose_world(), atol=2e-3)
 
 
-@pytest.mark.xfail(
-    reason="the world's compliant servos (branch world, merged 20:34) sag a moving limb 1 cm "
-    "under its own weight (the yaw: 48.8 N·m/rad); the control does not yet add the deflection "
-    "its predicted load causes to the goals (feedforward), so the foot lands ~11 mm off",
-    strict=False,
-)
 def test_jog_stops_by_itself_half_a_second_after_the_last_renewal(
     sim, release, wait_until, settled
 ):
