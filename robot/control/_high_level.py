@@ -328,6 +328,8 @@ class HighLevelController:
             foot_base=chain.foot_in_base,
             normal_base=chain.palm_normal_in_base, start_s=view.now_s,
             settings=self.settings.pull_test,
+            goal_start=np.array([self.goals[j] for j in controller.joint_names])
+            if all(j in self.goals for j in controller.joint_names) else None,
         )
         logger.info("pull test of %s started", limb)
 

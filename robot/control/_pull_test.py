@@ -10,8 +10,8 @@ estimated back to a foot force by least squares); a grip that holds nothing lets
 follow its goal with no load.
 
 - **passed**: the estimated pull force reached ``target_force_n`` and the foot, measured by
-  forward kinematics relative to the other closed feet (so a base that gives a little does not
-  count), moved no more than its goal did;
+  forward kinematics against the other closed feet fitted rigidly (so a base that gives or
+  turns a little does not count), moved no more than its goal did;
 - **failed**: the foot followed its goal to ``max_displacement_m`` while the load stayed under
   the target ("foot moved 12.0 mm, load rose 0.4 N of 5 N"), or the load fell away during the
   test (the grip let go under it).
@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robot.control._primitives import Primitive, ServoReading
+from robot.kinematics import rigid_fit
 
 logger = logging.getLogger(__name__)
 
@@ -122,8 +123,15 @@ class PullTestPrimitive(Primitive):
         normal_base: FloatArray,
         start_s: float,
         settings: PullTestSettings | None = None,
+        goal_start: FloatArray | None = None,
     ) -> None:
         super().__init__(limb, joints, start_s)
+        self.goal_start = None if goal_start is None else np.asarray(goal_start, dtype=float)
+        """The limb's goals [rad] when the test starts (None: its measured angles). The test
+        moves them by the IK's change only and returns them there, so a goal that stood off
+        the measured angles (a sag feed-forward, a load's deflection) is kept: dropping it
+        would let the foot give by that much before the pull even began."""
+        self._goal_offset = np.zeros(len(self.servos))
         if not reference:
             raise ValueError("a pull test needs other closed feet to measure the foot against")
         self.settings = settings or PullTestSettings()
@@ -147,7 +155,8 @@ class PullTestPrimitive(Primitive):
         self._q_step_start: FloatArray | None = None
         self._baseline: list[FloatArray] = []
         self._tau0: FloatArray | None = None
-        self._rel0: FloatArray | None = None
+        self._foot0: FloatArray | None = None
+        self._refs0: FloatArray | None = None
         self._step = 0
         self._step_issued_s = start_s
         self._samples: list[tuple[float, float]] = []
@@ -156,10 +165,25 @@ class PullTestPrimitive(Primitive):
         self._unload_q: FloatArray | None = None
 
     # ---- measurements -------------------------------------------------------------------
-    def _relative_foot(self, measured: Mapping[str, ServoReading]) -> FloatArray:
+    def _feet(self, measured: Mapping[str, ServoReading]) -> tuple[FloatArray, FloatArray]:
+        """The limb's foot (3,) and the reference feet (R, 3) [m, B], from the readings."""
         feet = self._feet_base(measured)
-        others = np.mean([feet[name] for name in self.reference], axis=0)
-        return np.asarray(feet[self.limb] - others)  # type: ignore[index]
+        assert self.limb is not None
+        return (np.asarray(feet[self.limb], dtype=float),
+                np.array([feet[name] for name in self.reference], dtype=float))
+
+    def _foot_moved_m(self, measured: Mapping[str, ServoReading]) -> float:
+        """How far [m] the foot moved against the reference feet since the baseline.
+
+        The reference feet are fitted rigidly (rotation and translation) onto where they were,
+        so a base that turns a little on its compliant stance under the pull (a few mrad turn
+        a foot 0.25 m away by millimetres) does not read as a slide; with two reference feet
+        only the translation is fitted (``rigid_fit`` keeps the rotation).
+        """
+        assert self._foot0 is not None and self._refs0 is not None
+        foot, refs = self._feet(measured)
+        back = rigid_fit(refs, self._refs0)  # this reading's base frame -> the baseline's
+        return float(np.linalg.norm(back[:3, :3] @ foot + back[:3, 3] - self._foot0))
 
     def _torques(self, measured: Mapping[str, ServoReading]) -> FloatArray:
         return np.array([measured[j].torque_nm for j in self.servos])
@@ -184,7 +208,13 @@ class PullTestPrimitive(Primitive):
         stamp = min(measured[j].stamp_s for j in self.servos) or now_s
         if self._q0 is None:
             self._q0 = np.array([measured[j].position_rad for j in self.servos])
-            self._q_goal = self._q0.copy()
+            self._q_goal = self._q0.copy() if self.goal_start is None else self.goal_start.copy()
+            if self.goal_start is not None:
+                try:
+                    rigid = np.asarray(self._solve(self.foot_start_base, self.normal_base))
+                    self._goal_offset = self.goal_start - rigid
+                except Exception:  # noqa: BLE001 - _next_step reports an unreachable goal
+                    self._goal_offset = self.goal_start - self._q0
         assert self._q_goal is not None
         if self._unload_from_s is not None:
             return self._unload(now_s)
@@ -197,15 +227,14 @@ class PullTestPrimitive(Primitive):
                 self._baseline.append(self._torques(measured))
             if stamp >= self.start_s + cfg.baseline_s and self._baseline:
                 self._tau0 = np.mean(self._baseline, axis=0)
-                self._rel0 = self._relative_foot(measured)
+                self._foot0, self._refs0 = self._feet(measured)
                 return self._next_step(now_s)
             return self._goals(self._q_goal)
         self.phase = "loading"
         if stamp < self._step_issued_s + cfg.step_s or stamp <= self._last_stamp:
             return self._goals(self._q_goal)
         self._last_stamp = stamp
-        assert self._rel0 is not None
-        moved = float(np.linalg.norm(self._relative_foot(measured) - self._rel0))
+        moved = self._foot_moved_m(measured)
         if moved > _IMPLAUSIBLE_FACTOR * cfg.max_displacement_m:
             return self._goals(self._q_goal)  # a reading no foot can give: not evidence
         self._samples.append((self._pull_force(measured), moved))
@@ -235,7 +264,8 @@ class PullTestPrimitive(Primitive):
         self.commanded_m = cfg.max_displacement_m * self._step / cfg.steps
         target = self.foot_start_base + self.commanded_m * self.direction_base
         try:
-            self._q_goal = np.asarray(self._solve(target, self.normal_base), dtype=float)
+            self._q_goal = (np.asarray(self._solve(target, self.normal_base), dtype=float)
+                            + self._goal_offset)
         except Exception as exc:  # noqa: BLE001 - any IK failure ends the test, unloaded
             return self._finish((False, f"the pull goal is out of reach: {exc}"), now_s)
         return self._goals(self._q_goal)
@@ -280,7 +310,8 @@ class PullTestPrimitive(Primitive):
         assert self._unload_q is not None
         self.phase = "unloading"
         fraction = min(max((now_s - self._unload_from_s) / self.settings.unload_s, 0.0), 1.0)
-        q = self._unload_q + fraction * (self._q0 - self._unload_q)
+        home = self._q0 if self.goal_start is None else self.goal_start
+        q = self._unload_q + fraction * (home - self._unload_q)
         if fraction >= 1.0:
             self.finished = True
         return self._goals(q)

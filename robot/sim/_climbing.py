@@ -202,8 +202,12 @@ class ClimbingModel:
             limb.name: np.array([description.stall_torque_joint_nm(j.name) for j in limb.joints])
             for limb in description.limbs
         }
-        self._chain = ClosedChain(description, self.gravity_world,
-                                  grip_stiffness_n_m=self.grip_stiffness_n_m)
+        palm_radius = description.gripper.grasp_search_radius_m
+        self._chain = ClosedChain(
+            description, self.gravity_world, grip_stiffness_n_m=self.grip_stiffness_n_m,
+            floor=(self._surface.normal,
+                   lambda point_w: self._surface.height_under(point_w, palm_radius)),
+        )
         self.rope_anchor_up_m = float(rope_anchor_up_m)
         self.rope_length_m = float(rope_anchor_up_m + rope_slack_m)
         self.events: deque[str] = deque(maxlen=100)
@@ -524,7 +528,8 @@ class ClimbingModel:
                 for name, why, load_n in slipped:
                     self._slip(name, why, load_n)
         if self._fallen:
-            self._accept(self._chain.settle(self._T, self._springs, {}, self._q))
+            self._accept(self._chain.settle(self._T, self._springs, {}, self._q,
+                                            on_floor=False))
         return self._horn_loads(torque_enabled)
 
     def _accept(self, settled: Settled) -> None:

@@ -17,13 +17,17 @@ the motors' positions, grip springs, gravity on every mass) is least: a few Gaus
 over the 6 base coordinates and 4 angles per stance limb, warm-started from the last pose, each
 re-evaluating gravity. Load sharing follows from stiffness and from position errors: a base move
 the limbs do not follow exactly builds internal forces, bounded by each servo's stall torque
-(a saturated joint yields). A swing limb deflects under its own weight only.
+(a saturated joint yields). A swing limb deflects under its own weight only, until its foot
+meets the rock: with a ``floor`` (the surface's normal and height), a free foot that would sag
+below the surface rests on it instead, pressed there by the force its springs and weight put
+along the normal (the reaction on the base, a few newtons of the limb's own weight, is left
+out of the stance's balance).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,6 +49,9 @@ DEFAULT_P_GAIN = 800
 
 
 _MAX_STEP_M = 0.005
+_MAX_REST_RAD = 0.2
+"""A free foot is pushed back onto the rock by at most this much joint deflection; deeper,
+it is a limb swept through the rock (no contact model for that), and it hangs."""
 _MAX_STEP_RAD = 0.05
 
 
@@ -64,6 +71,11 @@ def _rotvec(w: np.ndarray) -> np.ndarray:
         return np.eye(3) + _skew(w)
     k = _skew(w / angle)
     return np.eye(3) + math.sin(angle) * k + (1.0 - math.cos(angle)) * (k @ k)
+
+
+Floor = tuple[np.ndarray, Callable[[np.ndarray], float]]
+"""The rock a free foot rests on: the surface normal (3,) [W] and ``height(point_w)`` [m]
+along it under a point."""
 
 
 @dataclass(frozen=True)
@@ -123,8 +135,11 @@ class ClosedChain:
         grip_rotation_nm_rad: float = 100.0,
         max_iterations: int = 12,
         tolerance: float = 1e-6,
+        floor: Floor | None = None,
     ) -> None:
         self.description = description
+        self.floor = floor
+        """The rock's surface a free foot rests on (None: free feet hang in the air)."""
         self.gravity_world = np.asarray(gravity_world, dtype=float)
         self.k_t = float(grip_stiffness_n_m)
         self.k_r = float(grip_rotation_nm_rad)
@@ -133,21 +148,58 @@ class ClosedChain:
         self._limbs: dict[str, LimbDescription] = {limb.name: limb for limb in description.limbs}
 
     def swing_angles(
-        self, limb: LimbDescription, springs: JointSprings, R_world_base: np.ndarray
+        self, limb: LimbDescription, springs: JointSprings, R_world_base: np.ndarray,
+        origin_world: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray, LimbChain]:
-        """A free limb: its angles deflected by its own weight, motor torques, chain."""
+        """A free limb: its angles deflected by its own weight (resting on the :attr:`floor`
+        when the base's ``origin_world`` is given and the foot would sink into it), motor
+        torques, chain."""
         g_base = R_world_base.T @ self.gravity_world
         q = springs.q_motor.copy()
         tau = np.zeros(4)
+        k = springs.stiffness
+        stiff = k > 0.0
+        safe = np.where(stiff, k, 1.0)
         for _ in range(2):  # the deflection is small: two fixed-point steps
             chain = limb_chain(limb, q)
             tau = gravity_torques_for_chain(limb, chain, g_base)
-            k = springs.stiffness
-            safe = np.where(k > 0.0, k, 1.0)
-            q = np.where(k > 0.0, springs.q_motor - np.clip(tau, -springs.limit, springs.limit)
+            q = np.where(stiff, springs.q_motor - np.clip(tau, -springs.limit, springs.limit)
                          / safe, springs.q_motor)
         chain = limb_chain(limb, q)
+        if self.floor is not None and origin_world is not None and bool(np.all(stiff)):
+            q, tau, chain = self._rest_on_floor(limb, springs, (R_world_base, origin_world),
+                                                q, chain)
         return q, tau, chain
+
+    def _rest_on_floor(
+        self, limb: LimbDescription, springs: JointSprings,
+        base: tuple[np.ndarray, np.ndarray], q: np.ndarray, chain: LimbChain,
+    ) -> tuple[np.ndarray, np.ndarray, LimbChain]:
+        """Push a sunk foot back onto the surface by the normal force that puts it there:
+        ``q = q_sagged + C J^T n f`` with ``f`` from the foot's depth over the limb's
+        compliance along the normal (a few Newton steps; a foot above the rock is left)."""
+        assert self.floor is not None
+        normal_w, height = self.floor
+        R, o = base
+        n_base = R.T @ normal_w
+        compliance = 1.0 / springs.stiffness
+        q_sagged = q.copy()
+        force = 0.0
+        for _ in range(3):
+            foot_w = R @ chain.foot_in_base + o
+            depth = height(foot_w) - float(foot_w @ normal_w)
+            if depth <= 1e-6 and force == 0.0:
+                break
+            lever = point_jacobian(chain, chain.foot_in_base).T @ n_base  # dq per unit force
+            reach = float(lever @ (compliance * lever))  # m of foot along n per newton
+            force = max(force + depth / max(reach, 1e-9), 0.0)
+            push = compliance * lever * force
+            largest = float(np.max(np.abs(push)))
+            if largest > _MAX_REST_RAD:  # far inside the rock: not a foot resting on it
+                return q_sagged, springs.torque(q_sagged), limb_chain(limb, q_sagged)
+            q = q_sagged + push
+            chain = limb_chain(limb, q)
+        return q, springs.torque(q), chain
 
     def settle(
         self,
@@ -157,11 +209,14 @@ class ClosedChain:
         q_start: Mapping[str, np.ndarray],
         *,
         held: frozenset[str] = frozenset(),
+        on_floor: bool = True,
     ) -> Settled:
         """Settle the base and the stance limbs (``anchors``: foot (3,) and palm normal (3,) in W
         per gripped, not limp limb; none: the base stays, every limb hangs from it).
         ``q_start`` warm-starts the stance angles. ``held`` limbs (limp but gripped) keep their
         motors' angles and carry nothing: their joints cannot push, the grip holds the foot.
+        ``on_floor``: free feet rest on the :attr:`floor` (False: a robot hanging from its
+        rope, palms off the rock, every free limb hangs).
 
         The foot forces are those of the last linearisation advanced by its step (exact to
         first order in a step below ``tolerance``), so a converged settle costs one FK per limb
@@ -193,7 +248,7 @@ class ClosedChain:
             for name, limb in self._limbs.items():
                 if name not in anchors and name not in held:
                     q_out[name], motor[name], chains[name] = self.swing_angles(
-                        limb, springs[name], R
+                        limb, springs[name], R, o if on_floor else None
                     )
             if not stance:
                 break

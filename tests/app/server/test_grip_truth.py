@@ -120,6 +120,7 @@ def _one_step(client: ScriptClient, server: RunningServer, log: ClimbLog, limb: 
     assert released is not None, f"{limb} could not be released"
     foot = np.asarray(_limb(released, limb).foot_world_m)
     chosen = None
+    why = []
     for d in (distance_m, 0.02, 0.04, 0.01):
         target = foot + d * UP_SLOPE
         preview = client.preview(p.PreviewFoothold(
@@ -128,7 +129,9 @@ def _one_step(client: ScriptClient, server: RunningServer, log: ClimbLog, limb: 
         if preview.feasible:
             chosen = target
             break
-    assert chosen is not None, f"no feasible foothold up-slope of {limb}"
+        why.append(f"{100 * d:.0f} cm: {preview.code} {preview.message}")
+    assert chosen is not None, (f"no feasible foothold up-slope of {limb} after {log.steps} "
+                                f"steps: {'; '.join(why)}")
     ack = client.send(p.SetFoothold(id=client.next_id(), limb=limb,
                                     point_world_m=tuple(chosen), normal_world=tuple(NORMAL)))
     assert ack.accepted, ack

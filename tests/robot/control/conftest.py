@@ -151,3 +151,29 @@ def settled(wait_until: WaitUntil) -> Callable[..., RobotState]:
         return wait_until(system, on_goal, 3.0, "the servos to reach their goals")
 
     return run
+
+
+@pytest.fixture
+def at_rest() -> Callable[..., RobotState]:
+    """``at_rest(system)``: wait until the joints stop moving (:func:`come_to_rest`)."""
+    return come_to_rest
+
+
+def come_to_rest(system: SimulatedRobotSystem, timeout_s: float = 3.0, window_s: float = 0.4,
+                 tolerance_rad: float = 2e-3) -> RobotState:
+    """Wait until no joint moves more than ``tolerance_rad`` over ``window_s``: the compliant
+    chain takes a few tenths of a second to settle after its load changes (a stop, a limp
+    joint), an encoder tick (1.5 mrad) at a time. Fails after ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        before = system.state()
+        time.sleep(window_s)
+        after = system.state()
+        moved = {name: abs(after.joints[name].position_rad - joint.position_rad)
+                 for name, joint in before.joints.items()}
+        worst = max(moved, key=moved.__getitem__)
+        if moved[worst] < tolerance_rad:
+            return after
+        if time.monotonic() > deadline:
+            raise AssertionError(f"the joints never came to rest: {worst} moved "
+                                 f"{moved[worst]:.4f} rad in {window_s} s")

@@ -72,13 +72,15 @@ class _Foot:
 
 
 def _run(foot: _Foot, *, stale_after_s: float | None = None, settings=None,
-         garbled_at_s: float | None = None):
+         garbled_at_s: float | None = None, goal_start=None):
     test = PullTestPrimitive(
         "limb_0", foot.limb.joint_names, solve=foot.solve, feet_base=foot.feet_base,
         push_map=foot.push_map, reference=OTHERS, foot_base=foot.foot0,
-        normal_base=foot.normal, start_s=0.0, settings=settings,
+        normal_base=foot.normal, start_s=0.0, settings=settings, goal_start=goal_start,
     )
     goals: dict[str, float] = {}
+    if goal_start is not None:
+        goals.update(zip(foot.limb.joint_names, goal_start.tolist(), strict=True))
     t, peak = 0.0, 0.0
     while not test.finished and t < 20.0:
         stamp = t if stale_after_s is None else min(t, stale_after_s)
@@ -138,3 +140,54 @@ def test_bad_settings_are_refused():
         PullTestSettings(target_force_n=0.0)
     with pytest.raises(ValueError, match="steps"):
         PullTestSettings(steps=0)
+
+
+class _TurningBase(_Foot):
+    """As :class:`_Foot`, and the base turns on its compliant stance under the pull
+    (``turn_rad_per_n`` about the wall normal through the base origin), so every foot, held
+    where it is in the world, is read at another place in the base frame."""
+
+    def __init__(self, description, *, turn_rad_per_n: float, **kwargs) -> None:
+        super().__init__(description, **kwargs)
+        self.turn_rad_per_n = turn_rad_per_n
+        self.other_normals = {
+            name: limb_chain(limb, limb.nominal_stance.as_array()).palm_normal_in_base
+            for name, limb in self.others.items()
+        }
+
+    def readings(self, goals, stamp_s):
+        out = super().readings(goals, stamp_s)
+        angle = self.turn_rad_per_n * self.force_n
+        c, s = np.cos(angle), np.sin(angle)
+        R_T = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])  # world -> turned base
+        foot = limb_forward(self.limb, self.q).foot_in_base
+        q = limb_inverse(self.limb, R_T @ foot, R_T @ self.normal)
+        for name, value in zip(self.limb.joint_names, q, strict=True):
+            out[name] = ServoReading(float(value), 0.0, out[name].torque_nm, stamp_s)
+        for name, limb in self.others.items():
+            nominal = limb_forward(limb, limb.nominal_stance.as_array()).foot_in_base
+            q = limb_inverse(limb, R_T @ nominal, R_T @ self.other_normals[name])
+            for joint, value in zip(limb.joint_names, q, strict=True):
+                out[joint] = ServoReading(float(value), 0.0, 0.0, stamp_s)
+        return out
+
+
+def test_a_base_that_turns_under_the_pull_is_not_a_slide(description):
+    """~20 mrad of turn at the test's load moves the foot 6 mm against the other feet's mean;
+    fitted rigidly onto the other feet it has not moved, and the grip passes."""
+    foot = _TurningBase(description, grip_n_m=20000.0, turn_rad_per_n=3e-3)
+    test, _, _ = _run(foot)
+    assert test.result is not None and test.result[0], test.detail
+    assert test.moved_m < 0.002
+
+
+def test_goals_that_stood_off_the_angles_are_kept_and_returned_to(description):
+    """A free limb's goals carry its sag feed-forward: the test pulls from those goals and
+    hands them back, instead of dropping the offset (which lets the foot give before the
+    pull began) and ending on the bare measured angles."""
+    foot = _Foot(description, grip_n_m=20000.0)
+    held = foot.q0 + np.array([0.004, -0.001, 0.001, 0.0])
+    test, _, goals = _run(foot, goal_start=held)
+    assert test.result is not None and test.result[0], test.detail
+    q = np.array([goals[j] for j in foot.limb.joint_names])
+    assert np.allclose(q, held, atol=1e-9)

@@ -25,7 +25,7 @@ def _still(sim, seconds=0.4, tolerance_rad=2e-3):
 
 
 def test_overload_mid_motion_stops_everything_and_a_reboot_recovers(
-    sim, wait_until, settle, settled
+    sim, wait_until, settle, settled, at_rest
 ):
     up_slope = sim.world.base_pose_world()[:3, 0]
     assert sim.submit(cmd.MoveBase(0.02 * up_slope, duration_s=3.0)).accepted
@@ -44,9 +44,7 @@ def test_overload_mid_motion_stops_everything_and_a_reboot_recovers(
     # ...and stay there once the closed chain has taken up the limp joint's share (the
     # compliant world settles over a few tenths of a second): the base move did not go on,
     # which would carry the base ~13 mm further up the slope in the move's remaining 2 s
-    deadline = time.monotonic() + 3.0
-    while not _still(sim):
-        assert time.monotonic() < deadline, "the joints never came to rest after the fault"
+    at_rest(sim)
     moved = float((sim.world.base_pose_world()[:3, 3] - at_fault) @ up_slope)
     assert abs(moved) < 3e-3
     state = sim.state()
@@ -63,10 +61,7 @@ def test_overload_mid_motion_stops_everything_and_a_reboot_recovers(
     # torque came back on the present position: the rebooted joint does not jump; the chain
     # takes up its share again, which moves the soft unreduced yaws back by the ~10-20 mrad
     # they gave when it went limp
-    deadline = time.monotonic() + 3.0
-    while not _still(sim):
-        assert time.monotonic() < deadline, "the joints never came to rest after the reboot"
-    after_reboot = sim.state().joint_positions()
+    after_reboot = at_rest(sim).joint_positions()
     assert abs(after_reboot["limb_1_pitch1"] - before_reboot["limb_1_pitch1"]) < 3e-3
     assert max(abs(after_reboot[n] - before_reboot[n]) for n in before_reboot) < 0.03
     result = sim.submit(cmd.MoveBase(0.005 * up_slope))

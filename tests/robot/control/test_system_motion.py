@@ -115,14 +115,15 @@ def test_renewed_jogs_keep_the_foot_moving(sim, release, wait_until, settled):
     assert 0.02 * 1.2 < travelled < 0.02 * 1.8  # ~1.5 s of motion: 1 s renewed + 0.5 s expiry
 
 
-def test_stop_freezes_motion_and_keeps_every_grip_closed(sim, wait_until, settled):
+def test_stop_freezes_motion_and_keeps_every_grip_closed(sim, wait_until, settled, at_rest):
     up_slope = sim.world.base_pose_world()[:3, 0]
     assert sim.submit(cmd.MoveBase(0.02 * up_slope, duration_s=4.0)).accepted
     wait_until(sim, lambda s: s.primitive is not None, 2.0, "the base move")
     time.sleep(1.0)
     assert sim.submit(cmd.Stop()).accepted
     wait_until(sim, lambda s: s.primitive is None, 1.0, "the stop")
-    frozen = settled(sim)
+    settled(sim)
+    frozen = at_rest(sim)  # the compliant chain settles on the goals the stop left
     frozen_world = sim.world.base_pose_world()
     assert frozen.primitive is None and frozen.torque_enabled
     # the robot's estimate is the world's within the compliant chain's sag (docs: 5 mm)

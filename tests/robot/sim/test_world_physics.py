@@ -179,6 +179,27 @@ def test_a_slipped_foot_moves_and_the_encoders_and_currents_see_it(
     assert abs(after_currents["limb_2_pitch1"] - currents["limb_2_pitch1"]) > 0.02
 
 
+def test_a_released_foot_rests_on_the_rock_instead_of_sinking_into_it() -> None:
+    """On the 60° wall a free limb's weight has a component into the wall: without the rock
+    under it the open foot would sag centimetres into it (the encoders would show it)."""
+    model = ClimbingModel(_DESCRIPTION)
+    horns = model.start_horn_positions_rad()
+    _settle(model, horns)
+    limb = _DESCRIPTION.limb("limb_0")
+    horns[limb.gripper_id] = _DESCRIPTION.gripper.horn_for_closure(0.0)
+    _settle(model, horns)
+    assert model.grip_states()["limb_0"] == "open" and not model.fallen
+    foot = model.foot_positions_world()["limb_0"]
+    depth = -float(foot @ _WALL.normal)  # the flat wall's surface is its plane
+    assert -1e-3 < depth < 2e-4  # on the surface, pressed there by its weight
+    # the joints carry less than the free limb's whole weight: the rock takes a share
+    T = model.base_pose_world()
+    chain = limb_chain(limb, model.joint_positions()["limb_0"])
+    hanging = gravity_torques_for_chain(limb, chain, T[:3, :3].T @ model.gravity_world)
+    held = np.array([model.joint_torques()[name] for name in limb.joint_names])
+    assert not np.allclose(held, hanging, atol=5e-3)
+
+
 def test_too_little_support_and_it_falls_onto_the_rope() -> None:
     model = ClimbingModel(_DESCRIPTION)
     horns = model.start_horn_positions_rad()
