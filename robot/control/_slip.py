@@ -39,7 +39,7 @@ class SlipSettings:
     """Thresholds of :class:`SlipDetector` (see the module docstring)."""
 
     unload_fraction: float = 0.35
-    min_unload_nm: float = 0.8
+    min_unload_nm: float = 1.5
     window_s: float = 0.6
     confirm_ticks: int = 3
     drift_m: float = 0.01

@@ -233,6 +233,10 @@ class ClimbingModel:
                                .at(foot).force_n,
                                min_capacity_n=0.5 * self.description.total_mass_kg
                                * float(np.linalg.norm(self.gravity_world)))
+        if self.weak_holds is not None and self.weak_holds.start_tested:  # tugged by hand
+            for foot in feet.values():
+                s_m, t_m, _ = surface.wall.to_wall(foot)
+                self.weak_holds.tested_by_hand(float(s_m), float(t_m))
         centre = surface.wall.from_wall([start_on_wall_m[0], start_on_wall_m[1], 0.0])
         base_height = -float(np.mean([f[2] for f in nominal_feet.values()]))
         mean_height = float(np.mean([surface.wall.height(f) for f in feet.values()]))

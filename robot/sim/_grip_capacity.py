@@ -26,7 +26,8 @@ into ``cell_m`` squares; each square is weak with probability ``fraction`` (deci
 alone, so the same seed gives the same wall). A weak square is either *brittle* (it holds its
 normal capacity until the load reaches its break load, 15-60 N, then the rock breaks: the grip
 slips and nothing within ``cell_m`` of where it broke holds again) or *slippery* (its capacity
-is 15-35 % of normal).
+is 15-35 % of normal). The holds the robot starts on are sound: the person who places it on
+the wall tugs on each foot (:meth:`WeakHolds.tested_by_hand`).
 The control cannot read them: they live in the world (``robot.sim``), which the control never
 imports; only the truth channel reports a weak hold once a grip stands on it.
 """
@@ -90,7 +91,13 @@ class WeakHolds:
     seed: int = 0
     fraction: float = 0.0
     cell_m: float = 0.03
+    start_tested: bool = True
+    """The robot is placed by hand, and the person who places it tugs on each start foot: the
+    rock under the start feet is then sound (False: it is whatever the seed says)."""
     broken: list[tuple[float, float]] = field(default_factory=list, compare=False, hash=False)
+    tested: list[tuple[float, float]] = field(default_factory=list, compare=False, hash=False)
+    """Where a person tested the rock by hand (the start holds: whoever places the robot
+    tugs on each foot): sound within ``cell_m`` of these, whatever the seed says."""
 
     def __post_init__(self) -> None:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
@@ -110,7 +117,8 @@ class WeakHolds:
         i, j = self.cell(s_m, t_m)
         if any(math.hypot(s_m - s, t_m - t) < self.cell_m for s, t in self.broken):
             return "broken", 0.0
-        if self.fraction <= 0.0:
+        if self.fraction <= 0.0 or any(math.hypot(s_m - s, t_m - t) < self.cell_m
+                                       for s, t in self.tested):
             return "sound", 1.0
         rng = np.random.default_rng([self.seed, i & 0xFFFFFFFF, j & 0xFFFFFFFF])
         draw, kind, value = rng.random(3)
@@ -119,6 +127,10 @@ class WeakHolds:
         if kind < 0.5:
             return "brittle", 15.0 + 45.0 * float(value)
         return "slippery", 0.15 + 0.20 * float(value)
+
+    def tested_by_hand(self, s_m: float, t_m: float) -> None:
+        """The rock at (s, t) was tested by hand and holds (see :attr:`tested`)."""
+        self.tested.append((float(s_m), float(t_m)))
 
     def break_at(self, s_m: float, t_m: float) -> None:
         """The rock at (s, t) broke: nothing within ``cell_m`` of it holds again."""

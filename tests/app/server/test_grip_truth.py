@@ -29,6 +29,7 @@ import pytest
 from app import protocol as p
 from app.recording import read_session
 from app.server import ScriptClient
+from graspability import WallFrame, synthetic_scan_origin, synthetic_test_field, write_pcd
 
 RunningServer = Any  # conftest.RunningServer (conftest modules cannot be imported)
 
@@ -166,6 +167,21 @@ def _move_base(client: ScriptClient, log: ClimbLog, distance_m: float = 0.03) ->
     return _watch(client, log, "move_base", _idle, 60)
 
 
+def _field_with_a_smooth_ledge(path: Any) -> Any:
+    """The synthetic field with a band of rock ground smooth, 3 cm proud of the wall, just
+    up-slope of where the front feet start (t from 0.30 to 0.40 m): on the built-in field
+    every palm-sized patch has some rock scoring 50 or more, on the ledge a tenth of the
+    points score under 48 (the spines find nothing to hook into)."""
+    wall = WallFrame(60.0)
+    points = synthetic_test_field(incline_deg=60.0).astype(float)
+    on_wall = np.array([wall.to_wall(point) for point in points])
+    ledge = (on_wall[:, 1] > 0.30) & (on_wall[:, 1] < 0.40)
+    on_wall[ledge, 2] = 0.03
+    smoothed = np.array([wall.from_wall(point) for point in on_wall])
+    return write_pcd(smoothed.astype(np.float32), path,
+                     viewpoint_m=synthetic_scan_origin(60.0))
+
+
 def _connect(client_factory: Callable[..., ScriptClient], server: RunningServer) -> ScriptClient:
     client = client_factory(server, token=server.token, name="grip-truth")
     assert client.role == "controller"
@@ -183,9 +199,11 @@ def _connect(client_factory: Callable[..., ScriptClient], server: RunningServer)
     strict=False,
 )
 def test_a_grip_below_50_is_never_counted_and_the_release_it_would_need_is_refused(
-    module_server_factory: Callable[..., RunningServer], client_factory: Callable[..., ScriptClient]
+    module_server_factory: Callable[..., RunningServer],
+    client_factory: Callable[..., ScriptClient], tmp_path_factory: pytest.TempPathFactory,
 ) -> None:
-    server = module_server_factory("field", flat_wall=False, sim_release_closure=0.8,
+    terrain = _field_with_a_smooth_ledge(tmp_path_factory.mktemp("ledge") / "ledge.pcd")
+    server = module_server_factory("field", terrain_path=terrain, sim_release_closure=0.8,
                                    heartbeat_timeout_s=5.0)
     client = _connect(client_factory, server)
     log = ClimbLog()
@@ -214,7 +232,10 @@ def test_a_grip_below_50_is_never_counted_and_the_release_it_would_need_is_refus
                 and preview.graspability_score < 50:
             chosen = point
             break
-    assert chosen is not None, f"no reachable foothold scoring below 50 ({len(poor)} tried)"
+    assert chosen is not None, (
+        f"no reachable foothold scoring below 50 ({len(poor)} tried; {len(near)} points "
+        f"< 50 within 10 cm of {len(np.flatnonzero(distance < 0.10))}, scores there "
+        f"{np.percentile(score[distance < 0.10], [0, 10, 50]).tolist()})")
     assert client.send(p.SetFoothold(id=client.next_id(), limb=limb,
                                      point_world_m=tuple(chosen),
                                      normal_world=tuple(NORMAL))).accepted

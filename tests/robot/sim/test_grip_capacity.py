@@ -124,7 +124,11 @@ def test_a_seeded_weak_hold_breaks_at_its_load() -> None:
     probe.horn_torques(horns, _enabled(), _DT)
     standing = float(np.linalg.norm(probe.foot_forces_world()["limb_0"]))
     seed, break_load = _brittle_seed(probe.foot_positions_world(), standing + 3.0)
-    weak = WeakHolds(seed, 0.3)
+    # placed by a person who tugs on each foot, the robot starts on sound rock...
+    tested = ClimbingModel(_DESCRIPTION, weak_holds=WeakHolds(seed, 0.3))
+    assert tested.grip_capacities()["limb_0"].kind == "sound"
+    # ...one who does not leaves limb_0 on the brittle hold
+    weak = WeakHolds(seed, 0.3, start_tested=False)
     model = ClimbingModel(_DESCRIPTION, weak_holds=weak)
     assert model.grip_capacities()["limb_0"].kind == "brittle"
     model.horn_torques(horns, _enabled(), _DT)
