@@ -168,15 +168,16 @@ def _move_base(client: ScriptClient, log: ClimbLog, distance_m: float = 0.03) ->
 
 
 def _field_with_a_smooth_ledge(path: Any) -> Any:
-    """The synthetic field with a band of rock ground smooth, 3 cm proud of the wall, just
-    up-slope of where the front feet start (t from 0.30 to 0.40 m): on the built-in field
-    every palm-sized patch has some rock scoring 50 or more, on the ledge a tenth of the
-    points score under 48 (the spines find nothing to hook into)."""
+    """The synthetic field with a band of rock ground smooth, 12 mm proud of the wall, just
+    up-slope of where the front feet start (t from 0.29 to 0.45 m): on the built-in field
+    every palm-sized patch has some rock scoring 50 or more; on the ledge about half of them
+    have none (the spines find nothing to hook into). A ledge 3 cm proud was out of the front
+    limb's reach."""
     wall = WallFrame(60.0)
     points = synthetic_test_field(incline_deg=60.0).astype(float)
     on_wall = np.array([wall.to_wall(point) for point in points])
-    ledge = (on_wall[:, 1] > 0.30) & (on_wall[:, 1] < 0.40)
-    on_wall[ledge, 2] = 0.03
+    ledge = (on_wall[:, 1] > 0.29) & (on_wall[:, 1] < 0.45)
+    on_wall[ledge, 2] = 0.012
     smoothed = np.array([wall.from_wall(point) for point in on_wall])
     return write_pcd(smoothed.astype(np.float32), path,
                      viewpoint_m=synthetic_scan_origin(60.0))
@@ -190,20 +191,13 @@ def _connect(client_factory: Callable[..., ScriptClient], server: RunningServer)
     return client
 
 
-@pytest.mark.e2e
-@pytest.mark.xfail(
-    reason="not yet green (branch belief, 21:00): on this loaded host the synthetic-field server's "
-    "start (the world's placement on the strongest hold) stalled the chain (torque on failed, "
-    "yaw goals at the limit), so no run reached the grip; the same rule is tested without the "
-    "server in tests/robot/control (test_grip_belief, test_pull_test, test_high_level)",
-    strict=False,
-)
 def test_a_grip_below_50_is_never_counted_and_the_release_it_would_need_is_refused(
     module_server_factory: Callable[..., RunningServer],
     client_factory: Callable[..., ScriptClient], tmp_path_factory: pytest.TempPathFactory,
 ) -> None:
     terrain = _field_with_a_smooth_ledge(tmp_path_factory.mktemp("ledge") / "ledge.pcd")
-    server = module_server_factory("field", terrain_path=terrain, sim_release_closure=0.8,
+    server = module_server_factory("field", terrain_path=terrain, flat_wall=False,
+                                   sim_release_closure=0.8,
                                    heartbeat_timeout_s=5.0)
     client = _connect(client_factory, server)
     log = ClimbLog()
@@ -218,12 +212,13 @@ def test_a_grip_below_50_is_never_counted_and_the_release_it_would_need_is_refus
     score = np.asarray(terrain["score"], dtype=float)
     offset = points - foot
     distance = np.linalg.norm(offset, axis=1)
-    near = np.flatnonzero((distance < 0.10) & (score < 50))
+    near = np.flatnonzero((distance < 0.12) & (score < 50))
     # the grip's rule: the best score within the palm's search radius (15 mm) must be < 50
     poor = [i for i in near
             if score[np.linalg.norm(points - points[i], axis=1) < 0.015].max() < 50]
     poor.sort(key=lambda i: distance[i])
     chosen = None
+    refusals: dict[str, int] = {}
     for point in points[poor][:80]:
         preview = client.preview(p.PreviewFoothold(
             id=client.next_id(), limb=limb, point_world_m=tuple(point),
@@ -232,10 +227,12 @@ def test_a_grip_below_50_is_never_counted_and_the_release_it_would_need_is_refus
                 and preview.graspability_score < 50:
             chosen = point
             break
-    assert chosen is not None, (
+        why = f"{preview.code} {preview.graspability_score}"
+        refusals[why] = refusals.get(why, 0) + 1
+    assert chosen is not None, (f"{refusals}; "
         f"no reachable foothold scoring below 50 ({len(poor)} tried; {len(near)} points "
-        f"< 50 within 10 cm of {len(np.flatnonzero(distance < 0.10))}, scores there "
-        f"{np.percentile(score[distance < 0.10], [0, 10, 50]).tolist()})")
+        f"< 50 within 12 cm of {len(np.flatnonzero(distance < 0.12))}, scores there "
+        f"{np.percentile(score[distance < 0.12], [0, 10, 50]).tolist()})")
     assert client.send(p.SetFoothold(id=client.next_id(), limb=limb,
                                      point_world_m=tuple(chosen),
                                      normal_world=tuple(NORMAL))).accepted
@@ -300,12 +297,15 @@ def test_a_weak_hold_that_fails_mid_climb_is_detected_and_the_robot_holds(
     frame, fault = detected
     failed = fault.source
     assert "grip slipped" in fault.message and "re-grip" in fault.message
-    # frozen: the motion stopped; a gripper that was opening closes again, then nothing moves
+    # frozen: the motion stopped; a gripper that was opening closes again, then nothing moves;
+    # no other gripper opened (a grip whose pull test had failed stays closed, and slipped)
     after = client.wait_for(_idle, timeout_s=30)
     assert _limb(after, failed).grip == "slipped"
     for x in after.limbs:
         if x.limb != failed:
-            assert x.grip in ("verified", "unverified"), (x.limb, x.grip)  # still closed
+            assert x.grip not in ("open", "opening", "closing"), (x.limb, x.grip, x.grip_reason)
+            if _limb(frame, x.limb).grip == "verified":
+                assert x.grip == "verified", (x.limb, x.grip, x.grip_reason)
     assert not client.send(p.MoveBase(id=client.next_id(),
                                       displacement_world_m=tuple(0.01 * UP_SLOPE))).accepted
     truth = _world(server).grip_states()
