@@ -39,8 +39,8 @@ class BasePoseEstimator:
     """Remembers where each gripping foot is in the world and fits the base pose to them.
 
     ``anchor(limb, ...)`` is called when a grip closes, ``forget(limb)`` when it opens.
-    ``slip_threshold_m`` [m] is the drift that marks a foot slipping; the worst drifting foot
-    is left out of the fit while at least three others remain.
+    ``slip_threshold_m`` [m] is the drift that marks a foot slipping; the foot whose distances
+    to the others changed is then left out of the fit (on two feet the fit keeps its rotation).
     """
 
     def __init__(self, T_world_base: NDArray[np.float64], slip_threshold_m: float = 0.01) -> None:
@@ -88,12 +88,18 @@ class BasePoseEstimator:
         anchored = [limb for limb in self._anchors if limb in feet_base]
         drift: dict[str, float] = {}
         if anchored:
+            previous = self._T_world_base
             self._T_world_base = self._fit(anchored, feet_base, gravity_base, gravity_world)
             drift = self._drift(anchored, feet_base)
-            worst = max(anchored, key=lambda limb: drift[limb])
-            if drift[worst] > self.slip_threshold_m and len(anchored) >= 4:
-                # one foot sliding drags the fit: fit to the others and measure it against them
+            if len(anchored) >= 3 and (max(drift.values()) > self.slip_threshold_m
+                                       or self._largest_change(anchored, feet_base)
+                                       > 0.5 * self.slip_threshold_m):
+                # one foot sliding drags the fit, and spreads its drift over the others (on
+                # three feet the fit may show another one worst): the slider is the foot whose
+                # distances to the others changed; fit to the others, measure it against them
+                worst = self._moved_against_the_others(anchored, feet_base)
                 steady = [limb for limb in anchored if limb != worst]
+                self._T_world_base = previous  # two feet keep the rotation: not the dragged one
                 self._T_world_base = self._fit(steady, feet_base, gravity_base, gravity_world)
                 drift = self._drift(anchored, feet_base)
         feet_world = {limb: self._to_world(p) for limb, p in feet_base.items()}
@@ -116,6 +122,27 @@ class BasePoseEstimator:
             gravity_weight=0.01,
             prior_rotation=self._T_world_base[:3, :3],
         )
+
+    def _distance_change(self, a: str, b: str,
+                         feet_base: Mapping[str, NDArray[np.float64]]) -> float:
+        """How much the distance [m] between two anchored feet changed since they gripped
+        (frame-free: a rigid motion of the base changes no distance, a sliding foot does)."""
+        return abs(float(np.linalg.norm(feet_base[a] - feet_base[b]))
+                   - float(np.linalg.norm(self._anchors[a] - self._anchors[b])))
+
+    def _largest_change(self, limbs: list[str],
+                        feet_base: Mapping[str, NDArray[np.float64]]) -> float:
+        return max(self._distance_change(a, b, feet_base)
+                   for i, a in enumerate(limbs) for b in limbs[i + 1:])
+
+    def _moved_against_the_others(
+        self, limbs: list[str], feet_base: Mapping[str, NDArray[np.float64]]
+    ) -> str:
+        """The anchored foot without which the others kept their distances to one another:
+        a sliding foot changes only its own (a fit to three feet spreads its drift over all,
+        under the slip threshold or onto another foot)."""
+        return min(limbs, key=lambda limb: self._largest_change(
+            [other for other in limbs if other != limb], feet_base))
 
     def _drift(
         self, limbs: list[str], feet_base: Mapping[str, NDArray[np.float64]]

@@ -41,6 +41,10 @@ class GripThresholds:
     tolerance_rad: float
     stop_current_a: float
     bite_current_a: float
+    closed_readings: int = 10
+    """Readings at the closed position before a close is judged (10: 50 ms at 200 Hz): a
+    gripper stopped early in its opening is still closed when it closes again, and its bite
+    current rises only once the motor pushes against the rock."""
 
 
 class GripBelief:
@@ -55,6 +59,7 @@ class GripBelief:
         self.reason = ""
         self._intent: GripIntent = None
         self._peak_a = 0.0
+        self._closed_count = 0
 
     def start(self, position_rad: float) -> GripState:
         """First reading: a closed gripper (placed by hand) is unverified, else open."""
@@ -74,6 +79,7 @@ class GripBelief:
             self._intent = intent
             if intent == "close":
                 self._peak_a = 0.0
+                self._closed_count = 0
                 self.bite = None
                 self.pull_test = None
                 self.state = "closing"
@@ -89,7 +95,9 @@ class GripBelief:
         if intent is None or self.state != "closing":
             return self.state
         self._peak_a = max(self._peak_a, abs(current_a))
-        closed = abs(position_rad - t.closed_rad) <= t.tolerance_rad
+        at_closed = abs(position_rad - t.closed_rad) <= t.tolerance_rad
+        self._closed_count = self._closed_count + 1 if at_closed else 0
+        closed = self._closed_count >= t.closed_readings
         stopped = self._peak_a >= t.stop_current_a
         if not (closed or stopped):
             return self.state

@@ -237,7 +237,11 @@ class HighLevelController:
 
     @property
     def busy_limbs(self) -> tuple[str, ...]:
-        """Limbs whose loads change on purpose now (a pull test or a swing)."""
+        """Limbs whose loads change on purpose now: the limb of a pull test or a swing, and
+        every limb while the base moves or a gripper opens or closes (the compliant stance
+        shares the load anew: a limb's joints may lose two thirds of it without a slip)."""
+        if self.grippers or (self.motion is not None and self.motion.limb is None):
+            return LIMB_NAMES
         if self.motion is not None and self.motion.limb is not None:
             return (self.motion.limb,)
         return ()
@@ -247,8 +251,8 @@ class HighLevelController:
         if not self.pull_queue or self.motion is not None or view.now_s < self._pull_not_before_s:
             return
         limb = self.pull_queue[0]
-        if limb in self.grippers:
-            return  # still closing
+        if limb in self.grippers or view.grip.get(limb) == "closing":
+            return  # still closing, or closed and not yet judged from its readings
         if view.grip.get(limb) != "unverified":
             self.pull_queue.pop(0)  # opened, closed on nothing, or verified meanwhile
             return

@@ -11,8 +11,10 @@ A verified grip that lets go shows in three ways the hardware can see:
 ``SlipDetector`` watches each verified limb's load against its own recent peak (a drop to under
 ``unload_fraction`` of it, by at least ``min_unload_nm``, held for ``confirm_ticks`` fresh
 readings; each load is the median of the last five) and its
-drift (over ``drift_m``), and the base's motion over ``jump_window_s``. Limbs under a pull test or
-moving are exempt (their loads change on purpose) and their history restarts.
+drift (over ``drift_m``), and the base's motion over ``jump_window_s``. While loads change on
+purpose (a limb under a pull test or swinging; every limb while the base moves or a gripper
+works) and for ``exempt_after_s`` after, a limb's load decides nothing and its history
+restarts; its drift still counts.
 """
 
 from __future__ import annotations
@@ -45,7 +47,7 @@ class SlipSettings:
     drift_m: float = 0.01
     jump_m: float = 0.02
     jump_window_s: float = 0.1
-    exempt_after_s: float = 0.4
+    exempt_after_s: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -93,26 +95,29 @@ class SlipDetector:
         slips: list[Slip] = []
         for limb in exempt:
             self._exempt_until[limb] = now_s + cfg.exempt_after_s
-            self.forget(limb)
         for limb in list(self._history) + list(self._reported):
             if limb not in loads_nm:
                 self.forget(limb)
         for limb, reading in loads_nm.items():
             if limb in self._reported:
                 continue
-            if self._exempt_until.get(limb, -math.inf) > now_s or not math.isfinite(reading):
-                self.forget(limb)
-                continue
-            raw = self._raw.setdefault(limb, deque(maxlen=_MEDIAN_OF))
-            raw.append(reading)
-            load = float(np.median(raw))  # one garbled reading is neither a peak nor a drop
-            history = self._history.setdefault(limb, deque())
-            history.append((now_s, load))
-            while history and history[0][0] < now_s - cfg.window_s:
-                history.popleft()
-            peak = max(value for _, value in history)
-            unloaded = load < cfg.unload_fraction * peak and peak - load >= cfg.min_unload_nm
             drift = float(drift_m.get(limb, 0.0))
+            load, peak, unloaded = reading, reading, False
+            if self._exempt_until.get(limb, -math.inf) > now_s or not math.isfinite(reading):
+                # its load changes on purpose: no verdict from it, but a drift still counts
+                self._history.pop(limb, None)
+                self._raw.pop(limb, None)
+            else:
+                raw = self._raw.setdefault(limb, deque(maxlen=_MEDIAN_OF))
+                raw.append(reading)
+                load = float(np.median(raw))  # one garbled reading is neither peak nor drop
+                history = self._history.setdefault(limb, deque())
+                history.append((now_s, load))
+                while history and history[0][0] < now_s - cfg.window_s:
+                    history.popleft()
+                peak = max(value for _, value in history)
+                unloaded = (load < cfg.unload_fraction * peak
+                            and peak - load >= cfg.min_unload_nm)
             if unloaded or drift > cfg.drift_m:
                 self._low_ticks[limb] = self._low_ticks.get(limb, 0) + 1
             else:

@@ -309,7 +309,7 @@ def test_a_weak_hold_that_fails_mid_climb_is_detected_and_the_robot_holds(
     assert not client.send(p.MoveBase(id=client.next_id(),
                                       displacement_world_m=tuple(0.01 * UP_SLOPE))).accepted
     truth = _world(server).grip_states()
-    assert truth[failed] == "slipped"
+    assert truth[failed] == "slipped", (fault.message, truth, _world(server).events)
     server.stop()
     recorded = set()
     for topic, _, message in read_session(server.session_file()):

@@ -85,6 +85,23 @@ def test_a_foot_that_slides_is_seen_drifting_and_left_out_of_the_fit():
     assert np.allclose(estimate.T_world_base, T0, atol=1e-9)
 
 
+@pytest.mark.parametrize("slider", ["limb_1", "limb_2", "limb_3"])
+def test_on_three_feet_the_one_that_slides_is_named_not_another(slider):
+    """Mid-swing (limb_0 in the air) one of three anchored feet slides 2 cm: a fit to all
+    three spreads its drift, and may show another foot worst; the slider is the foot whose
+    distances to the others changed."""
+    T0 = _pose([0.2, 0.0, 0.0], [0.0, 0.0, 0.0])
+    estimator = BasePoseEstimator(T0, slip_threshold_m=0.01)
+    estimator.reset(T0, FEET_BASE)
+    estimator.forget("limb_0")
+    moved = dict(FEET_BASE)
+    moved[slider] = FEET_BASE[slider] + np.array([0.0, 0.02, -0.005])
+    estimate = estimator.update(moved)
+    assert max(estimate.drift_m, key=estimate.drift_m.__getitem__) == slider
+    assert estimate.drift_m[slider] > 0.015
+    assert all(estimate.drift_m[limb] < 1e-9 for limb in estimate.drift_m if limb != slider)
+
+
 def test_only_anchored_feet_fix_the_base():
     T0 = _pose([0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
     estimator = BasePoseEstimator(T0)

@@ -10,13 +10,27 @@ T = GripThresholds(open_rad=-1.2566, closed_rad=0.0, tolerance_rad=0.02, stop_cu
 
 
 def _close(belief: GripBelief, currents: list[float]) -> str:
-    """Close from open to the closed stop, with the given currents along the way."""
+    """Close from open to the closed stop, with the given currents along the way, then stand
+    there (the last current) for the readings a close is judged on."""
     belief.update("open", -1.2566, 0.0)
     positions = [-1.0 + 1.0 * k / (len(currents) - 1) for k in range(len(currents))]
+    positions += [0.0] * T.closed_readings
+    currents = currents + [currents[-1]] * T.closed_readings
     state = ""
     for position, current in zip(positions, currents, strict=True):
         state = belief.update("close", position, current)
     return state
+
+
+def test_a_close_from_barely_open_is_judged_once_the_motor_pushes():
+    """Stopped early in its opening, the gripper is still closed when it closes again: its
+    first readings at the closed stop show no current yet, the bite follows."""
+    belief = GripBelief("limb_0", T)
+    belief.update("open", -0.01, 0.0)
+    states = [belief.update("close", 0.0, 0.0) for _ in range(3)]
+    states += [belief.update("close", 0.0, 0.5) for _ in range(T.closed_readings)]
+    assert states[:3] == ["closing"] * 3
+    assert states[-1] == "unverified" and belief.bite == "weak"
 
 
 def test_closed_on_nothing_is_slipped_and_says_so():
