@@ -2,14 +2,20 @@
 
 Each configuration runs in a fresh interpreter so that memory peaks do not mix: the child
 imports the engine (timed), loads the scan, runs ``assess`` once cold (the first map in a new
-process: numba's CPU target starts and the compiled kernels load from numba's on-disk cache),
+process: numba starts and the compiled kernels load from numba's on-disk cache),
 then ``--repeat`` warm runs (median per stage), and reports the peak traced by ``tracemalloc``
-(numpy buffers) and the process's ``ru_maxrss`` before and after. Cold and warm figures are
-printed side by side with the reference's ratio for each. Finally the whole ``limbero score``
-process is timed, interpreter start and imports included. Every figure block starts with the
-host's load average (the machine is shared; a busy neighbour inflates every wall time): the
-CPU seconds of the process are printed beside the wall seconds for that reason. Nothing is
-asserted.
+(numpy buffers) and the process's ``ru_maxrss`` before and after.
+
+The cold start (issue 13's goals: the first map in a new process < 0.5 s, the whole
+``limbero score`` process < 1.5 s, 2 mm test field) is printed side by side with the warm
+figure, each twice: with numba's kernel cache warm (the usual case) and cold (a fresh
+``NUMBA_CACHE_DIR``: the first run after an install or an upgrade compiles every kernel).
+Beside them, the floors they stand on: an interpreter that only starts, one that imports
+numpy, one that imports numpy and numba (what no change to the engine can remove), and the
+host's own pauses measured by an empty loop in a process of its own (``_host.py``) over the
+same interval. Every block starts with the host's load average (the machine is shared; a busy
+neighbour inflates every wall time): the CPU seconds of the process are printed beside the
+wall seconds for that reason. Nothing is asserted; timing goals live here, never in tests.
 
     .venv/bin/python bench/scoring.py [--repeat 3] [--quick]
 """
@@ -24,11 +30,14 @@ import resource
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 import tracemalloc
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+from _host import HostProbe, describe
 
 REPO = Path(__file__).resolve().parents[1]
 TERRAIN = REPO.parent / "shared" / "data" / "terrain"
@@ -145,30 +154,41 @@ def _fill_comparison(repeat: int) -> dict[str, float]:
     }
 
 
-def _run_child(scan: str, voxel: float, repeat: int) -> dict[str, object]:
+def _env(cache_dir: str | None) -> dict[str, str]:
+    """This process's environment; with ``cache_dir``, numba's kernel cache there."""
+    env = dict(os.environ)
+    if cache_dir is not None:
+        env["NUMBA_CACHE_DIR"] = cache_dir
+    return env
+
+
+def _run_child(scan: str, voxel: float, repeat: int,
+               cache_dir: str | None = None) -> dict[str, object]:
     out = subprocess.run(
         [sys.executable, __file__, "--child", scan, str(voxel), "--repeat", str(repeat)],
-        capture_output=True, text=True, check=True, timeout=1800,
+        capture_output=True, text=True, check=True, timeout=1800, env=_env(cache_dir),
     )
     result: dict[str, object] = json.loads(out.stdout.strip().splitlines()[-1])
     return result
 
 
-def _whole_process_s(scan: str, runs: int) -> tuple[float, float]:
-    """Median wall and CPU seconds of ``limbero score FILE --json``, process start to exit."""
-    limbero = Path(sys.executable).with_name("limbero")
+def _process_s(command: list[str], runs: int, cache_dir: str | None = None
+               ) -> tuple[float, float]:
+    """Median wall and CPU seconds of ``command``, process start to exit (children included)."""
     times, cpu = [], []
     for _ in range(runs):
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         start = time.perf_counter()
-        subprocess.run(
-            [str(limbero), "score", str(TERRAIN / scan), "--json"],
-            capture_output=True, check=True, timeout=600,
-        )
+        subprocess.run(command, capture_output=True, check=True, timeout=1800,
+                       env=_env(cache_dir))
         times.append(time.perf_counter() - start)
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
         cpu.append(after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime)
     return statistics.median(times), statistics.median(cpu)
+
+
+def _score_command(scan: str) -> list[str]:
+    return [str(Path(sys.executable).with_name("limbero")), "score", str(TERRAIN / scan), "--json"]
 
 
 def _load() -> str:
@@ -182,6 +202,62 @@ def _reference_seconds() -> tuple[float, float]:
     summary = json.loads(REFERENCE_SUMMARY.read_text())
     matching_ms = min(run["voxel_matching"] for run in summary["timing_ms_runs"])
     return 16.0, matching_ms / 1000.0
+
+
+FLOORS: list[tuple[str, str]] = [
+    ("python -c pass", "pass"),
+    ("python -c 'import numpy'", "import numpy"),
+    ("python -c 'import numpy, numba'", "import numpy, numba"),
+]
+"""Processes no change to the engine can make faster than: the interpreter and the imports."""
+
+FIRST_MAP_GOAL_S = 0.5
+WHOLE_PROCESS_GOAL_S = 1.5
+
+
+def _row(label: str, wall: float, cpu: float, ref_total: float, goal: float | None = None) -> str:
+    verdict = "" if goal is None else f"  goal < {goal} s: {'met' if wall < goal else 'NOT met'}"
+    return f"  {label:<62} {wall:>8.3f} {cpu:>8.3f} {ref_total / wall:>9.0f}x{verdict}"
+
+
+def _cold_start(repeat: int, ref_total: float) -> None:
+    """The first map and the whole process, kernel cache cold and warm, beside the floors."""
+    scan, voxel = "limbero_testfield.pcd", 0.002
+    print(f"\ncold start, 2 mm test field, at start {_load()}")
+    with HostProbe() as probe:
+        with tempfile.TemporaryDirectory(prefix="limbero-numba-") as fresh:
+            cold = _run_child(scan, voxel, repeat, cache_dir=fresh)
+        warm = _run_child(scan, voxel, repeat)  # numba's default cache, filled by the runs above
+        with tempfile.TemporaryDirectory(prefix="limbero-numba-") as fresh:
+            whole_cold = _process_s(_score_command(scan), 1, cache_dir=fresh)
+        whole_warm = _process_s(_score_command(scan), 3)
+        floors = [(label, _process_s([sys.executable, "-c", code], 3)) for label, code in FLOORS]
+    print(f"  {'':<62} {'wall s':>8} {'CPU s':>8} {'vs ref':>10}")
+    for label, r in (("kernel cache warm", warm), ("kernel cache cold (compiles)", cold)):
+        first, first_cpu = r["first_run_s"], r["first_cpu_s"]
+        imported, imported_cpu = r["import_s"], r["import_cpu_s"]
+        assert isinstance(first, float) and isinstance(first_cpu, float)
+        assert isinstance(imported, float) and isinstance(imported_cpu, float)
+        print(_row(f"first map in a new process, {label}", first, first_cpu, ref_total,
+                   FIRST_MAP_GOAL_S))
+        print(_row("  before it: import graspability + assess", imported, imported_cpu,
+                   ref_total))
+        stages = r["first_stages_s"]
+        assert isinstance(stages, dict)
+        print("    stages: " + " ".join(f"{k} {v:.3f}" for k, v in stages.items()))
+    median, median_cpu = warm["median_s"], warm["median_cpu_s"]
+    assert isinstance(median, dict) and isinstance(median_cpu, float)
+    print(_row(f"warm map (median of {repeat}, same process)", median["total"], median_cpu,
+               ref_total))
+    print(_row("whole `limbero score FILE --json`, cache warm (median of 3)", *whole_warm,
+               ref_total, WHOLE_PROCESS_GOAL_S))
+    print(_row("whole `limbero score FILE --json`, cache cold (1 run)", *whole_cold, ref_total,
+               WHOLE_PROCESS_GOAL_S))
+    for label, (wall, cpu) in floors:
+        print(_row(f"floor: {label} (median of 3)", wall, cpu, ref_total))
+    print(f"  {describe(probe.figures)}")
+    print("  (wall figures over the floors and the host's pauses are what the engine costs;")
+    print("  at a load average above the cpu count, compare CPU seconds)")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -231,19 +307,6 @@ def main(argv: list[str] | None = None) -> int:
         f"\nreference, fastest figures: total {ref_total:.2f} s (spec A3), "
         f"voxel matching {ref_matching:.2f} s (fastest run in summary.json)"
     )
-    r2 = results["testfield 2 mm"]
-    cold, cold_cpu, warm = r2["first_run_s"], r2["first_cpu_s"], two_mm["total"]
-    warm_cpu = r2["median_cpu_s"]
-    assert isinstance(cold, float) and isinstance(cold_cpu, float) and isinstance(warm_cpu, float)
-    print(f"\ncold and warm at 2 mm, in-process {_load()}")
-    print(f"  import graspability + assess: {r2['import_s']:.3f} s wall, "
-          f"{r2['import_cpu_s']:.3f} s CPU")
-    print(f"  {'':<28} {'wall s':>8} {'CPU s':>8} {'vs reference':>13}")
-    print(f"  {'cold (first map)':<28} {cold:>8.3f} {cold_cpu:>8.3f} {ref_total / cold:>12.0f}x")
-    print(f"  {'warm (median)':<28} {warm:>8.3f} {warm_cpu:>8.3f} {ref_total / warm:>12.0f}x")
-    first_stages = r2["first_stages_s"]
-    assert isinstance(first_stages, dict)
-    print("  cold stages: " + " ".join(f"{k} {v:.3f}" for k, v in first_stages.items()))
     print(
         f"speed-up at 2 mm (median wall): end to end {ref_total / two_mm['total']:.0f}x, "
         f"voxel matching {ref_matching / two_mm['score']:.0f}x"
@@ -262,10 +325,7 @@ def main(argv: list[str] | None = None) -> int:
         f"rasterizer {cmp['raster_s']:.3f}; same triangles: {bool(cmp['same_triangles'])}, "
         f"same float32 values: {bool(cmp['same_float32_values'])}"
     )
-    print(f"\nwhole process {_load()}")
-    whole, whole_cpu = _whole_process_s("limbero_testfield.pcd", runs=3)
-    print(f"  `limbero score limbero_testfield.pcd --json`: {whole:.2f} s wall, {whole_cpu:.2f} s "
-          f"CPU (median of 3), {ref_total / whole:.0f}x the reference's total")
+    _cold_start(args.repeat, ref_total)
     print(f"load average at end {_load()}")
     return 0
 

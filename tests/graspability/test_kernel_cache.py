@@ -1,0 +1,161 @@
+"""numba's on-disk kernel cache: where it lives, when an entry is used, and that it never changes
+a score (``graspability/_jit.py``).
+
+Each case runs fresh interpreters with a cache directory of its own, so what they see does not
+depend on the state of the tree's ``__pycache__``. Compiles are slow (every kernel: ~13 s of
+CPU), so only one case compiles the whole engine; the others compile the clustering kernel
+alone. No time is asserted here (``bench/scoring.py`` prints the cold and warm figures).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import graspability as g
+
+REPO = Path(__file__).resolve().parents[2]
+
+_KERNELS = ("_cluster", "_delaunay", "_triangle_fill", "_window_counts")
+
+# The kernels' cache statistics, and which numba modules the process loaded.
+_REPORT = """
+import json, sys
+import numba
+import graspability
+def kernel_stats():
+    hits = misses = 0
+    paths = set()
+    for name in KERNELS:
+        module = sys.modules.get("graspability." + name)
+        for value in (vars(module) if module is not None else {}).values():
+            if isinstance(value, numba.core.registry.CPUDispatcher):
+                hits += sum(value.stats.cache_hits.values())
+                misses += sum(value.stats.cache_misses.values())
+                if value.stats.cache_hits or value.stats.cache_misses:
+                    paths.add(value.stats.cache_path)
+    return {"hits": hits, "misses": misses, "cache_paths": sorted(paths),
+            "typed_containers_loaded": "numba.typed.typeddict" in sys.modules,
+            "engine_file": graspability.__file__}
+"""
+
+_MAP = _REPORT + """
+import hashlib
+import numpy as np
+import graspability as g
+x = np.arange(0.0, 0.4, 0.005)
+gx, gy = np.meshgrid(x, x)
+gz = 0.015 * np.sin(40 * gx) * np.cos(35 * gy)
+points = np.column_stack([gx.ravel(), gy.ravel(), gz.ravel()])
+scored = g.assess(points, g.load_gripper("limbero"), g.MatchingSettings(voxel_size_m=0.004))
+digest = hashlib.sha256()
+for array in (scored.ijk, scored.score, scored.score_float, scored.points_plane,
+              scored.graspable, scored.clusters_plane):
+    digest.update(np.ascontiguousarray(array).tobytes())
+print(json.dumps({"digest": digest.hexdigest(), "graspable": scored.counts["graspable"],
+                  **kernel_stats()}))
+"""
+
+_CLUSTERS = _REPORT + """
+import numpy as np
+from graspability._cluster import euclidean_clusters
+points = np.random.default_rng(7).uniform(0.0, 0.2, (400, 3)).astype(np.float32)
+clusters = euclidean_clusters(points, 0.012)
+print(json.dumps({"labels": clusters.labels.tolist(), **kernel_stats()}))
+"""
+
+
+def _digest_here() -> str:
+    """The same map in this process (the tree's own cache, whatever its state)."""
+    import hashlib  # noqa: PLC0415
+
+    x = np.arange(0.0, 0.4, 0.005)
+    gx, gy = np.meshgrid(x, x)
+    gz = 0.015 * np.sin(40 * gx) * np.cos(35 * gy)
+    points = np.column_stack([gx.ravel(), gy.ravel(), gz.ravel()])
+    scored = g.assess(points, g.load_gripper("limbero"), g.MatchingSettings(voxel_size_m=0.004))
+    digest = hashlib.sha256()
+    for array in (scored.ijk, scored.score, scored.score_float, scored.points_plane,
+                  scored.graspable, scored.clusters_plane):
+        digest.update(np.ascontiguousarray(array).tobytes())
+    return digest.hexdigest()
+
+
+def _run(code: str, *, pythonpath: Path = REPO, **env: str | None) -> dict[str, object]:
+    """Run ``code`` in a fresh interpreter with ``env`` changes (None removes a variable)."""
+    environ = dict(os.environ)
+    environ["PYTHONPATH"] = os.pathsep.join([str(pythonpath), environ.get("PYTHONPATH", "")])
+    for key, value in env.items():
+        if value is None:
+            environ.pop(key, None)
+        else:
+            environ[key] = value
+    done = subprocess.run([sys.executable, "-c", f"KERNELS = {_KERNELS!r}\n" + code],
+                          capture_output=True, text=True, timeout=900, env=environ, check=False,
+                          cwd=pythonpath)
+    assert done.returncode == 0, done.stderr[-3000:]
+    result: dict[str, object] = json.loads(done.stdout.strip().splitlines()[-1])
+    return result
+
+
+@pytest.mark.slow
+def test_a_cold_kernel_cache_and_a_warm_one_give_the_same_map(tmp_path: Path) -> None:
+    cache = tmp_path / "numba-cache"
+    cold = _run(_MAP, NUMBA_CACHE_DIR=str(cache))
+    warm = _run(_MAP, NUMBA_CACHE_DIR=str(cache))
+    # the first process compiled every kernel into the given directory, the second used them all
+    assert cold["misses"] and not cold["hits"]
+    assert warm["hits"] and not warm["misses"]
+    assert all(Path(p).is_relative_to(cache) for p in warm["cache_paths"])  # type: ignore[union-attr]
+    assert any(cache.rglob("*.nbc"))
+    # loading starts only the runtime: the compiler's registries (typed containers...) stay out
+    assert cold["typed_containers_loaded"] and not warm["typed_containers_loaded"]
+    # and not one bit of the map changes, against this process's map from the tree's cache too
+    assert isinstance(cold["graspable"], int) and cold["graspable"] > 0
+    assert cold["digest"] == warm["digest"] == _digest_here()
+
+
+def test_a_package_that_cannot_hold_the_cache_uses_the_users_cache_dir(tmp_path: Path) -> None:
+    # A wheel in a system site-packages: the package's __pycache__ cannot be created. (A chmod
+    # would not stop root, which CI may be: a plain file where the directory would go does.)
+    site = tmp_path / "site"
+    shutil.copytree(REPO / "graspability", site / "graspability",
+                    ignore=shutil.ignore_patterns("__pycache__", "grippers"))
+    (site / "graspability" / "__pycache__").write_text("not a directory\n")
+    user_cache = tmp_path / "xdg-cache"
+    env: dict[str, str | None] = {"NUMBA_CACHE_DIR": None, "XDG_CACHE_HOME": str(user_cache)}
+    first = _run(_CLUSTERS, pythonpath=site, **env)
+    second = _run(_CLUSTERS, pythonpath=site, **env)
+    assert Path(str(first["engine_file"])).is_relative_to(site)
+    assert first["misses"] and not first["hits"]
+    assert second["hits"] and not second["misses"]
+    paths = second["cache_paths"]
+    assert isinstance(paths, list) and paths
+    assert all(Path(p).is_relative_to(user_cache / "numba") for p in paths)
+    assert first["labels"] == second["labels"]
+    points = np.random.default_rng(7).uniform(0.0, 0.2, (400, 3)).astype(np.float32)
+    assert first["labels"] == g.euclidean_clusters(points, 0.012).labels.tolist()
+
+
+def test_a_cache_written_on_another_cpu_is_compiled_again_not_run(tmp_path: Path) -> None:
+    # numba keys every entry by the CPU's name and feature string (codegen.magic_tuple());
+    # NUMBA_CPU_NAME/NUMBA_CPU_FEATURES make this machine look like another x86-64 model.
+    cache = str(tmp_path / "numba-cache")
+    here = _run(_CLUSTERS, NUMBA_CACHE_DIR=cache)
+    other = _run(_CLUSTERS, NUMBA_CACHE_DIR=cache, NUMBA_CPU_NAME="x86-64",
+                 NUMBA_CPU_FEATURES="+64bit,+cmov,+cx8,+fxsr,+mmx,+sse,+sse2")
+    other_again = _run(_CLUSTERS, NUMBA_CACHE_DIR=cache, NUMBA_CPU_NAME="x86-64",
+                       NUMBA_CPU_FEATURES="+64bit,+cmov,+cx8,+fxsr,+mmx,+sse,+sse2")
+    here_again = _run(_CLUSTERS, NUMBA_CACHE_DIR=cache)
+    assert here["misses"] and not here["hits"]
+    assert other["misses"] and not other["hits"]  # the host's entry was not used
+    assert other_again["hits"] and not other_again["misses"]  # its own entry was
+    assert here_again["hits"] and not here_again["misses"]  # both entries live side by side
+    assert here["labels"] == other["labels"] == here_again["labels"]
