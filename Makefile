@@ -1,7 +1,8 @@
 # One entry point for people and CI. `make demo` and `make test` work on a fresh Debian machine:
 # they install the system packages that are missing, build .venv and run. The venv is installed
 # from constraints.txt (every package of the tree at an exact version); `make lock` rewrites it
-# from the current .venv after pyproject.toml's ranges change.
+# from the current .venv after pyproject.toml's ranges change. The engine's kernels are compiled
+# for this CPU once, at setup, into numba's cache (the first map would otherwise).
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
@@ -23,6 +24,7 @@ $(STAMP): pyproject.toml constraints.txt
 	python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -c constraints.txt -e '.[dev,synth]'
+	$(PY) -m graspability._warm_up
 	touch $(STAMP)
 
 demo: setup

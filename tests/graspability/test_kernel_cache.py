@@ -159,3 +159,32 @@ def test_a_cache_written_on_another_cpu_is_compiled_again_not_run(tmp_path: Path
     assert other_again["hits"] and not other_again["misses"]  # its own entry was
     assert here_again["hits"] and not here_again["misses"]  # both entries live side by side
     assert here["labels"] == other["labels"] == here_again["labels"]
+
+
+_OTHER_MAP = _REPORT + """
+import numpy as np
+import graspability as g
+x = np.arange(0.0, 0.3, 0.004)
+gx, gy = np.meshgrid(x, x)
+points = np.column_stack([gx.ravel(), gy.ravel(), (0.01 * np.cos(50 * gx + 20 * gy)).ravel()])
+scored = g.assess(points, g.load_gripper("scar-e"), g.MatchingSettings(voxel_size_m=0.003))
+print(json.dumps({"graspable": scored.counts["graspable"], **kernel_stats()}))
+"""
+
+
+@pytest.mark.slow
+def test_after_the_warm_up_a_map_compiles_nothing(tmp_path: Path) -> None:
+    cache = tmp_path / "numba-cache"
+    environ = {**os.environ, "NUMBA_CACHE_DIR": str(cache),
+               "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
+    done = subprocess.run([sys.executable, "-m", "graspability._warm_up", "--json"],
+                          capture_output=True, text=True, timeout=900, env=environ, cwd=REPO,
+                          check=False)
+    assert done.returncode == 0, done.stderr[-3000:]
+    warmed = json.loads(done.stdout)
+    assert warmed["compiled"] > 0 and warmed["loaded"] == 0
+    assert all(Path(p).is_relative_to(cache) for p in warmed["cache_dirs"])
+    # another field, gripper and voxel size: every kernel it runs comes from the cache
+    after = _run(_OTHER_MAP, NUMBA_CACHE_DIR=str(cache))
+    assert isinstance(after["graspable"], int) and after["graspable"] > 0
+    assert after["hits"] and not after["misses"]
