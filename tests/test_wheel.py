@@ -30,7 +30,10 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 
-pytestmark = pytest.mark.slow
+# pytest-timeout's 300 s (pyproject.toml) counts the wheel build in the first test and a whole
+# first-run compile of the kernels in the score test: > 300 s beside a busy neighbour (seen at
+# load 12 on 2 cpus). The subprocesses keep their own bounds; this one is above their sum.
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(1800)]
 
 
 def _can_build_without_isolation() -> bool:

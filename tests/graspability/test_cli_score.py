@@ -13,7 +13,12 @@ import pytest
 LIMBERO = Path(sys.executable).with_name("limbero")
 
 
-def _run(*args: str | Path, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
+# Generous: a whole process that may build the synthetic field (open3d) or compile the kernels
+# (a cold cache), on a machine twice as slow beside a busy neighbour (seen: > 120 s at load 12).
+_TIMEOUT_S = 600.0
+
+
+def _run(*args: str | Path, timeout: float = _TIMEOUT_S) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [str(LIMBERO), "score", *map(str, args)],
         capture_output=True,
