@@ -21,7 +21,9 @@ COMMAND_WORDS: dict[str, str] = {
     "move_base": "Base move", "grip": "Grip", "release": "Release", "stop": "Stop",
     "torque_off": "Torque off", "torque_on": "Torque on", "reboot_joint": "Reboot",
     "select_swing_limb": "Swing limb selection", "take_control": "Take control",
-    "heartbeat": "Heartbeat",
+    "heartbeat": "Heartbeat", "pull_test": "Pull test",
+    "suggest_footholds": "Foothold suggestion", "plan_climb": "Climb plan",
+    "execute_plan": "Climb", "plan_control": "Climb control",
 }
 
 WAY_OUT_LABELS: dict[str, str] = {

@@ -52,13 +52,20 @@ def lower_thread_priority(niceness: int = UI_NICENESS) -> None:
 
 @dataclass
 class LinkListeners:
-    """Callbacks for what the server sends; each runs on the link's loop thread."""
+    """Callbacks for what the server sends; each runs on the link's dispatch thread."""
 
     telemetry: list[Callable[[protocol.Telemetry], None]] = field(default_factory=list)
     ack: list[Callable[[protocol.Ack, str | None], None]] = field(default_factory=list)
     preview: list[Callable[[protocol.FootholdPreview], None]] = field(default_factory=list)
     lease: list[Callable[[protocol.LeaseState], None]] = field(default_factory=list)
     status: list[Callable[[str], None]] = field(default_factory=list)
+    suggestions: list[Callable[[protocol.FootholdSuggestions], None]] = field(
+        default_factory=list)
+    """The planner's foothold suggestions (answers to ``suggest_footholds``)."""
+    plan: list[Callable[[protocol.ClimbPlan], None]] = field(default_factory=list)
+    """The planner's plans (answers to ``plan_climb``)."""
+    truth: list[Callable[[protocol.SimTruth], None]] = field(default_factory=list)
+    """The simulated world's truth (simulation only: a real robot never sends it)."""
 
 
 def http_base_of(ws_url: str) -> str:
@@ -273,6 +280,15 @@ class RobotLink:
                 self.role = message.role
                 for cb_l in self.listeners.lease:
                     cb_l(message)
+            elif isinstance(message, protocol.FootholdSuggestions):
+                for cb_s in self.listeners.suggestions:
+                    cb_s(message)
+            elif isinstance(message, protocol.ClimbPlan):
+                for cb_c in self.listeners.plan:
+                    cb_c(message)
+            elif isinstance(message, protocol.SimTruth):
+                for cb_w in self.listeners.truth:
+                    cb_w(message)
         except Exception:  # a listener bug must not kill the link (and so stop the robot)
             logger.exception("listener failed on %s", message.type)
 

@@ -20,6 +20,7 @@ from ._cluster_choices import UP_SLOPE_SEARCH_M, cluster_choices, cluster_point,
 from ._faults_panel import FaultsPanel
 from ._footholds import FootholdMarks
 from ._limbs_panel import LimbsPanel
+from ._planner_panel import PLANNER_KINDS, PlannerPanel, planner_advice
 from ._plots_panel import PlotsPanel
 from ._refusals import Advice, advise, command_words
 from ._robot_link import RobotLink, lower_thread_priority
@@ -28,6 +29,7 @@ from ._status_strip import StatusStrip
 from ._teleop_panel import TeleopPanel, wall_axes
 from ._terrain_map import TerrainMap, surface_normal_at
 from ._terrain_panel import TerrainPanel
+from ._truth_overlay import TruthOverlay
 
 logger = logging.getLogger(__name__)
 
@@ -111,6 +113,7 @@ class TeleopApp:
         self.take_control = server.gui.add_button("Take control", visible=False, order=-98)
         self.take_control.on_click(self._on_take_control)
         self.strip = StatusStrip(server, order=-97, on_way_out=self.way_out)
+        self.truth = TruthOverlay(server, order=-96)  # simulation only: drawn on first truth
         self._lock = threading.Lock()
         self._limb_of: dict[str, str | None] = {}
         self.teleop = TeleopPanel(
@@ -118,6 +121,10 @@ class TeleopApp:
             on_cancel=self.cancel_step, on_cluster=self.pick_cluster,
             on_select=self._on_select, on_step_up=self.pick_up_slope,
         )
+        self.planner = PlannerPanel(server, self.send, link.next_id,
+                                    limb_now=self.teleop.limb_now,
+                                    on_take=self._take_suggestion,
+                                    base_world=self._base_world, order=3)
         with self.teleop.tabs.add_tab("Limbs", viser.Icon.LIST):
             self.limbs = LimbsPanel(server)
         with self.teleop.tabs.add_tab("Faults", viser.Icon.ALERT_TRIANGLE):
@@ -157,6 +164,9 @@ class TeleopApp:
         link.listeners.preview.append(self._on_preview)
         link.listeners.lease.append(self._on_lease)
         link.listeners.status.append(self._on_status)
+        link.listeners.suggestions.append(self.planner.on_suggestions)
+        link.listeners.plan.append(self.planner.on_plan)
+        link.listeners.truth.append(self.truth.on_truth)
         server.scene.on_click()(self._on_scene_click)
         self._renderer = threading.Thread(target=self._render_loop, name="telemetry-render",
                                           daemon=True)
@@ -210,6 +220,15 @@ class TeleopApp:
             return None
         foot = next((t.foot_world_m for t in telemetry.limbs if t.limb == limb), None)
         return None if foot is None else np.asarray(foot, dtype=np.float64)
+
+    def _base_world(self) -> npt.NDArray[np.float64] | None:
+        with self._lock:
+            pose = self.teleop.t_world_base
+        return None if pose is None else np.asarray(pose, dtype=np.float64)[:3, 3].copy()
+
+    def _take_suggestion(self, limb: str, point: npt.NDArray[np.float64]) -> None:
+        """A suggestion taken (its button or its marker): preview it for its limb."""
+        self.request_preview(point, limb)
 
     def _list_clusters(self, *, force: bool = False) -> None:
         """The cluster picker, most useful first for the selected limb's foot."""
@@ -377,6 +396,10 @@ class TeleopApp:
 
     # ------------------------------------------------------------------ viser callbacks
     def _on_scene_click(self, event: viser.SceneClickEvent) -> None:
+        hit = self.planner.suggestion_hit(event.ray_origin, event.ray_direction)
+        if hit is not None:  # a suggestion's marker: it wins over the rock behind it
+            self.planner.take(hit)
+            return
         point = self.terrain.pick(event.ray_origin, event.ray_direction)
         if point is None:
             event.client.add_notification("Missed the terrain", "Click on the map's points.",
@@ -386,6 +409,7 @@ class TeleopApp:
 
     def _on_select(self, _limb: str) -> None:
         self.cancel_step()
+        self.planner.clear_suggestions()
         self._list_clusters()
 
     def _on_take_control(self, _event: viser.GuiEvent | None) -> None:
@@ -451,7 +475,11 @@ class TeleopApp:
         if kind == "heartbeat":
             logger.info("heartbeat refused: %s", ack.message)
             return
-        advice = advise(kind, ack.code, ack.message, limb)
+        if kind in PLANNER_KINDS:
+            self.planner.on_ack(ack, kind)
+            advice = planner_advice(kind, ack.code, ack.message)
+        else:
+            advice = advise(kind, ack.code, ack.message, limb)
         self._notify(advice.title, f"{advice.why}. Next: {advice.next}")
         self.strip.show_refusal(advice, limb)
         if is_preview:
@@ -522,6 +550,8 @@ class TeleopApp:
         self._watch_release(telemetry)
         self._watch_grip(telemetry)
         self.strip.update(telemetry)
+        self.planner.update(telemetry)
+        self.truth.update(telemetry)
         self.plots.refresh()
         self._list_clusters()
         self.footholds.mark_initial({
