@@ -62,6 +62,10 @@ def _mm(value: float | None) -> str:
     return "—" if value is None else f"{value * 1000:.0f} mm"
 
 
+def _cm(value_m: float) -> str:
+    return f"{round(value_m * 100.0, 1) + 0.0:.1f} cm"  # + 0.0: never "-0.0"
+
+
 def _nm(value: float | None) -> str:
     return "—" if value is None else f"{value:.2f} N·m"
 
@@ -120,9 +124,9 @@ def progress_markdown(progress: protocol.ClimbProgress | None) -> str:
     if progress is None:
         return "_no climb planned_"
     lines = [f"climb: {phase_words(progress.phase)}  ",
-             f"{progress.steps_done} steps done, climbed **{progress.climbed_m * 100:.1f} cm**"
+             f"{progress.steps_done} steps done, climbed **{_cm(progress.climbed_m)}**"
              + ("" if progress.remaining_m is None
-                else f", {progress.remaining_m * 100:.1f} cm to go") + "  "]
+                else f", {_cm(progress.remaining_m)} to go") + "  "]
     if progress.current is not None:
         c = progress.current
         who = c.limb if c.kind == "swing" else "base"

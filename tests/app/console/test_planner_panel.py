@@ -133,6 +133,8 @@ def test_suggestions_plan_and_progress_in_words() -> None:
         "phase": "running", "mode": "run", "current": {"kind": "swing", "limb": "limb_2"},
         "step_phase": "swing"}, strict=False))
     assert "climbing" in running and "now: swing limb_2 (swing)" in running
+    start = progress_markdown(protocol.ClimbProgress(phase="running", climbed_m=-0.0001))
+    assert "climbed **0.0 cm**" in start  # not "-0.0 cm" (seen on screen at the start)
 
 
 def test_planner_refusals_are_not_called_console_bugs() -> None:
