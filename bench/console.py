@@ -8,9 +8,18 @@ process (playwright's click and a poll every animation frame) adds the CDP round
 
 With ``--gait`` it then runs the browser test that drives a whole gait cycle through the UI
 (four steps and a base move, no tab switch: tests/app/console/test_browser_gait.py) and
-prints its operator actions and time per step beside the paper's 3.8 minutes per step.
+prints its operator actions and time per step beside the paper's 3.8 minutes per step: the
+manual teleop path.
+
+With ``--planner`` it drives the planner panel instead (the supervised path): the real server
+on the emulated chain and a console in this process, headless Chromium on the page; the
+operator types the goal, presses *Plan climb* and *Climb*, and presses *Resume* only when the
+climb pauses for a host stall (a bus that fell behind: the pause says so). Every click and
+every number typed counts as an operator action. It prints the actions, the steps done (swing
+and base), the seconds per swing step beside the paper's 3.8 minutes, and every pause's reason.
 
     .venv/bin/python bench/console.py [--clicks 10] [--gait | --gait-only]
+    .venv/bin/python bench/console.py --planner [--up-cm 10] [--minutes 20]
 """
 
 from __future__ import annotations
@@ -133,6 +142,115 @@ def gait_figures() -> int:
     return 0
 
 
+def planner_figures(up_cm: float, minutes: float) -> int:
+    """Climb ``up_cm`` through the planner panel; print actions and time per step."""
+    from app.console._cli_console import ConsoleSession  # noqa: PLC0415
+    from app.console._demo import SimServer  # noqa: PLC0415
+
+    t0 = time.monotonic()
+    sim = SimServer(recordings_dir=None, extra_env={"LIMBERO_HEARTBEAT_TIMEOUT_S": "1.5"})
+    sim.start(timeout_s=300)
+    console = ConsoleSession(sim.ws_url, sim.token, free_port())
+    actions: list[str] = []
+    pauses: list[str] = []
+    steps: list[tuple[str, float]] = []  # (kind, wall s when done)
+    try:
+        app = console.app
+
+        def latest_climb() -> object:
+            t = app.latest
+            return None if t is None else t.climb
+
+        deadline = time.monotonic() + 600
+        while time.monotonic() < deadline:
+            t = app.latest
+            if t is not None and app.terrain.terrain is not None and len(t.limbs) == 4 \
+                    and all(limb.grip == "verified" for limb in t.limbs):
+                break
+            time.sleep(0.2)
+        else:
+            raise SystemExit("the start-up grips were never all verified")
+        t_ready = time.monotonic() - t0
+        with sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path="/usr/bin/chromium",
+                                         args=CHROMIUM_ARGS, headless=True)
+            page = browser.new_page(viewport={"width": 1400, "height": 900})
+            page.goto(console.url)
+            page.wait_for_function(
+                "() => document.body.innerText.includes('You control the robot')",
+                timeout=120_000, polling=100)
+
+            def click(name: str, *, exact: bool = False) -> None:
+                actions.append(f"click {name}")
+                page.get_by_role("button", name=name, exact=exact).locator(
+                    "visible=true").first.click(timeout=60_000)
+
+            actions.append("type the goal")
+            label = page.locator("label:has-text('Climb up (cm)')").first
+            box = label.locator("xpath=ancestor::*[.//input][1]").locator("input").last
+            box.fill(f"{up_cm:g}")
+            box.press("Enter")
+            click("Plan climb")
+            page.wait_for_function("() => /Plan: |NO PLAN/.test(document.body.innerText)",
+                                   timeout=300_000, polling=200)
+            plan = app.planner.plan
+            if plan is None or not plan.steps:
+                raise SystemExit(f"no plan: {plan.stopped_because if plan else 'none came'}")
+            t_start = time.monotonic()
+            click("Climb", exact=True)
+            end = t_start + minutes * 60.0
+            done_seen, kind_now = 0, "?"
+            phase = "idle"
+            while time.monotonic() < end:
+                climb = latest_climb()
+                if climb is None:
+                    time.sleep(0.2)
+                    continue
+                phase = climb.phase  # type: ignore[attr-defined]
+                current = climb.current  # type: ignore[attr-defined]
+                if current is not None:
+                    kind_now = current.kind
+                while climb.steps_done > done_seen:  # type: ignore[attr-defined]
+                    done_seen += 1
+                    steps.append((kind_now, time.monotonic() - t_start))
+                if phase in {"done", "aborted"}:
+                    break
+                if phase == "paused":
+                    reason = climb.pause_reason  # type: ignore[attr-defined]
+                    pauses.append(reason)
+                    if "bus" not in reason and "servo readings" not in reason:
+                        break  # a pause the operator would have to think about: stop here
+                    time.sleep(2.5)  # the chain answers again
+                    click("Resume")
+                    time.sleep(1.0)
+                time.sleep(0.2)
+            wall = time.monotonic() - t_start
+            climb = latest_climb()
+            climbed = 0.0 if climb is None else climb.climbed_m  # type: ignore[attr-defined]
+            if phase not in {"done", "aborted"}:
+                click("Abort")
+            browser.close()
+    finally:
+        console.close()
+        sim.stop()
+    swings = [t for kind, t in steps if kind == "swing"]
+    print(f"planner panel path (server start to four verified grips: {t_ready:.0f} s):")
+    print(f"  goal {up_cm:g} cm up; ended '{phase}' after {wall:.0f} s, climbed "
+          f"{climbed * 100:.1f} cm; {len(steps)} plan steps done ({len(swings)} swing, "
+          f"{len(steps) - len(swings)} base)")
+    print(f"  operator actions: {len(actions)} ({'; '.join(actions)})")
+    for reason in dict.fromkeys(pauses):
+        print(f"  paused: {reason} (x{pauses.count(reason)})")
+    if swings:
+        per_step = wall / len(swings) if phase == "done" else swings[-1] / len(swings)
+        print(f"per swing step: {len(actions) / len(swings):.2f} operator actions, "
+              f"{per_step / 60.0:.2f} min (paper: {PAPER_MINUTES_PER_STEP} min per step; "
+              "simulated robot, this host)")
+    else:
+        print("per swing step: no swing step finished")
+    return 0 if swings else 1
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--clicks", type=int, default=10)
@@ -140,12 +258,20 @@ def main() -> int:
                         help="then drive a gait cycle through the UI and print its figures")
     parser.add_argument("--gait-only", action="store_true",
                         help="only the gait cycle")
+    parser.add_argument("--planner", action="store_true",
+                        help="only the planner panel path: plan and climb, supervised")
+    parser.add_argument("--up-cm", type=float, default=10.0,
+                        help="the planner path's goal [cm up the slope] (default 10)")
+    parser.add_argument("--minutes", type=float, default=20.0,
+                        help="the planner path's time limit (default 20)")
     parser.add_argument("--cold", action="store_true",
                         help="start the demo with an empty field cache (a first run on a new "
                              "machine builds the synthetic field: ~1.7 s more)")
     args = parser.parse_args()
     if args.gait_only:
         return gait_figures()
+    if args.planner:
+        return planner_figures(args.up_cm, args.minutes)
     n_pick, pick_ms = _pick_cost_ms()  # builds the field, so a warm cache unless --cold
     port = free_port()
     workdir = tempfile.mkdtemp(prefix="bench-console-")
