@@ -45,7 +45,7 @@ MAX_STEPS = 12
 
 PHASE_WORDS: dict[str, str] = {
     "idle": "planned, not started: press **Climb**",
-    "waiting_confirmation": "waiting for your **Confirm step**",
+    "waiting_confirmation": "waiting for your **Confirm next step**",
     "running": "🟢 **climbing**",
     "paused": "⏸ **PAUSED**",
     "done": "✔ **goal reached**",
@@ -208,6 +208,10 @@ class PlannerPanel:
                                                icon=viser.Icon.PLAYER_PLAY, disabled=True,
                                                hint="Run the plan; it pauses on any refusal, "
                                                     "fault, slip or STOP.")
+            self.step_button = gui.add_button("Climb step by step", disabled=True,
+                                              hint="Each step waits for Confirm next step.")
+            self.confirm_button = gui.add_button("Confirm next step", color="green",
+                                                 visible=False)
             self.controls = gui.add_button_group("Climb control", ("Pause", "Resume", "Abort"),
                                                  visible=False)
             self.progress_text = gui.add_markdown("_no climb planned_")
@@ -217,6 +221,8 @@ class PlannerPanel:
         self.plan_button.on_click(self._on_plan)
         self.climb_button.on_click(self._on_climb)
         self.controls.on_click(self._on_control)
+        self.step_button.on_click(self._on_step_mode)
+        self.confirm_button.on_click(self._on_confirm)
 
     # -------------------------------------------------------------- commands
     def _up_m(self) -> float:
@@ -240,7 +246,7 @@ class PlannerPanel:
             self._plan_id = message_id
             self.plan = None
         self.plan_text.content = f"_planning {self._up_m() * 100:.0f} cm up…_"
-        self.climb_button.disabled = True
+        self.climb_button.disabled = self.step_button.disabled = True
         return self._send(protocol.PlanClimb(id=message_id, up_m=self._up_m(),
                                              max_steps=MAX_STEPS))
 
@@ -262,6 +268,12 @@ class PlannerPanel:
 
     def _on_climb(self, _event: viser.GuiEvent) -> None:
         self.climb()
+
+    def _on_step_mode(self, _event: viser.GuiEvent) -> None:
+        self.climb("step")
+
+    def _on_confirm(self, _event: viser.GuiEvent) -> None:
+        self.control("confirm")
 
     def _on_control(self, event: viser.GuiEvent) -> None:
         self.control(str(event.target.value).lower())
@@ -340,7 +352,7 @@ class PlannerPanel:
             self.plan = plan
         self._draw_plan(plan)
         self.plan_text.content = plan_markdown(plan)
-        self.climb_button.disabled = not plan.steps
+        self.climb_button.disabled = self.step_button.disabled = not plan.steps
 
     def _draw_plan(self, plan: protocol.ClimbPlan) -> None:
         scene = self._server.scene
@@ -384,3 +396,7 @@ class PlannerPanel:
         disabled = busy or not planned
         if self.climb_button.disabled != disabled:
             self.climb_button.disabled = disabled
+            self.step_button.disabled = disabled
+        waiting = progress is not None and progress.phase == "waiting_confirmation"
+        if self.confirm_button.visible != waiting:
+            self.confirm_button.visible = waiting

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from playwright.sync_api import TimeoutError as PlaywrightTimeoutError
 
 from app.console._cli_console import ConsoleSession
 from app.console._demo import SimServer
@@ -72,6 +73,17 @@ class Operator:
     def click(self, name: str) -> None:
         self.act(f"click {name!r}")
         self.page.click_button(name)
+
+    def click_if_there(self, name: str) -> bool:
+        """Click a way-out button unless it went away first (the state it was offered for
+        settled by itself as the operator reached for it: no action then)."""
+        try:
+            self.page.page.get_by_role("button", name=name).locator("visible=true").first \
+                .click(timeout=10_000)
+        except PlaywrightTimeoutError:
+            return False
+        self.act(f"click {name!r}")
+        return True
 
     def type_number(self, label: str, value: str) -> None:
         self.act(f"type {value} in {label!r}")
@@ -139,6 +151,19 @@ def _until_grip(op: Operator, wait: Any, limb: str, want: str) -> None:
         grip = _grip(console, limb)
         if (grip == "open") if want == "open" else (grip in held):
             return
+        if grip in {"opening", "closing"}:
+            # Offered a way out for a slow gripper: a patient operator gives it as long
+            # again to finish by itself (a loaded host makes a 2 s open take 6 s and more).
+            since = time.monotonic()
+            wait(lambda: time.monotonic() - since > STUCK_AFTER_S
+                 or ((_grip(console, limb) == "open") if want == "open"
+                     else (_grip(console, limb) in held)), WAIT_S, f"{limb} to settle")
+            grip = _grip(console, limb)
+            if (grip == "open") if want == "open" else (grip in held):
+                return
+            if want == "open" and grip == "opening" and _offered(console, "release_again", limb):
+                op.click_if_there(f"Release again ({limb})")  # finish opening it
+                continue
         if len(op.refusals()) > refused and not _offered(console, "grip_again", limb):
             # Refused while the host stalled ('wait until the bus fault clears, then press
             # again'): do as the strip says.
@@ -147,9 +172,10 @@ def _until_grip(op: Operator, wait: Any, limb: str, want: str) -> None:
             op.click(f"Release {limb}" if want == "open" else f"Grip {limb}")
             continue
         if not _offered(console, "grip_again", limb):
-            op.click(f"Release again ({limb})")  # the release stopped half-way
+            op.click_if_there(f"Release again ({limb})")  # the release stopped half-way
             continue
-        op.click(f"Grip again ({limb})")
+        if not op.click_if_there(f"Grip again ({limb})"):
+            continue
         if want == "open":
             # Closed again, or stuck again (another stall): then the loop takes the way out.
             since = time.monotonic()

@@ -213,6 +213,17 @@ def test_suggest_take_plan_climb_pause_abort(app: tuple[TeleopApp, list[Any]]) -
     panel.control("abort")
     assert sent[-1].action == "abort"
 
+    # Step by step: each step waits for Confirm next step, offered only then.
+    assert not panel.confirm_button.visible
+    panel.climb("step")
+    assert isinstance(sent[-1], protocol.ExecutePlan) and sent[-1].mode == "step"
+    teleop._render(_telemetry(climb={"phase": "waiting_confirmation", "mode": "step"}))
+    assert panel.confirm_button.visible and "Confirm step" in panel.progress_text.content
+    panel.control("confirm")
+    assert sent[-1].action == "confirm"
+    teleop._render(_telemetry(climb={"phase": "running", "mode": "step"}))
+    assert not panel.confirm_button.visible
+
     # A refusal in words, on the panel and the strip.
     _receive(teleop, protocol.Ack(id=run.id, command="execute_plan", accepted=False,
                                   code="bad_command", message="no plan: send plan_climb first"))
