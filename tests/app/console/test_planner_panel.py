@@ -218,7 +218,7 @@ def test_suggest_take_plan_climb_pause_abort(app: tuple[TeleopApp, list[Any]]) -
     panel.climb("step")
     assert isinstance(sent[-1], protocol.ExecutePlan) and sent[-1].mode == "step"
     teleop._render(_telemetry(climb={"phase": "waiting_confirmation", "mode": "step"}))
-    assert panel.confirm_button.visible and "Confirm step" in panel.progress_text.content
+    assert panel.confirm_button.visible and "Confirm next step" in panel.progress_text.content
     panel.control("confirm")
     assert sent[-1].action == "confirm"
     teleop._render(_telemetry(climb={"phase": "running", "mode": "step"}))
