@@ -147,6 +147,9 @@ class TeleopApp:
                                      npt.NDArray[np.float64]]] = {}
         self._active: ActiveStep | None = None
         self._grip_watch: str | None = None
+        self._grip_closed_seen = False
+        """Whether the watched gripper has left ``open`` since its grip was accepted (an open
+        gripper then means the robot let go of a grip that failed its pull test)."""
         """The limb whose grip (or asked-for pull test) is followed to its verdict."""
         self._release: tuple[str, str] | None = None
         """(limb, the robot's last event when its release was accepted): watched until the
@@ -463,6 +466,7 @@ class TeleopApp:
             elif kind in {"grip", "pull_test"} and limb is not None:
                 with self._lock:
                     self._grip_watch = limb
+                    self._grip_closed_seen = False
             elif kind == "release" and limb is not None:
                 with self._lock:
                     event = self.latest.last_event if self.latest is not None else ""
@@ -574,6 +578,11 @@ class TeleopApp:
         p = telemetry.primitive
         testing = p is not None and p.limb == limb and p.name.startswith("pull_test")
         done = False
+        if state.grip != "open":
+            with self._lock:
+                self._grip_closed_seen = True
+        with self._lock:
+            closed_seen = self._grip_closed_seen
         if testing and p is not None:
             line = (f"{limb}: **pull test** {p.progress * 100:.0f} %"
                     + (f" ({p.detail})" if p.detail else ""))
@@ -591,6 +600,17 @@ class TeleopApp:
                 f"Grip of {limb} does not hold", state.grip_reason or "the pull test failed",
                 f"press **Release again ({limb})**, then pick another foothold (a magenta ◆).",
                 ("release_again",), state.grip_reason), limb)
+            done = True
+        elif state.grip == "open" and not closed_seen:
+            line = f"{limb}: gripper starting to close…"  # the grip was just accepted
+        elif state.grip == "open":
+            # Closed, tested, failed and opened again by the robot: nothing holds there.
+            why = state.grip_reason or telemetry.last_event or "the pull test failed"
+            line = f"{limb}: **grip did not hold** ({why}); the gripper is open"
+            self.strip.show_refusal(Advice(
+                f"Grip of {limb} did not hold", why,
+                "pick another foothold (a magenta ◆ or *Pick foothold up-slope*), confirm, "
+                f"then **Grip {limb}** again.", (), telemetry.last_event), limb)
             done = True
         else:
             line, done = f"{limb}: {state.grip}", True

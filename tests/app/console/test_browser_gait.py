@@ -61,6 +61,8 @@ class Operator:
         self.console = console
         self.acks = acks
         self.log: StepLog | None = None
+        self.step_mm = "40"
+        """What the 'Step up-slope (mm)' box holds now (its default at first)."""
 
     def refusals(self) -> list[tuple[str | None, bool, str]]:
         return [a for a in self.acks if not a[1] and a[0] != "heartbeat"]
@@ -132,16 +134,26 @@ def _offered(console: ConsoleSession, key: str, limb: str) -> bool:
     return bool(button.visible) and limb in str(button.label)
 
 
-def _until_grip(op: Operator, wait: Any, limb: str, want: str) -> None:
+def _let_go(console: ConsoleSession, limb: str) -> bool:
+    """Whether the strip says ``limb``'s new grip did not hold (its pull test failed: the
+    robot opened it again, or it reads slipped)."""
+    refusal = console.app.strip.state.refusal
+    return refusal is not None and refusal.title in {f"Grip of {limb} did not hold",
+                                                     f"Grip of {limb} does not hold"}
+
+
+def _until_grip(op: Operator, wait: Any, limb: str, want: str) -> bool:
     """Wait for ``limb``'s grip to read ``want`` ('open' or held), taking the way out the
     status strip offers when the gripper is stuck (a host stall freezes a release half-way
-    and the gripper closes again: Grip again, then Release; a stuck close: Grip again)."""
+    and the gripper closes again: Grip again, then Release; a stuck close: Grip again).
+    False when a grip did not hold (the strip says so: pick another foothold)."""
     console = op.console
     held = HELD
     for _ in range(MAX_WAYS_OUT):
         def settled() -> bool:
             grip = _grip(console, limb)
             return ((grip == "open") if want == "open" else (grip in held)) \
+                or (want != "open" and _let_go(console, limb)) \
                 or _offered(console, "grip_again", limb) \
                 or (want == "open" and _offered(console, "release_again", limb)
                     and not _offered(console, "grip_again", limb))
@@ -150,7 +162,9 @@ def _until_grip(op: Operator, wait: Any, limb: str, want: str) -> None:
              f"{limb} {want} (or a way out offered)")
         grip = _grip(console, limb)
         if (grip == "open") if want == "open" else (grip in held):
-            return
+            return True
+        if want != "open" and _let_go(console, limb):
+            return False
         if grip in {"opening", "closing"}:
             # Offered a way out for a slow gripper: a patient operator gives it as long
             # again to finish by itself (a loaded host makes a 2 s open take 6 s and more).
@@ -160,7 +174,7 @@ def _until_grip(op: Operator, wait: Any, limb: str, want: str) -> None:
                      else (_grip(console, limb) in held)), WAIT_S, f"{limb} to settle")
             grip = _grip(console, limb)
             if (grip == "open") if want == "open" else (grip in held):
-                return
+                return True
             if want == "open" and grip == "opening" and _offered(console, "release_again", limb):
                 op.click_if_there(f"Release again ({limb})")  # finish opening it
                 continue
@@ -187,15 +201,36 @@ def _until_grip(op: Operator, wait: Any, limb: str, want: str) -> None:
     pytest.fail(f"{limb} not {want} after {MAX_WAYS_OUT} ways out: {op.screen()}")
 
 
+GRIP_TRIES = 3
+"""How many footholds the operator tries for one step when a new grip does not hold."""
+
+
 def _step(op: Operator, wait: Any, limb: str) -> None:
     console, page = op.console, op.page
     op.click(LIMB_LABELS[limb])
     op.click(f"Release {limb}")
     _until_grip(op, wait, limb, "open")
     page.wait_text("⚪ open", 30)  # the strip shows it: no tab switch
-    for i, distance in enumerate(STEP_TRIES_MM):
-        if i > 0:
+    for attempt in range(GRIP_TRIES):
+        if attempt > 0:
+            op.log.notes.append("the grip did not hold: another foothold")  # type: ignore[union-attr]
+            if _grip(console, limb) != "open":  # it reads slipped: open it, as offered
+                op.click_if_there(f"Release again ({limb})")
+                _until_grip(op, wait, limb, "open")
+        # Another distance first after a grip that did not hold (not the same rock again).
+        if _foothold_and_grip(op, wait, limb, STEP_TRIES_MM[attempt:] + STEP_TRIES_MM[:attempt]):
+            return
+    pytest.fail(f"no grip of {limb} held after {GRIP_TRIES} footholds: {op.screen()}")
+
+
+def _foothold_and_grip(op: Operator, wait: Any, limb: str, tries: tuple[str, ...]) -> bool:
+    """Pick a feasible foothold (the distances ``tries`` in order), step, reach, grip;
+    whether the grip held."""
+    console, page = op.console, op.page
+    for distance in tries:
+        if distance != op.step_mm:
             op.type_number("Step up-slope (mm)", distance)
+            op.step_mm = distance
         console.app.preview_shown.clear()
         op.click("Pick foothold up-slope of the foot")
         if not console.app.preview_shown.wait(60):
@@ -224,7 +259,7 @@ def _step(op: Operator, wait: Any, limb: str) -> None:
              "the resumed step")
     page.wait_text("reached the foothold", 30)
     op.click(f"Grip {limb}")
-    _until_grip(op, wait, limb, "held")
+    return _until_grip(op, wait, limb, "held")
 
 
 def _base_move(op: Operator, wait: Any) -> float:

@@ -433,3 +433,26 @@ def test_operator_directions_follow_the_wall_frame_of_the_welcome() -> None:
     np.testing.assert_allclose(axes["up-slope"], (0, np.sqrt(0.5), np.sqrt(0.5)))
     np.testing.assert_allclose(axes["away"], (0, -np.sqrt(0.5), np.sqrt(0.5)))
     np.testing.assert_allclose(axes["left"], (-1, 0, 0), atol=1e-12)
+
+
+def test_a_grip_the_robot_let_go_after_its_failed_pull_test_says_pick_another(
+    app: tuple[TeleopApp, list[Any]],
+) -> None:
+    """Seen in the gait cycle: limb_3's pull test failed ('the foot slid') and the robot
+    opened the gripper; the strip said only 'limb_3: open' and the operator waited."""
+    teleop, _ = app
+    teleop._limb_of["c9"] = "limb_0"
+    teleop._on_ack(protocol.Ack(id="c9", command="grip", accepted=True), "grip")
+    still_open = _telemetry(grips=("open", "verified", "verified", "verified"))
+    teleop._watch_grip(still_open)  # the close has not started yet: keep watching
+    assert teleop._grip_watch == "limb_0"
+    assert "starting to close" in teleop.strip.state.step_line
+    teleop._watch_grip(_with_limb0(still_open, grip="closing"))
+    event = "limb_0 pull test failed: the foot slid: foot moved 8.2 mm for a goal of 2.0 mm"
+    let_go = _with_limb0(still_open.model_copy(update={"last_event": event}),
+                         pull_test="failed")
+    teleop._watch_grip(let_go)
+    teleop.strip.update(let_go)
+    text = teleop.strip.text.content
+    assert "Grip of limb_0 did not hold" in text and "foot moved 8.2 mm" in text
+    assert "pick another foothold" in text and teleop._grip_watch is None
