@@ -118,7 +118,8 @@ def gait_figures() -> int:
     repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     t0 = time.monotonic()
     run = subprocess.run(
-        [sys.executable, "-m", "pytest", "-q", "-s", "-p", "no:cacheprovider", GAIT_TEST],
+        [sys.executable, "-m", "pytest", "-q", "-s", "-p", "no:cacheprovider", "-m", "gait",
+         GAIT_TEST],  # the gait test is opt-in (pytest -m gait): the default run deselects it
         cwd=repo, capture_output=True, text=True, check=False,
     )
     lines = [line for line in run.stdout.splitlines() if line.startswith("gait:")]
