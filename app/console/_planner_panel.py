@@ -202,6 +202,10 @@ class PlannerPanel:
                 "Take suggestion", tuple(f"Take #{i}" for i in range(1, SUGGESTION_COUNT + 1)),
                 visible=False)
             self.suggest_text = gui.add_markdown("")
+            self.goal_buttons = gui.add_button_group("Goal", ("Pick on the map", "Clear"),
+                                                     hint="Climb to a point you click, "
+                                                          "instead of up by the cm typed.")
+            self.goal_text = gui.add_markdown("goal: up by the cm typed")
             self.plan_button = gui.add_button("Plan climb", icon=viser.Icon.ROUTE)
             self.plan_text = gui.add_markdown("")
             self.climb_button = gui.add_button("Climb", color="green",
@@ -216,6 +220,9 @@ class PlannerPanel:
                                                  visible=False)
             self.progress_text = gui.add_markdown("_no climb planned_")
             self.refusal_text = gui.add_markdown("")
+        self.goal_world: npt.NDArray[np.float64] | None = None
+        self._goal_armed = False
+        self.goal_buttons.on_click(self._on_goal_button)
         self.suggest_button.on_click(self._on_suggest)
         self.take_buttons.on_click(self._on_take_button)
         self.plan_button.on_click(self._on_plan)
@@ -240,15 +247,61 @@ class PlannerPanel:
             count=SUGGESTION_COUNT))
 
     def plan_climb(self) -> str:
-        """Ask for a plan up the slope by the centimetres typed."""
+        """Ask for a plan to the goal picked on the map, else up the slope by the cm typed."""
         message_id = self._next_id()
         with self._lock:
             self._plan_id = message_id
             self.plan = None
-        self.plan_text.content = f"_planning {self._up_m() * 100:.0f} cm up…_"
+            goal = self.goal_world
         self.climb_button.disabled = self.step_button.disabled = True
+        if goal is not None:
+            self.plan_text.content = "_planning to the goal picked on the map…_"
+            return self._send(protocol.PlanClimb(
+                id=message_id, goal_world_m=tuple(float(c) for c in goal),  # type: ignore[arg-type]
+                max_steps=MAX_STEPS))
+        self.plan_text.content = f"_planning {self._up_m() * 100:.0f} cm up…_"
         return self._send(protocol.PlanClimb(id=message_id, up_m=self._up_m(),
                                              max_steps=MAX_STEPS))
+
+    def _on_goal_button(self, event: viser.GuiEvent) -> None:
+        if str(event.target.value) == "Clear":
+            self.set_goal(None)
+        else:
+            self.arm_goal()
+
+    def arm_goal(self) -> None:
+        """The next click on the map sets the climb's goal (not a foothold)."""
+        with self._lock:
+            self._goal_armed = True
+        self.goal_text.content = "**click the map where the robot should climb to**"
+
+    def take_goal_click(self, point: npt.ArrayLike) -> bool:
+        """A map click while the goal is armed sets it; False (nothing done) otherwise."""
+        with self._lock:
+            if not self._goal_armed:
+                return False
+            self._goal_armed = False
+        self.set_goal(point)
+        return True
+
+    def set_goal(self, point: npt.ArrayLike | None) -> None:
+        """Climb to ``point`` [m, W] (None: up by the centimetres typed)."""
+        with self._lock:
+            self._goal_armed = False
+            self.goal_world = None if point is None else np.asarray(
+                point, dtype=np.float64).reshape(3).copy()
+            goal = self.goal_world
+        if goal is None:
+            self._server.scene.remove_by_name("/planner/goal")
+            self.goal_text.content = "goal: up by the cm typed"
+            return
+        with self._server.atomic():
+            self._server.scene.add_icosphere("/planner/goal", radius=0.012,
+                                             color=(0, 170, 255), position=goal)
+            self._server.scene.add_label("/planner/goal/label", "climb goal",
+                                         position=(0.0, 0.0, 0.025))
+        self.goal_text.content = (f"goal: **the point picked** ({goal[0]:+.3f}, {goal[1]:+.3f}, "
+                                  f"{goal[2]:+.3f}) m; *Clear* to climb by the cm typed")
 
     def climb(self, mode: str = "run") -> str:
         """Run the last plan (``run``: continuous, supervised)."""

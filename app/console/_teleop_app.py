@@ -408,6 +408,8 @@ class TeleopApp:
             event.client.add_notification("Missed the terrain", "Click on the map's points.",
                                           auto_close_seconds=3.0)
             return
+        if self.planner.take_goal_click(point):  # "Goal: Pick on the map" was pressed
+            return
         self.request_preview(point)
 
     def _on_select(self, _limb: str) -> None:

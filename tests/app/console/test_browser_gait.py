@@ -223,6 +223,15 @@ def _step(op: Operator, wait: Any, limb: str) -> None:
     pytest.fail(f"no grip of {limb} held after {GRIP_TRIES} footholds: {op.screen()}")
 
 
+def _preview_on_screen(op: Operator) -> None:
+    """Wait until the browser shows the preview the console holds now (viser sends the new
+    text a moment after the console set it; the screen may still say 'checking…')."""
+    content = op.console.app.teleop.preview.content
+    m = re.search(r"\*\*Foothold for (\S+)\*\* at (\([^)]*\) m)", content)
+    op.page.wait_text(f"Foothold for {m.group(1)} at {m.group(2)}" if m else "PREVIEW REFUSED",
+                      30)
+
+
 def _foothold_and_grip(op: Operator, wait: Any, limb: str, tries: tuple[str, ...]) -> bool:
     """Pick a feasible foothold (the distances ``tries`` in order), step, reach, grip;
     whether the grip held."""
@@ -235,6 +244,7 @@ def _foothold_and_grip(op: Operator, wait: Any, limb: str, tries: tuple[str, ...
         op.click("Pick foothold up-slope of the foot")
         if not console.app.preview_shown.wait(60):
             continue  # no graspable point near that distance (a notification says so)
+        _preview_on_screen(op)
         screen = op.screen()
         if console.app._preview_ok:
             break

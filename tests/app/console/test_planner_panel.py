@@ -232,6 +232,28 @@ def test_suggest_take_plan_climb_pause_abort(app: tuple[TeleopApp, list[Any]]) -
     assert "console bug" not in teleop.strip.text.content
 
 
+def test_climb_to_a_point_picked_on_the_map(app: tuple[TeleopApp, list[Any]]) -> None:
+    teleop, sent = app
+    panel = teleop.planner
+    down = np.array([0.0, 0.0, -1.0])
+    teleop._on_scene_click(type("Click", (), {"ray_origin": np.array([0.1, 0.0, 0.5]),
+                                              "ray_direction": down, "client": None})())
+    assert isinstance(sent[-1], protocol.PreviewFoothold)  # unarmed: a click is a foothold
+    count = len(sent)
+    panel.arm_goal()
+    teleop._on_scene_click(type("Click", (), {"ray_origin": np.array([0.1, 0.0, 0.5]),
+                                              "ray_direction": down, "client": None})())
+    assert len(sent) == count  # the armed click set the goal, it previewed nothing
+    assert panel.goal_world is not None and panel.goal_world[0] == pytest.approx(0.1, abs=0.01)
+    panel.plan_climb()
+    request = sent[-1]
+    assert isinstance(request, protocol.PlanClimb) and request.up_m is None
+    assert request.goal_world_m == pytest.approx(tuple(panel.goal_world))
+    panel.set_goal(None)
+    panel.plan_climb()
+    assert sent[-1].goal_world_m is None and sent[-1].up_m == pytest.approx(0.3)
+
+
 def test_an_empty_plan_offers_no_climb(app: tuple[TeleopApp, list[Any]]) -> None:
     teleop, sent = app
     panel = teleop.planner
