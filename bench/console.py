@@ -137,8 +137,9 @@ def gait_figures() -> int:
             steps.append((int(m.group(1)), float(m.group(2))))
     if steps:
         actions = statistics.mean(a for a, _ in steps)
-        minutes = statistics.mean(t for _, t in steps) / 60.0
-        print(f"per step: {actions:.1f} operator actions, {minutes:.2f} min "
+        seconds = statistics.mean(t for _, t in steps)
+        print(f"manual teleop path, per step: {actions:.2f} operator actions, {seconds:.1f} s = "
+              f"{seconds / 60.0:.2f} min "
               f"(paper: {PAPER_MINUTES_PER_STEP} min per step; simulated robot, this host)")
     return 0
 
@@ -244,9 +245,9 @@ def planner_figures(up_cm: float, minutes: float) -> int:
         print(f"  paused: {reason} (x{pauses.count(reason)})")
     if swings:
         per_step = wall / len(swings) if phase == "done" else swings[-1] / len(swings)
-        print(f"per swing step: {len(actions) / len(swings):.2f} operator actions, "
-              f"{per_step / 60.0:.2f} min (paper: {PAPER_MINUTES_PER_STEP} min per step; "
-              "simulated robot, this host)")
+        print(f"planner panel path, per swing step: {len(actions) / len(swings):.2f} operator "
+              f"actions, {per_step:.1f} s = {per_step / 60.0:.2f} min "
+              f"(paper: {PAPER_MINUTES_PER_STEP} min per step; simulated robot, this host)")
     else:
         print("per swing step: no swing step finished")
     return 0 if swings else 1

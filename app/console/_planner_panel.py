@@ -189,7 +189,6 @@ class PlannerPanel:
         self.suggestions: protocol.FootholdSuggestions | None = None
         self.plan: protocol.ClimbPlan | None = None
         self.progress: protocol.ClimbProgress | None = None
-        self._plan_nodes: list[str] = []
         self._last_progress = ""
         gui = server.gui
         with gui.add_folder("Climb (planner)", order=order):

@@ -27,9 +27,10 @@ from app.console._limbs_panel import LIMB_LABELS
 from app.console._status_strip import STUCK_AFTER_S
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow, pytest.mark.gait, pytest.mark.timeout(1800)]
-# Opt-in (`pytest -m gait`): a whole gait cycle through the UI takes many minutes of simulated
-# climbing and has not yet run green end to end on this project's 2-core hosts; the default
-# run (and CI) deselects it, so its time does not hide behind the suite's budget.
+# Opt-in (`pytest -m gait`): a whole gait cycle through the UI on a shared 2-core host. It ran
+# green here on 2026-12-17 (116 s, 5.75 actions and 21.6 s per step) once its waits read what
+# the browser shows and it took the strip's ways out as an operator would; before that it had
+# never passed. The default run (and CI) still deselects it: one green run is not a record.
 
 GAIT_ORDER = ("limb_0", "limb_3", "limb_1", "limb_2")
 """Front-left, front-right, rear-left, rear-right: one limb at a time, the front ones first."""
