@@ -36,6 +36,10 @@ logger = logging.getLogger(__name__)
 SCENE_RATE_HZ = 10.0
 REACHED_MM = 15.0
 """A finished swing whose foot is this close to the foothold has reached it [mm]."""
+STOPPED_AFTER_S = 1.5
+"""How long a seen swing must be absent from telemetry before its step is called stopped [s]
+(seen in the gait cycle: one frame between two phases of a running swing read as 'stopped at
+4 %', and the Resume it offered was refused: 'swing of limb_1 is running')."""
 SWING_START_WAIT_S = 30.0
 """How long an accepted step may take to show its swing in telemetry (a busy host) [s]."""
 HELD_STATES = frozenset({"gripped", "verified", "unverified", "slipping"})
@@ -98,6 +102,8 @@ class ActiveStep:
     seen_swing: bool = False
     progress: float = 0.0
     event: str = ""
+    quiet_since: float | None = None
+    """Since when [s, monotonic] the seen swing has been absent from telemetry."""
 
 
 class TeleopApp:
@@ -644,7 +650,7 @@ class TeleopApp:
                 f"press **Release again ({limb})**.", ("release_again",),
                 telemetry.last_event), limb)
 
-    def _show_reach(self, telemetry: protocol.Telemetry) -> None:
+    def _show_reach(self, telemetry: protocol.Telemetry, now_s: float | None = None) -> None:
         """The step line: moving (how far to go), reached (press Grip), or stopped short
         (resume or pick again). 'Reached' needs the swing seen to its end and the foot at
         the foothold; a stop or a stall mid-swing is never called reached."""
@@ -658,7 +664,13 @@ class TeleopApp:
         dist_mm = float(np.linalg.norm(np.asarray(foot) - active.point)) * 1000.0
         p = telemetry.primitive
         moving = p is not None and p.limb == active.limb and p.name.startswith("swing")
-        waited = time.monotonic() - active.since_s
+        now = time.monotonic() if now_s is None else now_s
+        waited = now - active.since_s
+        if moving or not active.seen_swing:
+            active.quiet_since = None
+        elif active.quiet_since is None:
+            active.quiet_since = now
+        quiet_s = 0.0 if active.quiet_since is None else now - active.quiet_since
         line: str
         done = True
         if moving and p is not None:
@@ -671,6 +683,10 @@ class TeleopApp:
         elif dist_mm < REACHED_MM and (active.progress >= 0.99 or not active.seen_swing):
             line = (f"step {active.number}: **{active.limb} reached the foothold** "
                     f"({dist_mm:.0f} mm off); press **Grip {active.limb}**")
+        elif quiet_s < STOPPED_AFTER_S:
+            line = (f"step {active.number}: {active.limb} moving, {dist_mm:.0f} mm to go "
+                    f"({active.progress * 100:.0f} %)")
+            done = False
         else:
             why = f" ({active.event})" if active.event else ""
             line = (f"step {active.number}: **{active.limb} stopped at "

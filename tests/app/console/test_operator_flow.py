@@ -19,7 +19,7 @@ from app.console._cluster_choices import cluster_choices, nearest_graspable
 from app.console._refusals import advise, fault_advice
 from app.console._robot_link import RobotLink
 from app.console._status_strip import STUCK_AFTER_S, StripState, strip_markdown
-from app.console._teleop_app import ActiveStep, TeleopApp
+from app.console._teleop_app import STOPPED_AFTER_S, ActiveStep, TeleopApp
 from app.console._teleop_panel import wall_axes
 from app.console._terrain_map import TerrainMap
 
@@ -297,7 +297,16 @@ def test_a_stop_during_the_lift_is_not_called_reached(app: tuple[TeleopApp, list
     assert "moving" in teleop.teleop.preview.content
     stopped = _telemetry(foot0=(0.095, 0.0, 0.0), last_event="stopped by the operator")
     teleop._on_telemetry(stopped)
-    teleop._show_reach(stopped)
+    now = time.monotonic()
+    teleop._show_reach(stopped, now_s=now)
+    # One frame without the swing is not a stop yet (a running swing between two phases).
+    assert "stopped at" not in teleop.teleop.preview.content
+    assert not teleop.strip.buttons["resume_step"].visible
+    teleop._show_reach(lifting, now_s=now + 0.5)  # ... and there it is again
+    teleop._show_reach(stopped, now_s=now + 1.0)
+    teleop._show_reach(stopped, now_s=now + 1.0 + STOPPED_AFTER_S - 0.1)
+    assert "stopped at" not in teleop.teleop.preview.content
+    teleop._show_reach(stopped, now_s=now + 1.0 + STOPPED_AFTER_S + 0.1)
     text = teleop.teleop.preview.content
     assert "reached" not in text and "stopped at 10 % of its swing" in text
     assert "stopped by the operator" in text
