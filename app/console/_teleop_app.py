@@ -20,6 +20,7 @@ from ._cluster_choices import UP_SLOPE_SEARCH_M, cluster_choices, cluster_point,
 from ._faults_panel import FaultsPanel
 from ._footholds import FootholdMarks
 from ._limbs_panel import LimbsPanel
+from ._planner_panel import PLANNER_KINDS, PlannerPanel, planner_advice
 from ._plots_panel import PlotsPanel
 from ._refusals import Advice, advise, command_words
 from ._robot_link import RobotLink, lower_thread_priority
@@ -28,12 +29,17 @@ from ._status_strip import StatusStrip
 from ._teleop_panel import TeleopPanel, wall_axes
 from ._terrain_map import TerrainMap, surface_normal_at
 from ._terrain_panel import TerrainPanel
+from ._truth_overlay import TruthOverlay
 
 logger = logging.getLogger(__name__)
 
 SCENE_RATE_HZ = 10.0
 REACHED_MM = 15.0
 """A finished swing whose foot is this close to the foothold has reached it [mm]."""
+STOPPED_AFTER_S = 1.5
+"""How long a seen swing must be absent from telemetry before its step is called stopped [s]
+(seen in the gait cycle: one frame between two phases of a running swing read as 'stopped at
+4 %', and the Resume it offered was refused: 'swing of limb_1 is running')."""
 SWING_START_WAIT_S = 30.0
 """How long an accepted step may take to show its swing in telemetry (a busy host) [s]."""
 HELD_STATES = frozenset({"gripped", "verified", "unverified", "slipping"})
@@ -96,6 +102,8 @@ class ActiveStep:
     seen_swing: bool = False
     progress: float = 0.0
     event: str = ""
+    quiet_since: float | None = None
+    """Since when [s, monotonic] the seen swing has been absent from telemetry."""
 
 
 class TeleopApp:
@@ -111,6 +119,7 @@ class TeleopApp:
         self.take_control = server.gui.add_button("Take control", visible=False, order=-98)
         self.take_control.on_click(self._on_take_control)
         self.strip = StatusStrip(server, order=-97, on_way_out=self.way_out)
+        self.truth = TruthOverlay(server, order=-96)  # simulation only: drawn on first truth
         self._lock = threading.Lock()
         self._limb_of: dict[str, str | None] = {}
         self.teleop = TeleopPanel(
@@ -118,6 +127,10 @@ class TeleopApp:
             on_cancel=self.cancel_step, on_cluster=self.pick_cluster,
             on_select=self._on_select, on_step_up=self.pick_up_slope,
         )
+        self.planner = PlannerPanel(server, self.send, link.next_id,
+                                    limb_now=self.teleop.limb_now,
+                                    on_take=self._take_suggestion,
+                                    base_world=self._base_world, order=3)
         with self.teleop.tabs.add_tab("Limbs", viser.Icon.LIST):
             self.limbs = LimbsPanel(server)
         with self.teleop.tabs.add_tab("Faults", viser.Icon.ALERT_TRIANGLE):
@@ -140,6 +153,9 @@ class TeleopApp:
                                      npt.NDArray[np.float64]]] = {}
         self._active: ActiveStep | None = None
         self._grip_watch: str | None = None
+        self._grip_closed_seen = False
+        """Whether the watched gripper has left ``open`` since its grip was accepted (an open
+        gripper then means the robot let go of a grip that failed its pull test)."""
         """The limb whose grip (or asked-for pull test) is followed to its verdict."""
         self._release: tuple[str, str] | None = None
         """(limb, the robot's last event when its release was accepted): watched until the
@@ -157,6 +173,9 @@ class TeleopApp:
         link.listeners.preview.append(self._on_preview)
         link.listeners.lease.append(self._on_lease)
         link.listeners.status.append(self._on_status)
+        link.listeners.suggestions.append(self.planner.on_suggestions)
+        link.listeners.plan.append(self.planner.on_plan)
+        link.listeners.truth.append(self.truth.on_truth)
         server.scene.on_click()(self._on_scene_click)
         self._renderer = threading.Thread(target=self._render_loop, name="telemetry-render",
                                           daemon=True)
@@ -210,6 +229,15 @@ class TeleopApp:
             return None
         foot = next((t.foot_world_m for t in telemetry.limbs if t.limb == limb), None)
         return None if foot is None else np.asarray(foot, dtype=np.float64)
+
+    def _base_world(self) -> npt.NDArray[np.float64] | None:
+        with self._lock:
+            pose = self.teleop.t_world_base
+        return None if pose is None else np.asarray(pose, dtype=np.float64)[:3, 3].copy()
+
+    def _take_suggestion(self, limb: str, point: npt.NDArray[np.float64]) -> None:
+        """A suggestion taken (its button or its marker): preview it for its limb."""
+        self.request_preview(point, limb)
 
     def _list_clusters(self, *, force: bool = False) -> None:
         """The cluster picker, most useful first for the selected limb's foot."""
@@ -377,15 +405,22 @@ class TeleopApp:
 
     # ------------------------------------------------------------------ viser callbacks
     def _on_scene_click(self, event: viser.SceneClickEvent) -> None:
+        hit = self.planner.suggestion_hit(event.ray_origin, event.ray_direction)
+        if hit is not None:  # a suggestion's marker: it wins over the rock behind it
+            self.planner.take(hit)
+            return
         point = self.terrain.pick(event.ray_origin, event.ray_direction)
         if point is None:
             event.client.add_notification("Missed the terrain", "Click on the map's points.",
                                           auto_close_seconds=3.0)
             return
+        if self.planner.take_goal_click(point):  # "Goal: Pick on the map" was pressed
+            return
         self.request_preview(point)
 
     def _on_select(self, _limb: str) -> None:
         self.cancel_step()
+        self.planner.clear_suggestions()
         self._list_clusters()
 
     def _on_take_control(self, _event: viser.GuiEvent | None) -> None:
@@ -439,6 +474,7 @@ class TeleopApp:
             elif kind in {"grip", "pull_test"} and limb is not None:
                 with self._lock:
                     self._grip_watch = limb
+                    self._grip_closed_seen = False
             elif kind == "release" and limb is not None:
                 with self._lock:
                     event = self.latest.last_event if self.latest is not None else ""
@@ -451,7 +487,11 @@ class TeleopApp:
         if kind == "heartbeat":
             logger.info("heartbeat refused: %s", ack.message)
             return
-        advice = advise(kind, ack.code, ack.message, limb)
+        if kind in PLANNER_KINDS:
+            self.planner.on_ack(ack, kind)
+            advice = planner_advice(kind, ack.code, ack.message)
+        else:
+            advice = advise(kind, ack.code, ack.message, limb)
         self._notify(advice.title, f"{advice.why}. Next: {advice.next}")
         self.strip.show_refusal(advice, limb)
         if is_preview:
@@ -522,6 +562,8 @@ class TeleopApp:
         self._watch_release(telemetry)
         self._watch_grip(telemetry)
         self.strip.update(telemetry)
+        self.planner.update(telemetry)
+        self.truth.update(telemetry)
         self.plots.refresh()
         self._list_clusters()
         self.footholds.mark_initial({
@@ -544,6 +586,11 @@ class TeleopApp:
         p = telemetry.primitive
         testing = p is not None and p.limb == limb and p.name.startswith("pull_test")
         done = False
+        if state.grip != "open":
+            with self._lock:
+                self._grip_closed_seen = True
+        with self._lock:
+            closed_seen = self._grip_closed_seen
         if testing and p is not None:
             line = (f"{limb}: **pull test** {p.progress * 100:.0f} %"
                     + (f" ({p.detail})" if p.detail else ""))
@@ -561,6 +608,17 @@ class TeleopApp:
                 f"Grip of {limb} does not hold", state.grip_reason or "the pull test failed",
                 f"press **Release again ({limb})**, then pick another foothold (a magenta ◆).",
                 ("release_again",), state.grip_reason), limb)
+            done = True
+        elif state.grip == "open" and not closed_seen:
+            line = f"{limb}: gripper starting to close…"  # the grip was just accepted
+        elif state.grip == "open":
+            # Closed, tested, failed and opened again by the robot: nothing holds there.
+            why = state.grip_reason or telemetry.last_event or "the pull test failed"
+            line = f"{limb}: **grip did not hold** ({why}); the gripper is open"
+            self.strip.show_refusal(Advice(
+                f"Grip of {limb} did not hold", why,
+                "pick another foothold (a magenta ◆ or *Pick foothold up-slope*), confirm, "
+                f"then **Grip {limb}** again.", (), telemetry.last_event), limb)
             done = True
         else:
             line, done = f"{limb}: {state.grip}", True
@@ -592,7 +650,7 @@ class TeleopApp:
                 f"press **Release again ({limb})**.", ("release_again",),
                 telemetry.last_event), limb)
 
-    def _show_reach(self, telemetry: protocol.Telemetry) -> None:
+    def _show_reach(self, telemetry: protocol.Telemetry, now_s: float | None = None) -> None:
         """The step line: moving (how far to go), reached (press Grip), or stopped short
         (resume or pick again). 'Reached' needs the swing seen to its end and the foot at
         the foothold; a stop or a stall mid-swing is never called reached."""
@@ -606,7 +664,13 @@ class TeleopApp:
         dist_mm = float(np.linalg.norm(np.asarray(foot) - active.point)) * 1000.0
         p = telemetry.primitive
         moving = p is not None and p.limb == active.limb and p.name.startswith("swing")
-        waited = time.monotonic() - active.since_s
+        now = time.monotonic() if now_s is None else now_s
+        waited = now - active.since_s
+        if moving or not active.seen_swing:
+            active.quiet_since = None
+        elif active.quiet_since is None:
+            active.quiet_since = now
+        quiet_s = 0.0 if active.quiet_since is None else now - active.quiet_since
         line: str
         done = True
         if moving and p is not None:
@@ -619,6 +683,10 @@ class TeleopApp:
         elif dist_mm < REACHED_MM and (active.progress >= 0.99 or not active.seen_swing):
             line = (f"step {active.number}: **{active.limb} reached the foothold** "
                     f"({dist_mm:.0f} mm off); press **Grip {active.limb}**")
+        elif quiet_s < STOPPED_AFTER_S:
+            line = (f"step {active.number}: {active.limb} moving, {dist_mm:.0f} mm to go "
+                    f"({active.progress * 100:.0f} %)")
+            done = False
         else:
             why = f" ({active.event})" if active.event else ""
             line = (f"step {active.number}: **{active.limb} stopped at "

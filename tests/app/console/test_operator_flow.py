@@ -19,7 +19,7 @@ from app.console._cluster_choices import cluster_choices, nearest_graspable
 from app.console._refusals import advise, fault_advice
 from app.console._robot_link import RobotLink
 from app.console._status_strip import STUCK_AFTER_S, StripState, strip_markdown
-from app.console._teleop_app import ActiveStep, TeleopApp
+from app.console._teleop_app import STOPPED_AFTER_S, ActiveStep, TeleopApp
 from app.console._teleop_panel import wall_axes
 from app.console._terrain_map import TerrainMap
 
@@ -297,7 +297,16 @@ def test_a_stop_during_the_lift_is_not_called_reached(app: tuple[TeleopApp, list
     assert "moving" in teleop.teleop.preview.content
     stopped = _telemetry(foot0=(0.095, 0.0, 0.0), last_event="stopped by the operator")
     teleop._on_telemetry(stopped)
-    teleop._show_reach(stopped)
+    now = time.monotonic()
+    teleop._show_reach(stopped, now_s=now)
+    # One frame without the swing is not a stop yet (a running swing between two phases).
+    assert "stopped at" not in teleop.teleop.preview.content
+    assert not teleop.strip.buttons["resume_step"].visible
+    teleop._show_reach(lifting, now_s=now + 0.5)  # ... and there it is again
+    teleop._show_reach(stopped, now_s=now + 1.0)
+    teleop._show_reach(stopped, now_s=now + 1.0 + STOPPED_AFTER_S - 0.1)
+    assert "stopped at" not in teleop.teleop.preview.content
+    teleop._show_reach(stopped, now_s=now + 1.0 + STOPPED_AFTER_S + 0.1)
     text = teleop.teleop.preview.content
     assert "reached" not in text and "stopped at 10 % of its swing" in text
     assert "stopped by the operator" in text
@@ -433,3 +442,26 @@ def test_operator_directions_follow_the_wall_frame_of_the_welcome() -> None:
     np.testing.assert_allclose(axes["up-slope"], (0, np.sqrt(0.5), np.sqrt(0.5)))
     np.testing.assert_allclose(axes["away"], (0, -np.sqrt(0.5), np.sqrt(0.5)))
     np.testing.assert_allclose(axes["left"], (-1, 0, 0), atol=1e-12)
+
+
+def test_a_grip_the_robot_let_go_after_its_failed_pull_test_says_pick_another(
+    app: tuple[TeleopApp, list[Any]],
+) -> None:
+    """Seen in the gait cycle: limb_3's pull test failed ('the foot slid') and the robot
+    opened the gripper; the strip said only 'limb_3: open' and the operator waited."""
+    teleop, _ = app
+    teleop._limb_of["c9"] = "limb_0"
+    teleop._on_ack(protocol.Ack(id="c9", command="grip", accepted=True), "grip")
+    still_open = _telemetry(grips=("open", "verified", "verified", "verified"))
+    teleop._watch_grip(still_open)  # the close has not started yet: keep watching
+    assert teleop._grip_watch == "limb_0"
+    assert "starting to close" in teleop.strip.state.step_line
+    teleop._watch_grip(_with_limb0(still_open, grip="closing"))
+    event = "limb_0 pull test failed: the foot slid: foot moved 8.2 mm for a goal of 2.0 mm"
+    let_go = _with_limb0(still_open.model_copy(update={"last_event": event}),
+                         pull_test="failed")
+    teleop._watch_grip(let_go)
+    teleop.strip.update(let_go)
+    text = teleop.strip.text.content
+    assert "Grip of limb_0 did not hold" in text and "foot moved 8.2 mm" in text
+    assert "pick another foothold" in text and teleop._grip_watch is None
