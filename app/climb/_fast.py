@@ -145,7 +145,8 @@ class FastRobot:
         for name, servo in self.servos.items():
             spec = self.specs[name]
             registers = self._registers[name]
-            positions[name] = raw_to_si(registers[0], round(servo.position_tick), spec)
+            present = servo.position_tick + servo.integral_tick + servo.deflection_tick
+            positions[name] = raw_to_si(registers[0], round(present), spec)
             velocities[name] = raw_to_si(
                 registers[1], round(servo.velocity_tick_s * RAD_PER_TICK
                                     / RAD_S_PER_VELOCITY_UNIT), spec)
@@ -176,14 +177,23 @@ class FastRobot:
             self._sent[name] = value
 
     def _physics(self) -> None:
+        """The world's loads on the horns and the servos' motion, as the emulated chain steps
+        them: the motors' positions (the springs' rest) and stiffness go to the world, and the
+        horns' deflection it computes comes back into each servo's Present Position."""
         dt = self.period_s / self.substeps
         for _ in range(self.substeps):
+            motors = {sid: s.horn_position_rad for sid, s in self._by_id.items()}
             loads = self.world.horn_torques(
-                {sid: (s.position_tick - CENTER_TICK) * RAD_PER_TICK
-                 for sid, s in self._by_id.items()},
+                motors,
                 {sid: s.torque_enabled for sid, s in self._by_id.items()},
                 dt,
+                stiffness_nm_per_rad={sid: s.horn_stiffness_nm_per_rad
+                                      for sid, s in self._by_id.items()},
             )
+            for sid, horn in self.world.present_horn_positions_rad().items():
+                servo = self._by_id.get(sid)
+                if servo is not None and servo.torque_enabled:
+                    servo.deflection_tick = (horn - motors[sid]) / RAD_PER_TICK
             for sid, servo in self._by_id.items():
                 servo.step(dt, float(loads.get(sid, 0.0)))
 

@@ -7,10 +7,11 @@ the palm, within ``palm_radius_m`` along the wall, whose height lies within
 ``bearing_depth_m`` of the foot's). A hold is expected to carry ``F_max * q * b`` and
 ``M_max * q * b`` with ``q = (score - 50) / 50`` (nothing below a score of 50) and ``b`` the
 bearing: the same grading the simulated world applies, computed here from the map alone.
-The planner refuses a step whose carrying stance (least-norm statics) would load a grip beyond
-``load_fraction`` (half) of that, since the world shares the load by stiffness, not by
-least norm: the controller's stability margin counts half the *rated* grip
-everywhere, so a poor start hold or a rounded top would otherwise be overloaded.
+The planner refuses a step whose predicted grip loads come within ``load_margin`` (20 %) of
+a hold's capacity, force or tilting moment. The loads are predicted the way the stance really
+shares them, by stiffness (:mod:`robot.planner._chain_load`: the compliant servos, the goals
+the robot commanded, its kinematics), not by least norm: the newest grip carries almost
+nothing until the base sags onto it, an old one much more than an even share.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
 from robot._description import RobotDescription
-from robot.statics import solve_stance
+from robot.planner._chain_load import GripLoads
 
 FloatArray = NDArray[np.float64]
 
@@ -33,9 +34,9 @@ class GripCapacityMap:
     """Expected holding force [N] and moment [N·m] of a grip at a point of the map."""
 
     def __init__(self, description: RobotDescription, terrain: Any, *,
-                 bearing_depth_m: float = 0.008, load_fraction: float = 0.5) -> None:
-        if not 0.0 < load_fraction <= 1.0:
-            raise ValueError(f"load_fraction must be in (0, 1], got {load_fraction!r}")
+                 bearing_depth_m: float = 0.008, load_margin: float = 0.2) -> None:
+        if not 0.0 <= load_margin < 1.0:
+            raise ValueError(f"load_margin must be in [0, 1), got {load_margin!r}")
         points = np.asarray(terrain.points_input, dtype=float)
         rotation = np.asarray(terrain.rotation, dtype=float)
         self.normal = rotation[:, 2] / np.linalg.norm(rotation[:, 2])
@@ -48,7 +49,8 @@ class GripCapacityMap:
         self.bearing_depth_m = bearing_depth_m
         self.force_n = description.gripper.holding_force_n
         self.moment_nm = description.gripper.holding_moment_nm
-        self.load_fraction = load_fraction
+        self.load_margin = load_margin
+        """A grip may be loaded to ``1 - load_margin`` of its expected capacity."""
 
     def at(self, foot_world: ArrayLike) -> tuple[float, float, float, float]:
         """``(force_n, moment_nm, score, bearing)`` expected of a grip at ``foot_world``."""
@@ -64,24 +66,24 @@ class GripCapacityMap:
                 bearing)
 
     def overload(
-        self, description: RobotDescription, T_world_base: FloatArray, *,
-        feet_world: Mapping[str, FloatArray], q_by_limb: Mapping[str, FloatArray],
-        gravity_world: FloatArray, situation: str,
+        self, loads: GripLoads, feet_world: Mapping[str, FloatArray], situation: str
     ) -> str:
-        """Why a grip of the stance ``feet_world`` would carry too much, or ``""``."""
-        if not feet_world:
-            return ""
-        solution = solve_stance(description, T_world_base, dict(feet_world), gravity_world,
-                                joint_positions=dict(q_by_limb))
+        """Why a grip of the predicted ``loads`` would come within the margin of its
+        capacity (the worst one, in words), or ``""``. ``feet_world`` are the grips' places."""
         worst = ""
         worst_ratio = 0.0
-        for limb, force in solution.foot_forces_world.items():
-            capacity, _, score, bearing = self.at(feet_world[limb])
-            load = float(np.linalg.norm(force))
-            ratio = load / (self.load_fraction * capacity) if capacity > 0 else math.inf
+        allowed = 1.0 - self.load_margin
+        for limb in loads.foot_forces:
+            force_cap, moment_cap, score, bearing = self.at(feet_world[limb])
+            load, tilt = loads.load_n(limb), loads.tilt_nm(limb)
+            ratios = (load / (allowed * force_cap) if force_cap > 0 else math.inf,
+                      tilt / (allowed * moment_cap) if moment_cap > 0 else math.inf)
+            ratio = max(ratios)
             if ratio > 1.0 and ratio > worst_ratio:
                 worst_ratio = ratio
+                what = (f"{load:.0f} N of the ~{force_cap:.0f} N" if ratios[0] >= ratios[1]
+                        else f"{tilt:.1f} N·m of the ~{moment_cap:.1f} N·m")
                 worst = (f"{limb}'s hold (score {score:.0f}, bearing {100 * bearing:.0f} %) "
-                         f"would carry {load:.0f} N {situation}, over "
-                         f"{100 * self.load_fraction:.0f} % of the ~{capacity:.0f} N it can hold")
+                         f"would carry {what} it can hold {situation} (the stiffness-shared "
+                         f"load must stay {100 * self.load_margin:.0f} % below it)")
         return worst

@@ -21,6 +21,7 @@ from robot._description import RobotDescription
 from robot.control._grip_belief import GRIP_STATES, GripState
 from robot.control._high_level import ControlView, HighLevelController
 from robot.control._prediction import StancePredictor
+from robot.control._sag import free_limb_sag_offset
 from robot.control._settings import ControlSettings
 from robot.control._terrain import KnownSurface
 from robot.control.commands import (
@@ -32,6 +33,7 @@ from robot.control.commands import (
     SetFoothold,
 )
 from robot.planner._capacity import GripCapacityMap
+from robot.planner._chain_load import ChainLoadModel, GripLoads
 from robot.planner._state import PlannerState
 
 FloatArray = NDArray[np.float64]
@@ -52,6 +54,8 @@ class SwingCheck:
     stability_after_m: float = math.nan
     torque_margins_nm: dict[str, float] = field(default_factory=dict)
     duration_s: float = 0.0
+    loads: GripLoads | None = None
+    """The predicted loads of the carrying stance with the limb at its goal."""
 
     @property
     def min_torque_margin_nm(self) -> float:
@@ -69,6 +73,8 @@ class BaseCheck:
     stability_margin_m: float = math.nan
     min_torque_margin_nm: float = math.nan
     duration_s: float = 0.0
+    goals_by_limb: dict[str, FloatArray] = field(default_factory=dict)
+    """The joint goals at the end of the move (``q_by_limb`` is where the limbs settle)."""
 
 
 class StepChecks:
@@ -89,6 +95,55 @@ class StepChecks:
         self.surface_incline_deg = self._controller.surface.wall.incline_deg
         self.capacity = capacity
         """Expected grip capacities from the map; None checks none (a bare wall)."""
+        self.loads = ChainLoadModel(description, self._controller.compliance_rad_per_nm,
+                                    self.predictor.gravity_world)
+        """How the stance shares the load (the robot's own compliance model)."""
+        self._released: tuple[PlannerState, str, GripLoads] | None = None
+
+    def stance_loads(
+        self, state: PlannerState, stance: list[str], q_by_limb: dict[str, FloatArray],
+        goals_by_limb: dict[str, FloatArray], T_guess: FloatArray | None = None,
+    ) -> tuple[GripLoads, dict[str, FloatArray]]:
+        """Loads of ``stance`` gripping where ``state`` puts its feet, the joints springing
+        about ``goals_by_limb``; the other limbs hang at ``q_by_limb``. Also the feet [m, W]."""
+        anchors = self.loads.feet_world(state.T_world_base, state.q_by_limb(self.description),
+                                        stance)
+        loads = self.loads.settle(state.T_world_base if T_guess is None else T_guess,
+                                  goals_by_limb, anchors, q_by_limb)
+        return loads, {name: foot for name, (foot, _) in anchors.items()}
+
+    def released_loads(self, state: PlannerState, limb: str) -> GripLoads:
+        """The loads of the grips left once ``limb`` lets go of ``state`` (remembered for the
+        last state asked about, since every candidate foothold starts from it)."""
+        cached = self._released
+        if cached is not None and cached[0] is state and cached[1] == limb:
+            return cached[2]
+        stance = [name for name in state.holding if name != limb]
+        loads, _ = self.stance_loads(state, stance, state.q_by_limb(self.description),
+                                     state.goals_by_limb(self.description))
+        self._released = (state, limb, loads)
+        return loads
+
+    def release_overload(self, state: PlannerState, limb: str) -> str:
+        """Why letting go of ``limb`` would overload a grip left, or ``""``."""
+        if self.capacity is None:
+            return ""
+        stance = [name for name in state.holding if name != limb]
+        if not stance:
+            return ""
+        loads = self.released_loads(state, limb)
+        feet = self.loads.feet_world(state.T_world_base, state.q_by_limb(self.description),
+                                     stance)
+        return self.capacity.overload(loads, {n: f for n, (f, _) in feet.items()},
+                                      f"once {limb} lets go")
+
+    def sag_goal(self, state: PlannerState, limb: str, q: FloatArray) -> FloatArray:
+        """The goal the controller sends a free ``limb`` to put it at ``q``: its sag
+        feed-forward (``robot.control._sag``) added."""
+        gravity_base = state.T_world_base[:3, :3].T @ np.asarray(self.predictor.gravity_world)
+        offset = free_limb_sag_offset(self.description, limb,
+                                      self._controller.compliance_rad_per_nm, gravity_base)
+        return np.asarray(q, dtype=float) + offset(np.asarray(q, dtype=float))
 
     @property
     def limits(self) -> object:
@@ -153,12 +208,18 @@ class StepChecks:
         stability_after = self.predictor.margin_m(
             after.T_world_base, after.q_by_limb(self.description), [*stance, limb]
         )
-        if self.capacity is not None and result.accepted:
-            q_after = after.q_by_limb(self.description)
-            feet = self.predictor.feet_world(after.T_world_base, q_after, stance)
-            why = self.capacity.overload(
-                self.description, after.T_world_base, feet_world=feet, q_by_limb=q_after,
-                gravity_world=self.predictor.gravity_world, situation=f"while {limb} swings")
+        loads: GripLoads | None = None
+        if self.capacity is not None and result.accepted and stance:
+            why = self.release_overload(state, limb)
+            if not why:
+                released_loads = self.released_loads(state, limb)
+                q_end = state.q_by_limb(self.description)
+                q_end.update(released_loads.q)
+                q_end[limb] = np.asarray(plan.q_goal, dtype=float)
+                loads, feet = self.stance_loads(state, stance, q_end,
+                                                state.goals_by_limb(self.description),
+                                                released_loads.T_world_base)
+                why = self.capacity.overload(loads, feet, f"with {limb} at its foothold")
             if why:
                 result = CommandResult.refuse("stability", why)
         return SwingCheck(
@@ -168,6 +229,7 @@ class StepChecks:
             stability_after,
             dict(plan.torque_margins_nm),
             float(sum(path.duration_s for _, path in plan.segments)),
+            loads,
         )
 
     def base_move(self, state: PlannerState, displacement_world: FloatArray) -> BaseCheck:
@@ -188,15 +250,29 @@ class StepChecks:
         torques = self.predictor.torques_nm(plan.T_world_base_final, plan.q_final, stance)
         margins = self.predictor.margins_nm(torques)
         stability = self.predictor.margin_m(plan.T_world_base_final, plan.q_final, stance)
+        settled_T, settled_q = plan.T_world_base_final, dict(plan.q_final)
         if self.capacity is not None:
-            feet = self.predictor.feet_world(plan.T_world_base_final, plan.q_final, stance)
-            why = self.capacity.overload(
-                self.description, plan.T_world_base_final, feet_world=feet,
-                q_by_limb=plan.q_final, gravity_world=self.predictor.gravity_world,
-                situation="after the base move")
-            if why:
-                return BaseCheck(CommandResult.refuse("stability", why))
+            # the grips at the start, the middle and the end of the move: the goals follow
+            # the path (from the measured angles: a base move drops the old preloads)
+            duration = plan.path.duration_s
+            q_now = state.q_by_limb(self.description)
+            guess = state.T_world_base
+            for fraction, when in ((0.0, "as the base move starts"),
+                                   (0.5, "half way through the base move"),
+                                   (1.0, "after the base move")):
+                goals = self._path_goals(plan.joints, plan.path.sample(fraction * duration)[0])
+                loads, feet = self.stance_loads(state, stance, q_now, goals, guess)
+                why = self.capacity.overload(loads, feet, when)
+                if why:
+                    return BaseCheck(CommandResult.refuse("stability", why))
+                guess, q_now = loads.T_world_base, {**q_now, **loads.q}
+            settled_T, settled_q = guess, q_now
         return BaseCheck(
-            result, plan.T_world_base_final, dict(plan.q_final), stability,
-            min(margins.values()), plan.path.duration_s,
+            result, settled_T, settled_q, stability,
+            min(margins.values()), plan.path.duration_s, dict(plan.q_final),
         )
+
+    def _path_goals(self, joints: tuple[str, ...], q: FloatArray) -> dict[str, FloatArray]:
+        by_name = dict(zip(joints, np.asarray(q, dtype=float).tolist(), strict=True))
+        return {limb: np.array([by_name[j] for j in self.description.limb(limb).joint_names])
+                for limb in LIMB_NAMES}

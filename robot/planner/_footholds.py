@@ -160,6 +160,9 @@ def suggest_footholds(
         release = checks.release(state, limb)
         if not release.accepted:
             return Suggestions(limb, (), f"{limb} cannot let go: {release.message}", target_t)
+        overload = checks.release_overload(state, limb)
+        if overload:
+            return Suggestions(limb, (), f"{limb} cannot let go: {overload}", target_t)
     if len(holds) == 0:
         return Suggestions(limb, (), "the terrain has no graspable hold at all", target_t)
     near = holds.near(target, params.search_radius_m)

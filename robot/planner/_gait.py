@@ -251,16 +251,27 @@ class ClimbPlanner:
 
     # ---- whole plans ----------------------------------------------------------------------
     def apply(self, state: PlannerState, step: PlanStep) -> PlannerState:
-        """The state predicted after ``step`` (a swing grips at its goal; a base move ends)."""
+        """The state predicted after ``step`` (a swing grips at its goal, the stance settled
+        as the chain model says; a base move ends with the limbs settled about its goals)."""
         if step.kind == "swing":
             assert step.limb is not None and step.q_goal is not None
-            return state.with_limb(self.description, step.limb, np.array(step.q_goal),
-                                   "verified")  # the plan assumes its pull test passes
+            q_goal = np.array(step.q_goal)
+            goal = self.checks.sag_goal(state, step.limb, q_goal)
+            check = self.checks.swing(state, step.limb, np.array(step.point_world),
+                                      np.array(step.normal_world))
+            after = state
+            if check.loads is not None:
+                after = state.with_base(self.description, check.loads.T_world_base,
+                                        {n: q for n, q in check.loads.q.items()
+                                         if n in state.holding and n != step.limb})
+            return after.with_limb(self.description, step.limb, q_goal, "verified",
+                                   goal)  # the plan assumes its pull test passes
         assert step.displacement_world is not None
-        check = self.checks.base_move(state, np.array(step.displacement_world))
-        if not check.result.accepted or check.T_world_base is None:
-            raise ValueError(f"the base move no longer passes the checks: {check.result.message}")
-        return state.with_base(self.description, check.T_world_base, check.q_by_limb)
+        base = self.checks.base_move(state, np.array(step.displacement_world))
+        if not base.result.accepted or base.T_world_base is None:
+            raise ValueError(f"the base move no longer passes the checks: {base.result.message}")
+        return state.with_base(self.description, base.T_world_base, base.q_by_limb,
+                               base.goals_by_limb or None)
 
     def plan(self, state: PlannerState, goal: ClimbGoal, max_steps: int = 10) -> Plan:
         """Up to ``max_steps`` steps from ``state`` towards ``goal`` (module docstring)."""
