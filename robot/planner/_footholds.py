@@ -46,6 +46,7 @@ class PlannerParams:
     min_base_step_m : shortest base move worth making [m].
     max_lag_m : a base move may leave no foot further than this behind its target [m].
     full_checks : screened candidates per limb that get the full checks.
+    side_steps_m : sideways base moves tried, in order, when a limb has no hold ahead [m].
     """
 
     lead_m: float = 0.03
@@ -55,6 +56,7 @@ class PlannerParams:
     min_base_step_m: float = 0.008
     max_lag_m: float = 0.15
     full_checks: int = 6
+    side_steps_m: tuple[float, ...] = (0.03, 0.06)
 
     def __post_init__(self) -> None:
         for name in ("lead_m", "search_radius_m", "min_step_m", "max_base_step_m",
@@ -64,6 +66,10 @@ class PlannerParams:
                 raise ValueError(f"{name} must be in (0, 0.5] m, got {value!r}")
         if self.min_base_step_m > self.max_base_step_m:
             raise ValueError("min_base_step_m must not exceed max_base_step_m")
+        if not all(math.isfinite(v) and 0.0 < v <= 0.2 for v in self.side_steps_m) or \
+                len(self.side_steps_m) > 4:
+            raise ValueError(f"side_steps_m must be at most 4 moves in (0, 0.2] m, got "
+                             f"{self.side_steps_m!r}")
         if not 1 <= self.full_checks <= 50:
             raise ValueError(f"full_checks must be 1..50, got {self.full_checks!r}")
 
@@ -165,7 +171,11 @@ def suggest_footholds(
             return Suggestions(limb, (), f"{limb} cannot let go: {overload}", target_t)
     if len(holds) == 0:
         return Suggestions(limb, (), "the terrain has no graspable hold at all", target_t)
-    near = holds.near(target, params.search_radius_m)
+    here = foot_world(description, state, limb)
+    # near the target, and between the foot and its target (a limb far behind may reach no
+    # hold around its target, but one on the way)
+    near = np.union1d(holds.near(target, params.search_radius_m),
+                      holds.near(0.5 * (here + target), params.search_radius_m))
     if near.size == 0:
         return Suggestions(
             limb, (), f"no graspable hold within {100 * params.search_radius_m:.0f} cm of "
@@ -178,7 +188,6 @@ def suggest_footholds(
     normal_base = rotation.T @ normal_world
     limb_description = description.limb(limb)
     lower, upper = limb_description.lower_rad, limb_description.upper_rad
-    here = foot_world(description, state, limb)
     screened: list[tuple[float, int, FloatArray, float, float]] = []
     unreachable = 0
     avoid = np.asarray(avoid_world, dtype=float).reshape(-1, 3)

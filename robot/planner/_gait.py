@@ -189,6 +189,7 @@ class ClimbPlanner:
         reasons: list[str] = []
         behind = sorted((limb for limb in LIMB_NAMES if lags[limb] >= self.params.min_step_m),
                         key=lambda limb: -lags[limb])
+        stuck: list[str] = []
         for limb in behind:
             found = suggest_footholds(
                 self.description, self.checks, self.holds, state=state, limb=limb,
@@ -199,10 +200,25 @@ class ClimbPlanner:
                 why = f"{limb} is {100 * lags[limb]:.1f} cm behind its place"
                 return StepDecision(self._swing_step(found, why), remaining_m=remaining)
             reasons.append(found.reason)
+            stuck.append(limb)
+        # a limb far behind with no hold ahead: shift the base sideways so one comes in reach
+        # before moving on (going on would leave it further behind, then nothing can move)
+        far = [limb for limb in stuck if lags[limb] >= 0.5 * self.params.max_lag_m]
+        if far:
+            side = self._side_step(state, direction, far[0], avoid_world)
+            if isinstance(side, PlanStep):
+                return StepDecision(side, remaining_m=remaining)
         base = self._base_step(state, direction, remaining, lags)
         if isinstance(base, PlanStep):
             return StepDecision(base, remaining_m=remaining)
         reasons.append(base)
+        if stuck and not far:
+            side = self._side_step(state, direction, stuck[0], avoid_world)
+            if isinstance(side, PlanStep):
+                return StepDecision(side, remaining_m=remaining)
+            reasons.append(side)
+        elif far:
+            reasons.append(f"no sideways base move brings a hold ahead within {far[0]}'s reach")
         return StepDecision(None, reason="no step possible: " + "; ".join(reasons),
                             remaining_m=remaining)
 
@@ -248,6 +264,44 @@ class ClimbPlanner:
                 )
             last = check.result.message
         return f"the base cannot move even {100 * params.min_base_step_m:.1f} cm: {last}"
+
+    def _side_step(
+        self, state: PlannerState, direction: FloatArray, limb: str,
+        avoid_world: tuple[tuple[float, float, float], ...],
+    ) -> PlanStep | str:
+        """A sideways base move (across ``direction``, in the wall plane) after which ``limb``
+        has a foothold ahead, or why there is none. The side of the limb is tried first."""
+        T = state.T_world_base
+        across = np.cross(T[:3, 2], direction)
+        across = across / max(float(np.linalg.norm(across)), 1e-12)
+        foot_side = float((foot_world(self.description, state, limb) - T[:3, 3]) @ across)
+        sides = (1.0, -1.0) if foot_side >= 0 else (-1.0, 1.0)
+        for distance in self.params.side_steps_m:
+            for sign in sides:
+                displacement = sign * distance * across
+                check = self.checks.base_move(state, displacement)
+                if not check.result.accepted or check.T_world_base is None:
+                    continue
+                after = state.with_base(self.description, check.T_world_base, check.q_by_limb,
+                                        check.goals_by_limb or None)
+                found = suggest_footholds(
+                    self.description, self.checks, self.holds, state=after, limb=limb,
+                    direction=direction, params=self.params, count=1,
+                    require_progress_m=0.5 * self.params.min_step_m, avoid_world=avoid_world)
+                if not found.options:
+                    continue
+                return PlanStep(
+                    kind="base", limb=None, point_world=None, normal_world=None,
+                    displacement_world=tuple(float(v) for v in displacement),  # type: ignore[arg-type]
+                    stability_margin_m=check.stability_margin_m,
+                    stability_after_m=check.stability_margin_m,
+                    min_torque_margin_nm=check.min_torque_margin_nm, graspability=None,
+                    duration_s=check.duration_s,
+                    why=f"{limb} has no hold ahead: the base moves {100 * distance:.1f} cm "
+                        "sideways to bring one in reach",
+                    q_goal=None,
+                )
+        return f"no sideways base move brings a hold ahead within {limb}'s reach"
 
     # ---- whole plans ----------------------------------------------------------------------
     def apply(self, state: PlannerState, step: PlanStep) -> PlannerState:
