@@ -5,8 +5,11 @@ and the robot climbs ``--up`` m from 0.4 m above its foot with the planner, in v
 (the same checks, the emulated servos and the climbing model, no bus). Prints, per seed, the
 JSON report's figures, then the success rate, metres per hour of simulated time, operator
 actions per metre, the smallest margins seen and why the failures stopped; and the time to
-plan ten steps from the start stance. Goals (issue 12): >= 95 % of seeds reach 2 m on 3 m
-walls with no falls and no overload faults; a ten-step plan in under a second.
+plan ten steps from the start stance, and the planner's time per step of the climbs (each
+``next_step`` call, process CPU and wall clock) beside the host's load average (other work on
+the machine stretches the wall clock, not the CPU time). Goals (issue 12): >= 95 % of seeds
+reach 2 m on 3 m walls with no falls and no overload faults; a ten-step plan in under a
+second.
 
     .venv/bin/python bench/climb.py [--seeds 0-9] [--height 3] [--up 2]
 """
@@ -16,8 +19,10 @@ from __future__ import annotations
 import argparse
 import collections
 import json
+import os
 import statistics
 import time
+from typing import Any
 
 import graspability
 from app.climb import climb_fast
@@ -44,6 +49,22 @@ def _start_state(description: object, world: ClimbingModel) -> PlannerState:
                         {limb.name: "gripped" for limb in world.description.limbs})
 
 
+class _TimedPlanner:
+    """The planner with each ``next_step`` timed (wall and this process's CPU) [s]."""
+
+    def __init__(self, planner: ClimbPlanner) -> None:
+        self.planner = planner
+        self.wall_s: list[float] = []
+        self.cpu_s: list[float] = []
+
+    def next_step(self, *args: Any, **kwargs: Any) -> Any:
+        wall, cpu = time.perf_counter(), time.process_time()
+        decision = self.planner.next_step(*args, **kwargs)
+        self.wall_s.append(time.perf_counter() - wall)
+        self.cpu_s.append(time.process_time() - cpu)
+        return decision
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", default="0-4")
@@ -54,6 +75,9 @@ def main() -> None:
     description = load_robot_description()
     reports = []
     plan_times: list[float] = []
+    step_wall: list[float] = []
+    step_cpu: list[float] = []
+    loads: list[float] = []
     for seed in _seeds(args.seeds):
         started = time.perf_counter()
         points = graspability.synthetic_test_field(seed=seed, width_m=1.5, height_m=args.height)
@@ -67,12 +91,19 @@ def main() -> None:
         t0 = time.perf_counter()
         plan = planner.plan(state, ClimbGoal.up_by(state.T_world_base, args.up), max_steps=10)
         plan_times.append(time.perf_counter() - t0)
+        timed = _TimedPlanner(planner)
         report = climb_fast(description, terrain, up_m=args.up, start_on_wall_m=start,
-                            max_steps=args.max_steps, planner=planner).as_json()
+                            max_steps=args.max_steps,
+                            planner=timed).as_json()  # type: ignore[arg-type]
         report["seed"] = seed
+        loads.append(os.getloadavg()[0])
+        step_wall.extend(timed.wall_s)
+        step_cpu.extend(timed.cpu_s)
         reports.append(report)
         print(f"seed {seed}: wall {scored_s:.1f} s, 10-step plan {plan_times[-1]:.2f} s "
-              f"({len(plan.steps)} steps), climb {json.dumps(report)}", flush=True)
+              f"({len(plan.steps)} steps), per step median {statistics.median(timed.wall_s):.2f} s"
+              f" max {max(timed.wall_s):.2f} s (load {loads[-1]:.1f}), climb "
+              f"{json.dumps(report)}", flush=True)
     reached = [r for r in reports if r["reached"]]
     sim_h = sum(r["sim_seconds"] for r in reports) / 3600.0
     climbed = sum(r["climbed_m"] for r in reports)
@@ -92,6 +123,12 @@ def main() -> None:
     print(f"wall time per seed: median {statistics.median(r['wall_seconds'] for r in reports):.0f}"
           f" s; 10-step plan: median {statistics.median(plan_times):.2f} s, "
           f"max {max(plan_times):.2f} s")
+    p90 = sorted(step_wall)[int(0.9 * len(step_wall))]
+    print(f"planner per step ({len(step_wall)} decisions): wall median "
+          f"{statistics.median(step_wall):.2f} s, p90 {p90:.2f} s, max {max(step_wall):.2f} s; "
+          f"CPU median {statistics.median(step_cpu):.2f} s, max "
+          f"{max(step_cpu):.2f} s; host load average (1 min) {min(loads):.1f}-{max(loads):.1f} "
+          f"on {os.cpu_count()} CPUs")
     why = collections.Counter(r["stopped_because"] for r in reports if not r["reached"])
     for reason, count in why.most_common():
         print(f"  stopped short x{count}: {reason}")

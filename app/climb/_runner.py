@@ -81,6 +81,11 @@ class StepRunner:
         if state.faults:
             names = ", ".join(f"{n} ({', '.join(f)})" for n, f in sorted(state.faults.items()))
             return RunnerStatus("fault", self.phase, f"fault on {names}")
+        lost = sorted(name for name, limb_state in state.limbs.items()
+                      if limb_state.grip == "slipped" and name != self.step.limb)
+        if lost:  # a grip that carries the robot let go: nothing else happens until it is seen to
+            return RunnerStatus("slip", self.phase, f"{', '.join(lost)} lost the grip during "
+                                f"the {self.phase} ({state.last_event or 'a slip'})")
         while self._phase < len(self._plan):
             name, command = self._plan[self._phase]
             if command is not None:

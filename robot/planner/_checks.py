@@ -99,6 +99,16 @@ class StepChecks:
                                     self.predictor.gravity_world)
         """How the stance shares the load (the robot's own compliance model)."""
         self._released: tuple[PlannerState, str, GripLoads] | None = None
+        self._memo_state: PlannerState | None = None
+        self._memo: dict[tuple[object, ...], SwingCheck | BaseCheck] = {}
+
+    def _remembered(self, state: PlannerState, key: tuple[object, ...]
+                    ) -> SwingCheck | BaseCheck | None:
+        """A check already made from this very ``state`` (a plan checks a step when it
+        chooses it and again when it predicts its outcome); the memory holds one state."""
+        if state is not self._memo_state:
+            self._memo_state, self._memo = state, {}
+        return self._memo.get(key)
 
     def stance_loads(
         self, state: PlannerState, stance: list[str], q_by_limb: dict[str, FloatArray],
@@ -186,6 +196,18 @@ class StepChecks:
 
         ``state`` is the stance before the release; the limb's grip is taken as open.
         """
+        key = ("swing", limb, *np.asarray(point_world, dtype=float).tolist(),
+               *np.asarray(normal_world, dtype=float).tolist())
+        known = self._remembered(state, key)
+        if isinstance(known, SwingCheck):
+            return known
+        check = self._swing(state, limb, point_world, normal_world)
+        self._memo[key] = check
+        return check
+
+    def _swing(
+        self, state: PlannerState, limb: str, point_world: FloatArray, normal_world: FloatArray
+    ) -> SwingCheck:
         released = state.with_limb(
             self.description, limb, state.limb_q(self.description, limb), "open"
         )
@@ -234,6 +256,15 @@ class StepChecks:
 
     def base_move(self, state: PlannerState, displacement_world: FloatArray) -> BaseCheck:
         """Would ``MoveBase(displacement_world)`` [m, W] be accepted, and where would it end?"""
+        key = ("base", *np.asarray(displacement_world, dtype=float).tolist())
+        known = self._remembered(state, key)
+        if isinstance(known, BaseCheck):
+            return known
+        check = self._base_move(state, displacement_world)
+        self._memo[key] = check
+        return check
+
+    def _base_move(self, state: PlannerState, displacement_world: FloatArray) -> BaseCheck:
         self._reset()
         view = self._view(state)
         controller = self._controller
