@@ -25,7 +25,7 @@ import time
 from typing import Any
 
 import graspability
-from app.climb import climb_fast
+from app.climb import climb_fast, placeable_start
 from app.server._terrain import assess_from_viewpoint
 from robot import load_robot_description
 from robot.planner import ClimbGoal, ClimbPlanner, PlannerState
@@ -84,7 +84,7 @@ def main() -> None:
         viewpoint = graspability.synthetic_scan_origin(width_m=1.5, height_m=args.height)
         terrain = assess_from_viewpoint(points, "limbero", viewpoint)
         scored_s = time.perf_counter() - started
-        start = (0.0, -0.5 * args.height + 0.4)
+        start = placeable_start(description, terrain, (0.0, -0.5 * args.height + 0.4))
         planner = ClimbPlanner(description, terrain)
         world = ClimbingModel(description, terrain=terrain, start_on_wall_m=start)
         state = _start_state(description, world)

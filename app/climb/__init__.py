@@ -7,7 +7,7 @@ commands in the same order an operator would give. Start at ``_fast_climb.py``.
 """
 
 from app.climb._fast import FastRobot
-from app.climb._fast_climb import climb_fast
+from app.climb._fast_climb import climb_fast, placeable_start
 from app.climb._report import REPORT_KEYS, ClimbReport
 from app.climb._runner import RunnerStatus, StepRunner, min_joint_torque_margin_nm
 
@@ -19,4 +19,5 @@ __all__ = [
     "StepRunner",
     "climb_fast",
     "min_joint_torque_margin_nm",
+    "placeable_start",
 ]

@@ -4,7 +4,8 @@
 the robot's checks against the simulated world in virtual time (no bus), as fast as the CPU
 allows; ``--sim`` runs the same loop on the real-time stack (control loop, bus thread, the
 real SDK on the emulated chain). Without ``--terrain`` the wall is the synthetic test field,
-``--up`` + 1 m tall, and the robot starts 0.4 m above its foot. Exit status: 0 when the goal
+``--up`` + 1 m tall, and the robot starts 0.4 m above its foot (or up to 0.2 m aside or 0.1 m
+higher, the first place where all four feet are on holds). Exit status: 0 when the goal
 was reached, 1 when the climb stopped short, 2 on bad arguments (one line on stderr).
 """
 
@@ -120,6 +121,13 @@ def run(args: argparse.Namespace) -> int:
         return _fail(str(exc))
     description = load_robot_description()
     planner = ClimbPlanner(description, terrain)
+    if args.terrain is None and args.start is None:  # put down where the start stance holds
+        from app.climb._fast_climb import placeable_start  # noqa: PLC0415
+
+        try:
+            start = placeable_start(description, terrain, start, incline_deg=args.incline)
+        except RobotError as exc:
+            return _fail(f"cannot place the robot: {exc}")
     try:
         if args.fast:
             from app.climb._fast_climb import climb_fast  # noqa: PLC0415

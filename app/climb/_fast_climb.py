@@ -17,6 +17,7 @@ from app.climb._report import ClimbReport
 from app.climb._runner import StepRunner, min_joint_torque_margin_nm
 from robot._description import RobotDescription
 from robot.control import CommandResult, RobotState
+from robot.errors import RobotError
 from robot.planner import ClimbGoal, ClimbPlanner, state_from_robot, up_slope
 from robot.sim import ClimbingModel
 
@@ -41,6 +42,34 @@ class ClimbingRobot(Protocol):
 
     def advance(self, seconds: float) -> None:
         """Let ``seconds`` of (simulated or real) time pass."""
+
+
+START_SHIFTS_M: tuple[tuple[float, float], ...] = (
+    (0.0, 0.0), (0.1, 0.0), (-0.1, 0.0), (0.0, 0.05), (0.2, 0.0), (-0.2, 0.0), (0.1, 0.05),
+    (-0.1, 0.05), (0.0, 0.1),
+)
+"""Shifts [m] (along x, up-slope) of a synthetic wall's start tried in order until every foot
+of the start stance is on a hold (the way an operator puts the robot down on the field)."""
+
+
+def placeable_start(
+    description: RobotDescription, terrain: Any, start_on_wall_m: tuple[float, float],
+    *, incline_deg: float = 60.0,
+) -> tuple[float, float]:
+    """The first start near ``start_on_wall_m`` [m] (:data:`START_SHIFTS_M`) where the world
+    can place the robot on holds; ``RobotError`` (the first refusal's words) when none."""
+    first: RobotError | None = None
+    for ds, dt in START_SHIFTS_M:
+        start = (start_on_wall_m[0] + ds, start_on_wall_m[1] + dt)
+        try:
+            ClimbingModel(description, terrain=terrain, incline_deg=incline_deg,
+                          start_on_wall_m=start)
+        except RobotError as exc:
+            first = first or exc
+            continue
+        return start
+    assert first is not None
+    raise first
 
 
 def climb_fast(

@@ -212,6 +212,9 @@ class ClimbPlanner:
         if isinstance(base, PlanStep):
             return StepDecision(base, remaining_m=remaining)
         reasons.append(base)
+        moved = self._repositioning_step(state, direction, avoid_world)
+        if moved is not None:
+            return StepDecision(moved, remaining_m=remaining)
         if stuck and not far:
             side = self._side_step(state, direction, stuck[0], avoid_world)
             if isinstance(side, PlanStep):
@@ -264,6 +267,40 @@ class ClimbPlanner:
                 )
             last = check.result.message
         return f"the base cannot move even {100 * params.min_base_step_m:.1f} cm: {last}"
+
+    def _repositioning_step(
+        self, state: PlannerState, direction: FloatArray,
+        avoid_world: tuple[tuple[float, float, float], ...],
+    ) -> PlanStep | None:
+        """When the base cannot move: a limb far from its place in any direction (stretched
+        sideways or out of reach of the next base move) steps closer to it, the furthest
+        first; None when none can."""
+        T = state.T_world_base
+        outward = T[:3, 2]
+
+        def off_place(limb: str, point: FloatArray) -> float:
+            target = limb_target(self.description, self._nominal[limb], state, direction,
+                                 self.params.lead_m)
+            planar = point - target
+            return float(np.linalg.norm(planar - float(planar @ outward) * outward))
+
+        distances = {limb: off_place(limb, foot_world(self.description, state, limb))
+                     for limb in LIMB_NAMES}
+        for limb in sorted(LIMB_NAMES, key=lambda name: -distances[name]):
+            if distances[limb] < self.params.min_step_m:
+                break
+            found = suggest_footholds(self.description, self.checks, self.holds, state=state,
+                                      limb=limb, direction=direction, params=self.params,
+                                      count=3, avoid_world=avoid_world)
+            closer = [option for option in found.options
+                      if off_place(limb, np.array(option.point_world))
+                      <= distances[limb] - 0.5 * self.params.min_step_m]
+            if closer:
+                chosen = Suggestions(limb, (closer[0],), "", found.target_world)
+                return self._swing_step(chosen, f"the base cannot move: {limb}, "
+                                        f"{100 * distances[limb]:.1f} cm off its place, "
+                                        "steps closer to it")
+        return None
 
     def _side_step(
         self, state: PlannerState, direction: FloatArray, limb: str,

@@ -49,10 +49,7 @@ def _foothold_candidates(server: RunningServer, foot: np.ndarray) -> list[np.nda
 
 @pytest.mark.slow
 @pytest.mark.parametrize("wall", [
-    pytest.param("flat", marks=pytest.mark.xfail(strict=False, reason=(
-        "on the compliant world the swing foot lands ~12 mm off in the wall plane (no sag "
-        "feed-forward yet) and the pull test, tuned before the compliant chain, reads the "
-        "settling as 'the foot slid' (8 mm for a 2 mm goal): the grip is not verified"))),
+    "flat",
     "synthetic field",
 ])
 def test_scripted_client_climbs_one_step(server_factory: Callable[..., RunningServer],
