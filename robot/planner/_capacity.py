@@ -11,7 +11,12 @@ The planner refuses a step whose predicted grip loads come within ``load_margin`
 a hold's capacity, force or tilting moment. The loads are predicted the way the stance really
 shares them, by stiffness (:mod:`robot.planner._chain_load`: the compliant servos, the goals
 the robot commanded, its kinematics), not by least norm: the newest grip carries almost
-nothing until the base sags onto it, an old one much more than an even share.
+nothing until the base sags onto it, an old one much more than an even share. A hold is
+rated by the poorest spot within ``placement_error_m`` (5 mm) of where the estimate puts the
+foot: a foot lands a few millimetres from where it was sent, and off a rock's top the
+bearing, so the capacity, falls steeply (seed 5: a foot 2.5 mm off its aim held 57 N and
+slipped at 62 N). A new hold must be rated for at least half the robot's weight
+(``min_hold_fraction``), or it could not take its share when another limb lets go.
 """
 
 from __future__ import annotations
@@ -34,7 +39,8 @@ class GripCapacityMap:
     """Expected holding force [N] and moment [N·m] of a grip at a point of the map."""
 
     def __init__(self, description: RobotDescription, terrain: Any, *,
-                 bearing_depth_m: float = 0.008, load_margin: float = 0.2) -> None:
+                 bearing_depth_m: float = 0.008, load_margin: float = 0.2,
+                 placement_error_m: float = 0.005, min_hold_fraction: float = 0.5) -> None:
         if not 0.0 <= load_margin < 1.0:
             raise ValueError(f"load_margin must be in [0, 1), got {load_margin!r}")
         points = np.asarray(terrain.points_input, dtype=float)
@@ -49,7 +55,15 @@ class GripCapacityMap:
         self.bearing_depth_m = bearing_depth_m
         self.force_n = description.gripper.holding_force_n
         self.moment_nm = description.gripper.holding_moment_nm
+        if not 0.0 <= placement_error_m <= 0.05:
+            raise ValueError(f"placement_error_m must be in [0, 0.05] m, got "
+                             f"{placement_error_m!r}")
         self.load_margin = load_margin
+        self.min_hold_n = min_hold_fraction * description.total_mass_kg * 9.81
+        """The least force capacity [N] a new hold is chosen with."""
+        self.placement_error_m = placement_error_m
+        """How far [m] a foot may be from where the estimate puts it: a hold is rated by the
+        poorest spot within this of the foot (capacity falls steeply off a rock's top)."""
         """A grip may be loaded to ``1 - load_margin`` of its expected capacity."""
 
     def at(self, foot_world: ArrayLike) -> tuple[float, float, float, float]:
@@ -65,6 +79,31 @@ class GripCapacityMap:
         return (self.force_n * quality * bearing, self.moment_nm * quality * bearing, score,
                 bearing)
 
+    def at_worst(self, foot_world: ArrayLike) -> tuple[float, float, float, float]:
+        """:meth:`at` at the poorest of the foot and eight spots ``placement_error_m`` around
+        it in the wall plane (by force capacity)."""
+        foot = np.asarray(foot_world, dtype=float)
+        worst = self.at(foot)
+        radius = self.placement_error_m
+        if radius <= 0.0:
+            return worst
+        for angle in np.linspace(0.0, 2.0 * math.pi, 8, endpoint=False).tolist():
+            spot = foot + radius * (math.cos(angle) * self.axes[:, 0]
+                                    + math.sin(angle) * self.axes[:, 1])
+            rated = self.at(spot)
+            if rated[0] < worst[0]:
+                worst = rated
+        return worst
+
+    def too_weak(self, foot_world: ArrayLike) -> str:
+        """Why a new hold at ``foot_world`` is too weak to stand on, or ``""``."""
+        force, _, score, bearing = self.at_worst(foot_world)
+        if force >= self.min_hold_n:
+            return ""
+        return (f"the hold (score {score:.0f}, bearing {100 * bearing:.0f} %) is rated "
+                f"{force:.0f} N within {1000 * self.placement_error_m:.0f} mm of it, under the "
+                f"{self.min_hold_n:.0f} N (half the robot's weight) a new grip needs")
+
     def overload(
         self, loads: GripLoads, feet_world: Mapping[str, FloatArray], situation: str
     ) -> str:
@@ -74,7 +113,7 @@ class GripCapacityMap:
         worst_ratio = 0.0
         allowed = 1.0 - self.load_margin
         for limb in loads.foot_forces:
-            force_cap, moment_cap, score, bearing = self.at(feet_world[limb])
+            force_cap, moment_cap, score, bearing = self.at_worst(feet_world[limb])
             load, tilt = loads.load_n(limb), loads.tilt_nm(limb)
             ratios = (load / (allowed * force_cap) if force_cap > 0 else math.inf,
                       tilt / (allowed * moment_cap) if moment_cap > 0 else math.inf)

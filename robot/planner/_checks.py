@@ -232,7 +232,7 @@ class StepChecks:
         )
         loads: GripLoads | None = None
         if self.capacity is not None and result.accepted and stance:
-            why = self.release_overload(state, limb)
+            why = self.capacity.too_weak(point_world) or self.release_overload(state, limb)
             if not why:
                 released_loads = self.released_loads(state, limb)
                 q_end = state.q_by_limb(self.description)

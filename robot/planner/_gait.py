@@ -30,6 +30,7 @@ from robot._description import RobotDescription
 from robot.control._settings import ControlSettings
 from robot.control._terrain import KnownSurface
 from robot.control.commands import LIMB_NAMES
+from robot.kinematics import limb_chain
 from robot.planner._capacity import GripCapacityMap
 from robot.planner._checks import StepChecks
 from robot.planner._footholds import (
@@ -46,6 +47,8 @@ from robot.planner._state import PlannerState
 
 FloatArray = NDArray[np.float64]
 
+STRETCHED = 0.93
+"""A limb whose wrist is this share of its reach from the pitch1 axis is stretched."""
 MAX_PLAN_STEPS = 200
 """The longest plan computed at once (a bound on the work)."""
 
@@ -286,21 +289,40 @@ class ClimbPlanner:
 
         distances = {limb: off_place(limb, foot_world(self.description, state, limb))
                      for limb in LIMB_NAMES}
-        for limb in sorted(LIMB_NAMES, key=lambda name: -distances[name]):
-            if distances[limb] < self.params.min_step_m:
-                break
+        extension = {limb: self._extension(limb, state.limb_q(self.description, limb))
+                     for limb in LIMB_NAMES}
+        # a limb near the end of its reach blocks every base move first, then the furthest off
+        stretched = sorted((limb for limb in LIMB_NAMES if extension[limb] >= STRETCHED),
+                           key=lambda name: -extension[name])
+        others = sorted((limb for limb in LIMB_NAMES if limb not in stretched
+                         and distances[limb] >= self.params.min_step_m),
+                        key=lambda name: -distances[name])
+        for limb in [*stretched, *others]:
             found = suggest_footholds(self.description, self.checks, self.holds, state=state,
                                       limb=limb, direction=direction, params=self.params,
                                       count=3, avoid_world=avoid_world)
-            closer = [option for option in found.options
-                      if off_place(limb, np.array(option.point_world))
-                      <= distances[limb] - 0.5 * self.params.min_step_m]
+            if limb in stretched:
+                closer = [option for option in found.options
+                          if self._extension(limb, np.array(option.q_goal))
+                          <= extension[limb] - 0.03]
+                why = f"{limb} is at {100 * extension[limb]:.0f} % of its reach"
+            else:
+                closer = [option for option in found.options
+                          if off_place(limb, np.array(option.point_world))
+                          <= distances[limb] - 0.5 * self.params.min_step_m]
+                why = f"{limb}, {100 * distances[limb]:.1f} cm off its place,"
             if closer:
                 chosen = Suggestions(limb, (closer[0],), "", found.target_world)
-                return self._swing_step(chosen, f"the base cannot move: {limb}, "
-                                        f"{100 * distances[limb]:.1f} cm off its place, "
-                                        "steps closer to it")
+                return self._swing_step(chosen, f"the base cannot move: {why} steps closer "
+                                        "to it")
         return None
+
+    def _extension(self, limb: str, q: FloatArray) -> float:
+        """How far the wrist is from the pitch1 axis, as a share of thigh + shank."""
+        spec = self.description.limb(limb)
+        chain = limb_chain(spec, q)
+        reach = spec.geometry.thigh_m + spec.geometry.shank_m
+        return float(np.linalg.norm(chain.origins_in_base[3] - chain.origins_in_base[1])) / reach
 
     def _side_step(
         self, state: PlannerState, direction: FloatArray, limb: str,
