@@ -13,9 +13,10 @@ shares them, by stiffness (:mod:`robot.planner._chain_load`: the compliant servo
 the robot commanded, its kinematics), not by least norm: the newest grip carries almost
 nothing until the base sags onto it, an old one much more than an even share. A hold is
 rated by the poorest spot within ``placement_error_m`` (5 mm) of where the estimate puts the
-foot: a foot lands a few millimetres from where it was sent, and off a rock's top the
-bearing, so the capacity, falls steeply (seed 5: a foot 2.5 mm off its aim held 57 N and
-slipped at 62 N). A new hold must be rated for at least half the robot's weight
+foot, and within ``height_error_m`` (3 mm) deeper or higher: a foot lands a few millimetres
+from where it was sent, and off a rock's top the bearing, so the capacity, falls steeply
+(seed 5: a foot estimated 2.6 mm higher than it was held 57 N, not the 127 N rated there,
+and slipped at 62 N). A new hold must be rated for at least half the robot's weight
 (``min_hold_fraction``), or it could not take its share when another limb lets go.
 """
 
@@ -40,7 +41,8 @@ class GripCapacityMap:
 
     def __init__(self, description: RobotDescription, terrain: Any, *,
                  bearing_depth_m: float = 0.008, load_margin: float = 0.2,
-                 placement_error_m: float = 0.005, min_hold_fraction: float = 0.5) -> None:
+                 placement_error_m: float = 0.005, height_error_m: float = 0.003,
+                 min_hold_fraction: float = 0.5) -> None:
         if not 0.0 <= load_margin < 1.0:
             raise ValueError(f"load_margin must be in [0, 1), got {load_margin!r}")
         points = np.asarray(terrain.points_input, dtype=float)
@@ -55,9 +57,11 @@ class GripCapacityMap:
         self.bearing_depth_m = bearing_depth_m
         self.force_n = description.gripper.holding_force_n
         self.moment_nm = description.gripper.holding_moment_nm
-        if not 0.0 <= placement_error_m <= 0.05:
-            raise ValueError(f"placement_error_m must be in [0, 0.05] m, got "
-                             f"{placement_error_m!r}")
+        for name, value in (("placement_error_m", placement_error_m),
+                            ("height_error_m", height_error_m)):
+            if not 0.0 <= value <= 0.05:
+                raise ValueError(f"{name} must be in [0, 0.05] m, got {value!r}")
+        self.height_error_m = height_error_m
         self.load_margin = load_margin
         self.min_hold_n = min_hold_fraction * description.total_mass_kg * 9.81
         """The least force capacity [N] a new hold is chosen with."""
@@ -80,16 +84,20 @@ class GripCapacityMap:
                 bearing)
 
     def at_worst(self, foot_world: ArrayLike) -> tuple[float, float, float, float]:
-        """:meth:`at` at the poorest of the foot and eight spots ``placement_error_m`` around
-        it in the wall plane (by force capacity)."""
+        """:meth:`at` at the poorest (by force capacity) of the foot, eight spots
+        ``placement_error_m`` around it in the wall plane and two ``height_error_m`` in and out
+        of the wall (the bearing counts the rock within a few millimetres of the palm's height,
+        so a foot a little deeper or higher than estimated bears differently)."""
         foot = np.asarray(foot_world, dtype=float)
         worst = self.at(foot)
         radius = self.placement_error_m
-        if radius <= 0.0:
-            return worst
-        for angle in np.linspace(0.0, 2.0 * math.pi, 8, endpoint=False).tolist():
-            spot = foot + radius * (math.cos(angle) * self.axes[:, 0]
-                                    + math.sin(angle) * self.axes[:, 1])
+        spots = [foot + radius * (math.cos(angle) * self.axes[:, 0]
+                                  + math.sin(angle) * self.axes[:, 1])
+                 for angle in np.linspace(0.0, 2.0 * math.pi, 8, endpoint=False).tolist()
+                 if radius > 0.0]
+        spots += [foot + sign * self.height_error_m * self.normal for sign in (-1.0, 1.0)
+                  if self.height_error_m > 0.0]
+        for spot in spots:
             rated = self.at(spot)
             if rated[0] < worst[0]:
                 worst = rated

@@ -18,10 +18,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from robot._description import RobotDescription
+from robot._description import LimbDescription, RobotDescription
 from robot.control.commands import CommandResult
 from robot.errors import UnreachableError
-from robot.kinematics import limb_forward, limb_inverse
+from robot.kinematics import limb_chain, limb_forward, limb_inverse
 from robot.planner._checks import StepChecks, SwingCheck
 from robot.planner._holds import HoldMap
 from robot.planner._state import PlannerState
@@ -130,6 +130,14 @@ def limb_target(
     return np.asarray(T[:3, :3] @ nominal_base + T[:3, 3] + lead_m * direction, dtype=float)
 
 
+def limb_extension(limb: LimbDescription, q: FloatArray) -> float:
+    """How far the wrist is from the pitch1 axis at angles ``q`` (4,) [rad], as a share of
+    thigh + shank (1: the limb's full reach)."""
+    chain = limb_chain(limb, np.asarray(q, dtype=float))
+    reach = limb.geometry.thigh_m + limb.geometry.shank_m
+    return float(np.linalg.norm(chain.origins_in_base[3] - chain.origins_in_base[1])) / reach
+
+
 def _unit_clip(value: float, scale: float) -> float:
     if not math.isfinite(value):
         return 0.0
@@ -148,6 +156,7 @@ def suggest_footholds(
     count: int = 3,
     require_progress_m: float | None = None,
     avoid_world: tuple[tuple[float, float, float], ...] = (),
+    max_extension: float | None = None,
 ) -> Suggestions:
     """The ``count`` best feasible footholds for ``limb`` (see the module docstring).
 
@@ -201,6 +210,9 @@ def suggest_footholds(
         try:
             q = limb_inverse(limb_description, rotation.T @ (point - origin), normal_base)
         except UnreachableError:
+            unreachable += 1
+            continue
+        if max_extension is not None and limb_extension(limb_description, q) > max_extension:
             unreachable += 1
             continue
         reach = float(min(np.min(q - lower), np.min(upper - q)))

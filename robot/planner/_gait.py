@@ -30,13 +30,13 @@ from robot._description import RobotDescription
 from robot.control._settings import ControlSettings
 from robot.control._terrain import KnownSurface
 from robot.control.commands import LIMB_NAMES
-from robot.kinematics import limb_chain
 from robot.planner._capacity import GripCapacityMap
 from robot.planner._checks import StepChecks
 from robot.planner._footholds import (
     PlannerParams,
     Suggestions,
     foot_world,
+    limb_extension,
     limb_target,
     nominal_feet_base,
     suggest_footholds,
@@ -198,6 +198,7 @@ class ClimbPlanner:
                 self.description, self.checks, self.holds, state=state, limb=limb,
                 direction=direction, params=self.params, count=1,
                 require_progress_m=0.5 * self.params.min_step_m, avoid_world=avoid_world,
+                max_extension=STRETCHED,  # a stretched limb would block the next base move
             )
             if found.options:
                 why = f"{limb} is {100 * lags[limb]:.1f} cm behind its place"
@@ -318,11 +319,7 @@ class ClimbPlanner:
         return None
 
     def _extension(self, limb: str, q: FloatArray) -> float:
-        """How far the wrist is from the pitch1 axis, as a share of thigh + shank."""
-        spec = self.description.limb(limb)
-        chain = limb_chain(spec, q)
-        reach = spec.geometry.thigh_m + spec.geometry.shank_m
-        return float(np.linalg.norm(chain.origins_in_base[3] - chain.origins_in_base[1])) / reach
+        return limb_extension(self.description.limb(limb), q)
 
     def _side_step(
         self, state: PlannerState, direction: FloatArray, limb: str,
