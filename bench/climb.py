@@ -84,8 +84,9 @@ def main() -> None:
         viewpoint = graspability.synthetic_scan_origin(width_m=1.5, height_m=args.height)
         terrain = assess_from_viewpoint(points, "limbero", viewpoint)
         scored_s = time.perf_counter() - started
-        start = placeable_start(description, terrain, (0.0, -0.5 * args.height + 0.4))
         planner = ClimbPlanner(description, terrain)
+        start = placeable_start(description, terrain, (0.0, -0.5 * args.height + 0.4),
+                                planner=planner, up_m=args.up)
         world = ClimbingModel(description, terrain=terrain, start_on_wall_m=start)
         state = _start_state(description, world)
         t0 = time.perf_counter()

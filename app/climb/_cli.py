@@ -5,7 +5,8 @@ the robot's checks against the simulated world in virtual time (no bus), as fast
 allows; ``--sim`` runs the same loop on the real-time stack (control loop, bus thread, the
 real SDK on the emulated chain). Without ``--terrain`` the wall is the synthetic test field,
 ``--up`` + 1 m tall, and the robot starts 0.4 m above its foot (or up to 0.2 m aside or 0.1 m
-higher, the first place where all four feet are on holds). Exit status: 0 when the goal
+higher, the first place where all four feet are on holds and the planner has a first step).
+Exit status: 0 when the goal
 was reached, 1 when the climb stopped short, 2 on bad arguments (one line on stderr).
 """
 
@@ -125,7 +126,8 @@ def run(args: argparse.Namespace) -> int:
         from app.climb._fast_climb import placeable_start  # noqa: PLC0415
 
         try:
-            start = placeable_start(description, terrain, start, incline_deg=args.incline)
+            start = placeable_start(description, terrain, start, incline_deg=args.incline,
+                                    planner=planner, up_m=args.up)
         except RobotError as exc:
             return _fail(f"cannot place the robot: {exc}")
     try:

@@ -18,7 +18,7 @@ from app.climb._runner import StepRunner, min_joint_torque_margin_nm
 from robot._description import RobotDescription
 from robot.control import CommandResult, RobotState
 from robot.errors import RobotError
-from robot.planner import ClimbGoal, ClimbPlanner, state_from_robot, up_slope
+from robot.planner import ClimbGoal, ClimbPlanner, PlannerState, state_from_robot, up_slope
 from robot.sim import ClimbingModel
 
 logger = logging.getLogger(__name__)
@@ -52,21 +52,41 @@ START_SHIFTS_M: tuple[tuple[float, float], ...] = (
 of the start stance is on a hold (the way an operator puts the robot down on the field)."""
 
 
+def start_state(world: ClimbingModel) -> PlannerState:
+    """The stance the world put the robot down in, as the planner would see it once the
+    start-up pull tests verified every grip (the hand-placed pose; for choosing the start)."""
+    positions: dict[str, float] = {}
+    for limb in world.description.limbs:
+        positions.update(zip(limb.joint_names,
+                             world.start_joint_positions()[limb.name].tolist(), strict=True))
+        positions[limb.gripper_name] = world.description.gripper.closed_joint_rad
+    return PlannerState(world.base_pose_world(), positions,
+                        {limb.name: "verified" for limb in world.description.limbs})
+
+
 def placeable_start(
     description: RobotDescription, terrain: Any, start_on_wall_m: tuple[float, float],
-    *, incline_deg: float = 60.0,
+    *, incline_deg: float = 60.0, planner: ClimbPlanner | None = None, up_m: float = 0.3,
 ) -> tuple[float, float]:
     """The first start near ``start_on_wall_m`` [m] (:data:`START_SHIFTS_M`) where the world
-    can place the robot on holds; ``RobotError`` (the first refusal's words) when none."""
+    can place the robot on holds and, with ``planner``, where it has a first step towards
+    ``up_m`` (a start stance whose every release would overload a hold is put down elsewhere,
+    as an operator would); ``RobotError`` (the first refusal's words) when none."""
     first: RobotError | None = None
     for ds, dt in START_SHIFTS_M:
         start = (start_on_wall_m[0] + ds, start_on_wall_m[1] + dt)
         try:
-            ClimbingModel(description, terrain=terrain, incline_deg=incline_deg,
-                          start_on_wall_m=start)
+            world = ClimbingModel(description, terrain=terrain, incline_deg=incline_deg,
+                                  start_on_wall_m=start)
         except RobotError as exc:
             first = first or exc
             continue
+        if planner is not None:
+            state = start_state(world)
+            decision = planner.next_step(state, ClimbGoal.up_by(state.T_world_base, up_m))
+            if decision.step is None and not decision.reached:
+                first = first or RobotError(f"at {start}: {decision.reason}")
+                continue
         return start
     assert first is not None
     raise first

@@ -41,7 +41,7 @@ class GripCapacityMap:
 
     def __init__(self, description: RobotDescription, terrain: Any, *,
                  bearing_depth_m: float = 0.008, load_margin: float = 0.2,
-                 placement_error_m: float = 0.005, height_error_m: float = 0.003,
+                 placement_error_m: float = 0.003, height_error_m: float = 0.003,
                  min_hold_fraction: float = 0.5) -> None:
         if not 0.0 <= load_margin < 1.0:
             raise ValueError(f"load_margin must be in [0, 1), got {load_margin!r}")

@@ -44,10 +44,6 @@ def test_bad_arguments_exit_2_without_climbing(args: list[str], needle: str | No
         assert len(lines) == 1 and lines[0].startswith("limbero climb: ") and needle in lines[0]
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "on the merged #11 world (load shared by stiffness, capacity graded by the rock) seed 0 "
-    "falls on its third step: a start grip carries 61 N of the 46 N it holds, which the "
-    "planner's least-norm load check does not predict; before the merge it climbed 8 cm"))
 def test_a_short_fast_climb_climbs_and_reports_every_key() -> None:
     done = _climb("--fast", "--up", "0.04", "--json")
     assert done.returncode == 0, done.stderr + done.stdout
