@@ -26,9 +26,10 @@ from typing import Any
 
 import graspability
 from app.climb import climb_fast, placeable_start
+from app.climb._fast_climb import start_state
 from app.server._terrain import assess_from_viewpoint
 from robot import load_robot_description
-from robot.planner import ClimbGoal, ClimbPlanner, PlannerState
+from robot.planner import ClimbGoal, ClimbPlanner
 from robot.sim import ClimbingModel
 
 
@@ -37,16 +38,6 @@ def _seeds(text: str) -> list[int]:
         low, high = text.split("-")
         return list(range(int(low), int(high) + 1))
     return [int(s) for s in text.split(",")]
-
-
-def _start_state(description: object, world: ClimbingModel) -> PlannerState:
-    positions: dict[str, float] = {}
-    for limb in world.description.limbs:
-        positions.update(zip(limb.joint_names,
-                             world.start_joint_positions()[limb.name].tolist(), strict=True))
-        positions[limb.gripper_name] = world.description.gripper.closed_joint_rad
-    return PlannerState(world.base_pose_world(), positions,
-                        {limb.name: "gripped" for limb in world.description.limbs})
 
 
 class _TimedPlanner:
@@ -88,7 +79,7 @@ def main() -> None:
         start = placeable_start(description, terrain, (0.0, -0.5 * args.height + 0.4),
                                 planner=planner, up_m=args.up)
         world = ClimbingModel(description, terrain=terrain, start_on_wall_m=start)
-        state = _start_state(description, world)
+        state = start_state(world)
         t0 = time.perf_counter()
         plan = planner.plan(state, ClimbGoal.up_by(state.T_world_base, args.up), max_steps=10)
         plan_times.append(time.perf_counter() - t0)

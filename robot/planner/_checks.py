@@ -156,6 +156,11 @@ class StepChecks:
         return np.asarray(q, dtype=float) + offset(np.asarray(q, dtype=float))
 
     @property
+    def surface(self) -> KnownSurface:
+        """The rock as the robot knows it (the wall plane and the scored map)."""
+        return self._controller.surface
+
+    @property
     def limits(self) -> object:
         """The safety limits the checks keep (``robot.control.SafetyLimits``)."""
         return self.settings.safety

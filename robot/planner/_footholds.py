@@ -197,11 +197,17 @@ def suggest_footholds(
     normal_base = rotation.T @ normal_world
     limb_description = description.limb(limb)
     lower, upper = limb_description.lower_rad, limb_description.upper_rad
-    screened: list[tuple[float, int, FloatArray, float, float]] = []
+    screened: list[tuple[float, int, FloatArray, float, float, FloatArray]] = []
     unreachable = 0
     avoid = np.asarray(avoid_world, dtype=float).reshape(-1, 3)
+    surface = checks.surface
+    wall_normal = np.asarray(surface.wall.normal, dtype=float)
     for index in near.tolist():
         point = holds.points_world[index]
+        # the palm comes to rest on the highest rock under it, not on the scanned point
+        depth = surface.depth_below_surface(point)
+        if depth is not None and depth > 0.0:
+            point = point + depth * wall_normal
         if avoid.size and float(np.min(np.linalg.norm(avoid - point, axis=1))) < AVOID_RADIUS_M:
             continue
         progress = float((point - here) @ direction)
@@ -222,7 +228,7 @@ def suggest_footholds(
         bearing = 1.0 if holds.bearing is None else float(holds.bearing[index])
         cheap = (0.5 * holds.score[index] / 100.0 + 0.5 * bearing + 0.3 * _unit_clip(reach, 0.5)
                  - 1.0 * distance / params.search_radius_m)
-        screened.append((cheap, index, q, reach, progress))
+        screened.append((cheap, index, q, reach, progress, point))
     if not screened:
         why = (f"{unreachable} hold(s) near {limb}'s next place, none within its reach"
                if unreachable else f"no hold ahead of {limb} within "
@@ -231,8 +237,7 @@ def suggest_footholds(
     screened.sort(key=lambda row: -row[0])
     options: list[FootholdOption] = []
     refusals: list[CommandResult] = []
-    for cheap, index, _q, reach, progress in screened[: max(params.full_checks, count)]:
-        point = holds.points_world[index]
+    for cheap, index, _q, reach, progress, point in screened[: max(params.full_checks, count)]:
         check: SwingCheck = checks.swing(state, limb, point, normal_world)
         if not check.result.accepted or check.q_goal is None:
             refusals.append(check.result)
