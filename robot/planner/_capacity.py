@@ -7,10 +7,17 @@ the palm, within ``palm_radius_m`` along the wall, whose height lies within
 ``bearing_depth_m`` of the foot's). A hold is expected to carry ``F_max * q * b`` and
 ``M_max * q * b`` with ``q = (score - 50) / 50`` (nothing below a score of 50) and ``b`` the
 bearing: the same grading the simulated world applies, computed here from the map alone.
-The planner refuses a step whose carrying stance (least-norm statics) would load a grip beyond
-``load_fraction`` (half) of that, since the world shares the load by stiffness, not by
-least norm: the controller's stability margin counts half the *rated* grip
-everywhere, so a poor start hold or a rounded top would otherwise be overloaded.
+The planner refuses a step whose predicted grip loads come within ``load_margin`` (20 %) of
+a hold's capacity, force or tilting moment. The loads are predicted the way the stance really
+shares them, by stiffness (:mod:`robot.planner._chain_load`: the compliant servos, the goals
+the robot commanded, its kinematics), not by least norm: the newest grip carries almost
+nothing until the base sags onto it, an old one much more than an even share. A hold is
+rated by the poorest spot within ``placement_error_m`` (5 mm) of where the estimate puts the
+foot, and within ``height_error_m`` (3 mm) deeper or higher: a foot lands a few millimetres
+from where it was sent, and off a rock's top the bearing, so the capacity, falls steeply
+(seed 5: a foot estimated 2.6 mm higher than it was held 57 N, not the 127 N rated there,
+and slipped at 62 N). A new hold must be rated for at least half the robot's weight
+(``min_hold_fraction``), or it could not take its share when another limb lets go.
 """
 
 from __future__ import annotations
@@ -24,7 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
 from robot._description import RobotDescription
-from robot.statics import solve_stance
+from robot.planner._chain_load import GripLoads
 
 FloatArray = NDArray[np.float64]
 
@@ -33,9 +40,11 @@ class GripCapacityMap:
     """Expected holding force [N] and moment [N·m] of a grip at a point of the map."""
 
     def __init__(self, description: RobotDescription, terrain: Any, *,
-                 bearing_depth_m: float = 0.008, load_fraction: float = 0.5) -> None:
-        if not 0.0 < load_fraction <= 1.0:
-            raise ValueError(f"load_fraction must be in (0, 1], got {load_fraction!r}")
+                 bearing_depth_m: float = 0.008, load_margin: float = 0.2,
+                 placement_error_m: float = 0.003, height_error_m: float = 0.003,
+                 min_hold_fraction: float = 0.5) -> None:
+        if not 0.0 <= load_margin < 1.0:
+            raise ValueError(f"load_margin must be in [0, 1), got {load_margin!r}")
         points = np.asarray(terrain.points_input, dtype=float)
         rotation = np.asarray(terrain.rotation, dtype=float)
         self.normal = rotation[:, 2] / np.linalg.norm(rotation[:, 2])
@@ -48,7 +57,18 @@ class GripCapacityMap:
         self.bearing_depth_m = bearing_depth_m
         self.force_n = description.gripper.holding_force_n
         self.moment_nm = description.gripper.holding_moment_nm
-        self.load_fraction = load_fraction
+        for name, value in (("placement_error_m", placement_error_m),
+                            ("height_error_m", height_error_m)):
+            if not 0.0 <= value <= 0.05:
+                raise ValueError(f"{name} must be in [0, 0.05] m, got {value!r}")
+        self.height_error_m = height_error_m
+        self.load_margin = load_margin
+        self.min_hold_n = min_hold_fraction * description.total_mass_kg * 9.81
+        """The least force capacity [N] a new hold is chosen with."""
+        self.placement_error_m = placement_error_m
+        """How far [m] a foot may be from where the estimate puts it: a hold is rated by the
+        poorest spot within this of the foot (capacity falls steeply off a rock's top)."""
+        """A grip may be loaded to ``1 - load_margin`` of its expected capacity."""
 
     def at(self, foot_world: ArrayLike) -> tuple[float, float, float, float]:
         """``(force_n, moment_nm, score, bearing)`` expected of a grip at ``foot_world``."""
@@ -63,25 +83,54 @@ class GripCapacityMap:
         return (self.force_n * quality * bearing, self.moment_nm * quality * bearing, score,
                 bearing)
 
-    def overload(
-        self, description: RobotDescription, T_world_base: FloatArray, *,
-        feet_world: Mapping[str, FloatArray], q_by_limb: Mapping[str, FloatArray],
-        gravity_world: FloatArray, situation: str,
-    ) -> str:
-        """Why a grip of the stance ``feet_world`` would carry too much, or ``""``."""
-        if not feet_world:
+    def at_worst(self, foot_world: ArrayLike) -> tuple[float, float, float, float]:
+        """:meth:`at` at the poorest (by force capacity) of the foot, eight spots
+        ``placement_error_m`` around it in the wall plane and two ``height_error_m`` in and out
+        of the wall (the bearing counts the rock within a few millimetres of the palm's height,
+        so a foot a little deeper or higher than estimated bears differently)."""
+        foot = np.asarray(foot_world, dtype=float)
+        worst = self.at(foot)
+        radius = self.placement_error_m
+        spots = [foot + radius * (math.cos(angle) * self.axes[:, 0]
+                                  + math.sin(angle) * self.axes[:, 1])
+                 for angle in np.linspace(0.0, 2.0 * math.pi, 8, endpoint=False).tolist()
+                 if radius > 0.0]
+        spots += [foot + sign * self.height_error_m * self.normal for sign in (-1.0, 1.0)
+                  if self.height_error_m > 0.0]
+        for spot in spots:
+            rated = self.at(spot)
+            if rated[0] < worst[0]:
+                worst = rated
+        return worst
+
+    def too_weak(self, foot_world: ArrayLike) -> str:
+        """Why a new hold at ``foot_world`` is too weak to stand on, or ``""``."""
+        force, _, score, bearing = self.at_worst(foot_world)
+        if force >= self.min_hold_n:
             return ""
-        solution = solve_stance(description, T_world_base, dict(feet_world), gravity_world,
-                                joint_positions=dict(q_by_limb))
+        return (f"the hold (score {score:.0f}, bearing {100 * bearing:.0f} %) is rated "
+                f"{force:.0f} N within {1000 * self.placement_error_m:.0f} mm of it, under the "
+                f"{self.min_hold_n:.0f} N (half the robot's weight) a new grip needs")
+
+    def overload(
+        self, loads: GripLoads, feet_world: Mapping[str, FloatArray], situation: str
+    ) -> str:
+        """Why a grip of the predicted ``loads`` would come within the margin of its
+        capacity (the worst one, in words), or ``""``. ``feet_world`` are the grips' places."""
         worst = ""
         worst_ratio = 0.0
-        for limb, force in solution.foot_forces_world.items():
-            capacity, _, score, bearing = self.at(feet_world[limb])
-            load = float(np.linalg.norm(force))
-            ratio = load / (self.load_fraction * capacity) if capacity > 0 else math.inf
+        allowed = 1.0 - self.load_margin
+        for limb in loads.foot_forces:
+            force_cap, moment_cap, score, bearing = self.at_worst(feet_world[limb])
+            load, tilt = loads.load_n(limb), loads.tilt_nm(limb)
+            ratios = (load / (allowed * force_cap) if force_cap > 0 else math.inf,
+                      tilt / (allowed * moment_cap) if moment_cap > 0 else math.inf)
+            ratio = max(ratios)
             if ratio > 1.0 and ratio > worst_ratio:
                 worst_ratio = ratio
+                what = (f"{load:.0f} N of the ~{force_cap:.0f} N" if ratios[0] >= ratios[1]
+                        else f"{tilt:.1f} N·m of the ~{moment_cap:.1f} N·m")
                 worst = (f"{limb}'s hold (score {score:.0f}, bearing {100 * bearing:.0f} %) "
-                         f"would carry {load:.0f} N {situation}, over "
-                         f"{100 * self.load_fraction:.0f} % of the ~{capacity:.0f} N it can hold")
+                         f"would carry {what} it can hold {situation} (the stiffness-shared "
+                         f"load must stay {100 * self.load_margin:.0f} % below it)")
         return worst

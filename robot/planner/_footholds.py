@@ -18,10 +18,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from robot._description import RobotDescription
+from robot._description import LimbDescription, RobotDescription
 from robot.control.commands import CommandResult
 from robot.errors import UnreachableError
-from robot.kinematics import limb_forward, limb_inverse
+from robot.kinematics import limb_chain, limb_forward, limb_inverse
 from robot.planner._checks import StepChecks, SwingCheck
 from robot.planner._holds import HoldMap
 from robot.planner._state import PlannerState
@@ -46,6 +46,7 @@ class PlannerParams:
     min_base_step_m : shortest base move worth making [m].
     max_lag_m : a base move may leave no foot further than this behind its target [m].
     full_checks : screened candidates per limb that get the full checks.
+    side_steps_m : sideways base moves tried, in order, when a limb has no hold ahead [m].
     """
 
     lead_m: float = 0.03
@@ -55,6 +56,7 @@ class PlannerParams:
     min_base_step_m: float = 0.008
     max_lag_m: float = 0.15
     full_checks: int = 6
+    side_steps_m: tuple[float, ...] = (0.03, 0.06)
 
     def __post_init__(self) -> None:
         for name in ("lead_m", "search_radius_m", "min_step_m", "max_base_step_m",
@@ -64,6 +66,10 @@ class PlannerParams:
                 raise ValueError(f"{name} must be in (0, 0.5] m, got {value!r}")
         if self.min_base_step_m > self.max_base_step_m:
             raise ValueError("min_base_step_m must not exceed max_base_step_m")
+        if not all(math.isfinite(v) and 0.0 < v <= 0.2 for v in self.side_steps_m) or \
+                len(self.side_steps_m) > 4:
+            raise ValueError(f"side_steps_m must be at most 4 moves in (0, 0.2] m, got "
+                             f"{self.side_steps_m!r}")
         if not 1 <= self.full_checks <= 50:
             raise ValueError(f"full_checks must be 1..50, got {self.full_checks!r}")
 
@@ -124,6 +130,14 @@ def limb_target(
     return np.asarray(T[:3, :3] @ nominal_base + T[:3, 3] + lead_m * direction, dtype=float)
 
 
+def limb_extension(limb: LimbDescription, q: FloatArray) -> float:
+    """How far the wrist is from the pitch1 axis at angles ``q`` (4,) [rad], as a share of
+    thigh + shank (1: the limb's full reach)."""
+    chain = limb_chain(limb, np.asarray(q, dtype=float))
+    reach = limb.geometry.thigh_m + limb.geometry.shank_m
+    return float(np.linalg.norm(chain.origins_in_base[3] - chain.origins_in_base[1])) / reach
+
+
 def _unit_clip(value: float, scale: float) -> float:
     if not math.isfinite(value):
         return 0.0
@@ -142,6 +156,7 @@ def suggest_footholds(
     count: int = 3,
     require_progress_m: float | None = None,
     avoid_world: tuple[tuple[float, float, float], ...] = (),
+    max_extension: float | None = None,
 ) -> Suggestions:
     """The ``count`` best feasible footholds for ``limb`` (see the module docstring).
 
@@ -160,9 +175,16 @@ def suggest_footholds(
         release = checks.release(state, limb)
         if not release.accepted:
             return Suggestions(limb, (), f"{limb} cannot let go: {release.message}", target_t)
+        overload = checks.release_overload(state, limb)
+        if overload:
+            return Suggestions(limb, (), f"{limb} cannot let go: {overload}", target_t)
     if len(holds) == 0:
         return Suggestions(limb, (), "the terrain has no graspable hold at all", target_t)
-    near = holds.near(target, params.search_radius_m)
+    here = foot_world(description, state, limb)
+    # near the target, and between the foot and its target (a limb far behind may reach no
+    # hold around its target, but one on the way)
+    near = np.union1d(holds.near(target, params.search_radius_m),
+                      holds.near(0.5 * (here + target), params.search_radius_m))
     if near.size == 0:
         return Suggestions(
             limb, (), f"no graspable hold within {100 * params.search_radius_m:.0f} cm of "
@@ -175,12 +197,17 @@ def suggest_footholds(
     normal_base = rotation.T @ normal_world
     limb_description = description.limb(limb)
     lower, upper = limb_description.lower_rad, limb_description.upper_rad
-    here = foot_world(description, state, limb)
-    screened: list[tuple[float, int, FloatArray, float, float]] = []
+    screened: list[tuple[float, int, FloatArray, float, float, FloatArray]] = []
     unreachable = 0
     avoid = np.asarray(avoid_world, dtype=float).reshape(-1, 3)
+    surface = checks.surface
+    wall_normal = np.asarray(surface.wall.normal, dtype=float)
     for index in near.tolist():
         point = holds.points_world[index]
+        # the palm comes to rest on the highest rock under it, not on the scanned point
+        depth = surface.depth_below_surface(point)
+        if depth is not None and depth > 0.0:
+            point = point + depth * wall_normal
         if avoid.size and float(np.min(np.linalg.norm(avoid - point, axis=1))) < AVOID_RADIUS_M:
             continue
         progress = float((point - here) @ direction)
@@ -191,6 +218,9 @@ def suggest_footholds(
         except UnreachableError:
             unreachable += 1
             continue
+        if max_extension is not None and limb_extension(limb_description, q) > max_extension:
+            unreachable += 1
+            continue
         reach = float(min(np.min(q - lower), np.min(upper - q)))
         planar = point - target
         planar = planar - float(planar @ T[:3, 2]) * T[:3, 2]
@@ -198,7 +228,7 @@ def suggest_footholds(
         bearing = 1.0 if holds.bearing is None else float(holds.bearing[index])
         cheap = (0.5 * holds.score[index] / 100.0 + 0.5 * bearing + 0.3 * _unit_clip(reach, 0.5)
                  - 1.0 * distance / params.search_radius_m)
-        screened.append((cheap, index, q, reach, progress))
+        screened.append((cheap, index, q, reach, progress, point))
     if not screened:
         why = (f"{unreachable} hold(s) near {limb}'s next place, none within its reach"
                if unreachable else f"no hold ahead of {limb} within "
@@ -207,8 +237,7 @@ def suggest_footholds(
     screened.sort(key=lambda row: -row[0])
     options: list[FootholdOption] = []
     refusals: list[CommandResult] = []
-    for cheap, index, _q, reach, progress in screened[: max(params.full_checks, count)]:
-        point = holds.points_world[index]
+    for cheap, index, _q, reach, progress, point in screened[: max(params.full_checks, count)]:
         check: SwingCheck = checks.swing(state, limb, point, normal_world)
         if not check.result.accepted or check.q_goal is None:
             refusals.append(check.result)

@@ -36,6 +36,7 @@ from robot.planner._footholds import (
     PlannerParams,
     Suggestions,
     foot_world,
+    limb_extension,
     limb_target,
     nominal_feet_base,
     suggest_footholds,
@@ -46,6 +47,8 @@ from robot.planner._state import PlannerState
 
 FloatArray = NDArray[np.float64]
 
+STRETCHED = 0.93
+"""A limb whose wrist is this share of its reach from the pitch1 axis is stretched."""
 MAX_PLAN_STEPS = 200
 """The longest plan computed at once (a bound on the work)."""
 
@@ -189,20 +192,40 @@ class ClimbPlanner:
         reasons: list[str] = []
         behind = sorted((limb for limb in LIMB_NAMES if lags[limb] >= self.params.min_step_m),
                         key=lambda limb: -lags[limb])
+        stuck: list[str] = []
         for limb in behind:
             found = suggest_footholds(
                 self.description, self.checks, self.holds, state=state, limb=limb,
                 direction=direction, params=self.params, count=1,
                 require_progress_m=0.5 * self.params.min_step_m, avoid_world=avoid_world,
+                max_extension=STRETCHED,  # a stretched limb would block the next base move
             )
             if found.options:
                 why = f"{limb} is {100 * lags[limb]:.1f} cm behind its place"
                 return StepDecision(self._swing_step(found, why), remaining_m=remaining)
             reasons.append(found.reason)
+            stuck.append(limb)
+        # a limb far behind with no hold ahead: shift the base sideways so one comes in reach
+        # before moving on (going on would leave it further behind, then nothing can move)
+        far = [limb for limb in stuck if lags[limb] >= 0.5 * self.params.max_lag_m]
+        if far:
+            side = self._side_step(state, direction, far[0], avoid_world)
+            if isinstance(side, PlanStep):
+                return StepDecision(side, remaining_m=remaining)
         base = self._base_step(state, direction, remaining, lags)
         if isinstance(base, PlanStep):
             return StepDecision(base, remaining_m=remaining)
         reasons.append(base)
+        moved = self._repositioning_step(state, direction, avoid_world)
+        if moved is not None:
+            return StepDecision(moved, remaining_m=remaining)
+        if stuck and not far:
+            side = self._side_step(state, direction, stuck[0], avoid_world)
+            if isinstance(side, PlanStep):
+                return StepDecision(side, remaining_m=remaining)
+            reasons.append(side)
+        elif far:
+            reasons.append(f"no sideways base move brings a hold ahead within {far[0]}'s reach")
         return StepDecision(None, reason="no step possible: " + "; ".join(reasons),
                             remaining_m=remaining)
 
@@ -249,18 +272,116 @@ class ClimbPlanner:
             last = check.result.message
         return f"the base cannot move even {100 * params.min_base_step_m:.1f} cm: {last}"
 
+    def _repositioning_step(
+        self, state: PlannerState, direction: FloatArray,
+        avoid_world: tuple[tuple[float, float, float], ...],
+    ) -> PlanStep | None:
+        """When the base cannot move: a limb far from its place in any direction (stretched
+        sideways or out of reach of the next base move) steps closer to it, the furthest
+        first; None when none can."""
+        T = state.T_world_base
+        outward = T[:3, 2]
+
+        def off_place(limb: str, point: FloatArray) -> float:
+            target = limb_target(self.description, self._nominal[limb], state, direction,
+                                 self.params.lead_m)
+            planar = point - target
+            return float(np.linalg.norm(planar - float(planar @ outward) * outward))
+
+        distances = {limb: off_place(limb, foot_world(self.description, state, limb))
+                     for limb in LIMB_NAMES}
+        extension = {limb: self._extension(limb, state.limb_q(self.description, limb))
+                     for limb in LIMB_NAMES}
+        # a limb near the end of its reach blocks every base move first, then the furthest off
+        stretched = sorted((limb for limb in LIMB_NAMES if extension[limb] >= STRETCHED),
+                           key=lambda name: -extension[name])
+        others = sorted((limb for limb in LIMB_NAMES if limb not in stretched
+                         and distances[limb] >= self.params.min_step_m),
+                        key=lambda name: -distances[name])
+        for limb in [*stretched, *others]:
+            found = suggest_footholds(self.description, self.checks, self.holds, state=state,
+                                      limb=limb, direction=direction, params=self.params,
+                                      count=3, avoid_world=avoid_world)
+            if limb in stretched:
+                closer = [option for option in found.options
+                          if self._extension(limb, np.array(option.q_goal))
+                          <= extension[limb] - 0.03]
+                why = f"{limb} is at {100 * extension[limb]:.0f} % of its reach"
+            else:
+                closer = [option for option in found.options
+                          if off_place(limb, np.array(option.point_world))
+                          <= distances[limb] - 0.5 * self.params.min_step_m]
+                why = f"{limb}, {100 * distances[limb]:.1f} cm off its place,"
+            if closer:
+                chosen = Suggestions(limb, (closer[0],), "", found.target_world)
+                return self._swing_step(chosen, f"the base cannot move: {why} steps closer "
+                                        "to it")
+        return None
+
+    def _extension(self, limb: str, q: FloatArray) -> float:
+        return limb_extension(self.description.limb(limb), q)
+
+    def _side_step(
+        self, state: PlannerState, direction: FloatArray, limb: str,
+        avoid_world: tuple[tuple[float, float, float], ...],
+    ) -> PlanStep | str:
+        """A sideways base move (across ``direction``, in the wall plane) after which ``limb``
+        has a foothold ahead, or why there is none. The side of the limb is tried first."""
+        T = state.T_world_base
+        across = np.cross(T[:3, 2], direction)
+        across = across / max(float(np.linalg.norm(across)), 1e-12)
+        foot_side = float((foot_world(self.description, state, limb) - T[:3, 3]) @ across)
+        sides = (1.0, -1.0) if foot_side >= 0 else (-1.0, 1.0)
+        for distance in self.params.side_steps_m:
+            for sign in sides:
+                displacement = sign * distance * across
+                check = self.checks.base_move(state, displacement)
+                if not check.result.accepted or check.T_world_base is None:
+                    continue
+                after = state.with_base(self.description, check.T_world_base, check.q_by_limb,
+                                        check.goals_by_limb or None)
+                found = suggest_footholds(
+                    self.description, self.checks, self.holds, state=after, limb=limb,
+                    direction=direction, params=self.params, count=1,
+                    require_progress_m=0.5 * self.params.min_step_m, avoid_world=avoid_world)
+                if not found.options:
+                    continue
+                return PlanStep(
+                    kind="base", limb=None, point_world=None, normal_world=None,
+                    displacement_world=tuple(float(v) for v in displacement),  # type: ignore[arg-type]
+                    stability_margin_m=check.stability_margin_m,
+                    stability_after_m=check.stability_margin_m,
+                    min_torque_margin_nm=check.min_torque_margin_nm, graspability=None,
+                    duration_s=check.duration_s,
+                    why=f"{limb} has no hold ahead: the base moves {100 * distance:.1f} cm "
+                        "sideways to bring one in reach",
+                    q_goal=None,
+                )
+        return f"no sideways base move brings a hold ahead within {limb}'s reach"
+
     # ---- whole plans ----------------------------------------------------------------------
     def apply(self, state: PlannerState, step: PlanStep) -> PlannerState:
-        """The state predicted after ``step`` (a swing grips at its goal; a base move ends)."""
+        """The state predicted after ``step`` (a swing grips at its goal, the stance settled
+        as the chain model says; a base move ends with the limbs settled about its goals)."""
         if step.kind == "swing":
             assert step.limb is not None and step.q_goal is not None
-            return state.with_limb(self.description, step.limb, np.array(step.q_goal),
-                                   "verified")  # the plan assumes its pull test passes
+            q_goal = np.array(step.q_goal)
+            goal = self.checks.sag_goal(state, step.limb, q_goal)
+            check = self.checks.swing(state, step.limb, np.array(step.point_world),
+                                      np.array(step.normal_world))
+            after = state
+            if check.loads is not None:
+                after = state.with_base(self.description, check.loads.T_world_base,
+                                        {n: q for n, q in check.loads.q.items()
+                                         if n in state.holding and n != step.limb})
+            return after.with_limb(self.description, step.limb, q_goal, "verified",
+                                   goal)  # the plan assumes its pull test passes
         assert step.displacement_world is not None
-        check = self.checks.base_move(state, np.array(step.displacement_world))
-        if not check.result.accepted or check.T_world_base is None:
-            raise ValueError(f"the base move no longer passes the checks: {check.result.message}")
-        return state.with_base(self.description, check.T_world_base, check.q_by_limb)
+        base = self.checks.base_move(state, np.array(step.displacement_world))
+        if not base.result.accepted or base.T_world_base is None:
+            raise ValueError(f"the base move no longer passes the checks: {base.result.message}")
+        return state.with_base(self.description, base.T_world_base, base.q_by_limb,
+                               base.goals_by_limb or None)
 
     def plan(self, state: PlannerState, goal: ClimbGoal, max_steps: int = 10) -> Plan:
         """Up to ``max_steps`` steps from ``state`` towards ``goal`` (module docstring)."""
