@@ -526,10 +526,15 @@ class HighLevelController:
         the robot meanwhile, and its stability with the limb at the foothold.
         """
         T = view.T_world_base
+        depth = self.surface.depth_below_surface(point_world)
         on_surface = safety.check_foothold_surface(
-            limb, self.surface.depth_below_surface(point_world),
-            self.settings.foothold_depth_tolerance_m, scanned=self.surface.scanned,
+            limb, depth, self.settings.foothold_depth_tolerance_m, scanned=self.surface.scanned,
         )
+        if on_surface.accepted and depth is not None and depth > 0.0:
+            # a picked point in a dip of the rock: the palm comes to rest on the highest rock
+            # under it, so that is where the foot is sent (aimed deeper, the servos would
+            # press the palm into the rock with their whole stiffness)
+            point_world = np.asarray(point_world, dtype=float) + depth * self.surface.normal
         result, segments = self.low_level.swing(
             limb, view.limb_q(self.description, limb), T, point_world, normal_world
         )

@@ -177,7 +177,8 @@ class ClosedChain:
     ) -> tuple[np.ndarray, np.ndarray, LimbChain]:
         """Push a sunk foot back onto the surface by the normal force that puts it there:
         ``q = q_sagged + C J^T n f`` with ``f`` from the foot's depth over the limb's
-        compliance along the normal (a few Newton steps; a foot above the rock is left)."""
+        compliance along the normal (Newton steps until it rests within 0.2 mm: pushed out,
+        the foot also moves sideways onto other rock; a foot above the rock is left)."""
         assert self.floor is not None
         normal_w, height = self.floor
         R, o = base
@@ -185,11 +186,11 @@ class ClosedChain:
         compliance = 1.0 / springs.stiffness
         q_sagged = q.copy()
         force = 0.0
-        for _ in range(3):
+        for _ in range(8):
             foot_w = R @ chain.foot_in_base + o
             depth = height(foot_w) - float(foot_w @ normal_w)
-            if depth <= 1e-6 and force == 0.0:
-                break
+            if (depth <= 1e-6 and force == 0.0) or abs(depth) < 2e-4:
+                break  # above the rock, or resting on it
             lever = point_jacobian(chain, chain.foot_in_base).T @ n_base  # dq per unit force
             reach = float(lever @ (compliance * lever))  # m of foot along n per newton
             force = max(force + depth / max(reach, 1e-9), 0.0)

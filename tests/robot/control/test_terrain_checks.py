@@ -10,10 +10,11 @@ import pytest
 
 import robot
 from robot.control import ControlSettings, safety
-from robot.control._high_level import HighLevelController
+from robot.control._high_level import ControlView, HighLevelController
 from robot.control._system import wall_base_pose
 from robot.control._terrain import KnownSurface, WallFrame
 from robot.control.commands import REFUSAL_CODES
+from robot.kinematics import limb_forward
 
 WALL = WallFrame(60.0)
 X, UP, N = WALL.x_axis, WALL.up_slope, WALL.normal
@@ -118,3 +119,29 @@ def _shift(displacement_world: np.ndarray) -> np.ndarray:
     T = np.eye(4)
     T[:3, 3] = displacement_world
     return T
+
+
+def test_a_foothold_picked_in_a_dip_is_sent_to_where_the_palm_rests():
+    """A point on the wall plane 1 cm beside a 12 mm block, within the palm's radius of it:
+    the palm rests on the block, so the swing ends there, not 12 mm into the rock."""
+    description = robot.load_robot_description()
+    T = wall_base_pose(description)
+    limb = description.limb("limb_0")
+    positions = {}
+    for each in description.limbs:
+        positions.update(zip(each.joint_names, each.nominal_stance.as_array().tolist(),
+                             strict=True))
+        positions[each.gripper_name] = -1.2566
+    foot = T[:3, :3] @ limb_forward(limb, limb.nominal_stance.as_array()).foot_in_base + T[:3, 3]
+    target = foot + 0.03 * UP - float((foot + 0.03 * UP) @ N) * N  # on the wall plane
+    x, u = float(target @ X), float(target @ UP)
+    block = block_terrain((x + 0.02, u), 0.01, height_m=0.012)  # its edge 1 cm from the point
+    controller = HighLevelController(description, ControlSettings(),
+                                     surface=KnownSurface(60.0, block, palm_radius_m=0.015))
+    grip = {name: "verified" for name in ("limb_1", "limb_2", "limb_3")} | {"limb_0": "open"}
+    view = ControlView(0.0, positions, T, grip)
+    plan = controller.plan_swing("limb_0", target, N, view)
+    assert plan.result.accepted, plan.result.message
+    landed = T[:3, :3] @ limb_forward(limb, plan.q_goal).foot_in_base + T[:3, 3]
+    assert float(landed @ N) == pytest.approx(0.012, abs=1e-3)  # on the block's top
+    assert np.linalg.norm((landed - target) - float((landed - target) @ N) * N) < 1e-3
