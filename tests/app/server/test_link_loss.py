@@ -44,21 +44,24 @@ def test_lost_heartbeat_stops_motion_and_keeps_grips(server: RunningServer,
         while time.monotonic() - last_sent < 1.6:
             frame = watcher.latest()
             seen.append((time.monotonic(), frame))
-    # the robot is still from the first frame after which nothing moves any more: by at most
-    # two encoder ticks (1.53 mrad each; the compliant chain's last settling dithers a tick),
-    # while a base move that went on would move the joints by many ticks in the window
+    # the deadman stops the motion within 0.6 s (+ a frame and loopback) of the machine's
+    # running time: a pause of the whole VM (seen by a separate process) is not time the
+    # server could have acted in
+    stopped_at = next((received for received, frame in seen if not _moving(frame)), None)
+    assert stopped_at is not None, "the motion never stopped after the heartbeat stopped"
+    took = stopped_at - last_sent - pauses.within(last_sent, stopped_at)
+    assert took < 0.6 + 0.05, (stopped_at - last_sent, took)
+    # then the compliant chain comes to rest on the goals the stop left: from the first frame
+    # after which no joint moves by more than two encoder ticks (1.53 mrad each; the last
+    # settling dithers a tick), while a base move that went on would move them by many
     still_at = None
     for i, (received, frame) in enumerate(seen):
-        if not _moving(frame) and all(_largest_step(frame, later) < 3.1e-3
-                                      for _, later in seen[i:]):
+        if received >= stopped_at and all(_largest_step(frame, later) < 3.1e-3
+                                          for _, later in seen[i:]):
             still_at = received
             break
     assert still_at is not None, "the robot kept moving after the heartbeat stopped"
-    # within 0.6 s (+ a frame and loopback) of the machine's running time: a pause of the whole
-    # VM (seen by a separate process) is not time the server could have acted in
-    paused = pauses.within(last_sent, still_at)
-    took = still_at - last_sent - paused
-    assert took < 0.6 + 0.05, (still_at - last_sent, paused)
+    assert still_at - stopped_at - pauses.within(stopped_at, still_at) < 0.5
     assert seen[-1][0] - still_at > 0.5  # and it stayed still for at least half a second
     after = seen[-1][1]
     assert all(x.grip == "verified" for x in after.limbs), after.limbs

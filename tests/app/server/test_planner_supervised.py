@@ -95,10 +95,6 @@ def test_plan_and_suggestions_come_back_with_margins(
     assert not both.accepted and both.code == "invalid_value"
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "the confirmed step (select, release, swing, grip) did not finish within 180 s on this "
-    "host: the grip after the swing is not verified (the foot lands ~12 mm off without sag "
-    "feed-forward)"))
 def test_step_mode_waits_for_each_confirmation(
     climbing_server: RunningServer, client_factory: Factory
 ) -> None:
