@@ -261,8 +261,9 @@ def test_a_grip_below_50_is_never_counted_and_the_release_it_would_need_is_refus
 
 @pytest.mark.e2e
 @pytest.mark.xfail(
-    reason="not yet run green (branch belief, 21:00): it needs a seeded hold that breaks under "
-    "a later load; the detection itself is tested in tests/robot/control/test_slip.py",
+    reason="not yet green: run twice on 2026-12-17 at load 11-14, the seeded weak hold failed "
+    "mid-climb (limb_2, slippery: 33.8 N on 29.2 N) and was detected, but the estimator named "
+    "another foot (a fit to three feet spreads one slide over all; fixed since, not re-run)",
     strict=False,
 )
 def test_a_weak_hold_that_fails_mid_climb_is_detected_and_the_robot_holds(
@@ -323,9 +324,9 @@ def test_a_weak_hold_that_fails_mid_climb_is_detected_and_the_robot_holds(
 
 @pytest.mark.e2e
 @pytest.mark.xfail(
-    reason="not yet green (branch belief, 21:00): on this loaded host (load 15-20 on 2 cores) "
-    "the emulated chain stalls for over 2 s within the first steps, a fault that freezes a "
-    "release (safe, but the climb stops); re-run on a quiet host",
+    reason="not yet green: on 2026-12-17 at load 11-13 the climb hit bus timeouts ('no status "
+    "packet') and a false slip by drift before its 20 steps; the same climb without the server "
+    "(16 steps, 4 base moves, robot.simulated) verified every grip the world held",
     strict=False,
 )
 def test_belief_and_truth_agree_after_every_pull_test_over_twenty_steps(
