@@ -81,7 +81,7 @@ def test_move_base_keeps_the_stance_feet_on_the_rock(sim, settle):
 
 
 def test_jog_stops_by_itself_half_a_second_after_the_last_renewal(
-    sim, release, wait_until, settled
+    sim, release, wait_until, settled, at_rest
 ):
     release(sim, "limb_3")
     T = sim.state().T_world_base
@@ -93,11 +93,13 @@ def test_jog_stops_by_itself_half_a_second_after_the_last_renewal(
     ended = wait_until(sim, lambda s: s.primitive is None, 2.0, "the jog to expire")
     elapsed = time.monotonic() - begun
     assert 0.45 < elapsed < 0.9
-    settled(sim)  # the servos catch up with the last goal
+    settled(sim)  # the servos catch up with the last goal...
+    at_rest(sim)  # ...and the compliant chain settles on it
     moved = sim.world.foot_positions_world()["limb_3"] - start
     assert np.linalg.norm(moved - velocity * 0.5) < 0.003
     time.sleep(0.3)
-    assert np.linalg.norm(sim.world.foot_positions_world()["limb_3"] - start - moved) < 5e-4
+    # it stays: within about two encoder ticks of the yaw at the foot (1.53 mrad x 0.3 m)
+    assert np.linalg.norm(sim.world.foot_positions_world()["limb_3"] - start - moved) < 1e-3
     assert ended.limbs["limb_3"].grip == "open"
 
 
