@@ -108,6 +108,9 @@ def test_bad_commands_are_refused_and_change_nothing(shared_server: RunningServe
                                                      message_id: str | None, code: str) -> None:
     client = client_factory(shared_server, token=shared_server.token)
     assert client.role == "controller"
+    # the robot's own start-up pull tests move the goals: compare from when it stands idle
+    client.wait_for(lambda t: t.primitive is None and all(x.grip == "verified" for x in t.limbs),
+                    timeout_s=90)
     goals, submitted = _goals(shared_server), dict(shared_server.hub.submitted)
     ack = client.send_raw(frame, message_id=message_id)
     assert not ack.accepted
