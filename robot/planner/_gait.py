@@ -31,7 +31,7 @@ from robot.control._settings import ControlSettings
 from robot.control._terrain import KnownSurface
 from robot.control.commands import LIMB_NAMES
 from robot.planner._capacity import GripCapacityMap
-from robot.planner._checks import StepChecks
+from robot.planner._checks import BaseCheck, StepChecks
 from robot.planner._footholds import (
     PlannerParams,
     Suggestions,
@@ -241,6 +241,18 @@ class ClimbPlanner:
             q_goal=option.q_goal,
         )
 
+    @staticmethod
+    def _base_move_step(displacement: FloatArray, check: BaseCheck, why: str) -> PlanStep:
+        """The plan step of a checked base move (its margins are those of the move)."""
+        return PlanStep(
+            kind="base", limb=None, point_world=None, normal_world=None,
+            displacement_world=tuple(float(v) for v in displacement),  # type: ignore[arg-type]
+            stability_margin_m=check.stability_margin_m,
+            stability_after_m=check.stability_margin_m,
+            min_torque_margin_nm=check.min_torque_margin_nm, graspability=None,
+            duration_s=check.duration_s, why=why, q_goal=None,
+        )
+
     def _base_step(
         self, state: PlannerState, direction: FloatArray, remaining_m: float,
         lags: dict[str, float],
@@ -259,16 +271,9 @@ class ClimbPlanner:
             displacement = distance * direction
             check = self.checks.base_move(state, displacement)
             if check.result.accepted:
-                return PlanStep(
-                    kind="base", limb=None, point_world=None, normal_world=None,
-                    displacement_world=tuple(float(v) for v in displacement),  # type: ignore[arg-type]
-                    stability_margin_m=check.stability_margin_m,
-                    stability_after_m=check.stability_margin_m,
-                    min_torque_margin_nm=check.min_torque_margin_nm, graspability=None,
-                    duration_s=check.duration_s,
-                    why=f"all four feet placed: the base moves {100 * distance:.1f} cm",
-                    q_goal=None,
-                )
+                return self._base_move_step(
+                    displacement, check,
+                    f"all four feet placed: the base moves {100 * distance:.1f} cm")
             last = check.result.message
         return f"the base cannot move even {100 * params.min_base_step_m:.1f} cm: {last}"
 
@@ -346,17 +351,10 @@ class ClimbPlanner:
                     require_progress_m=0.5 * self.params.min_step_m, avoid_world=avoid_world)
                 if not found.options:
                     continue
-                return PlanStep(
-                    kind="base", limb=None, point_world=None, normal_world=None,
-                    displacement_world=tuple(float(v) for v in displacement),  # type: ignore[arg-type]
-                    stability_margin_m=check.stability_margin_m,
-                    stability_after_m=check.stability_margin_m,
-                    min_torque_margin_nm=check.min_torque_margin_nm, graspability=None,
-                    duration_s=check.duration_s,
-                    why=f"{limb} has no hold ahead: the base moves {100 * distance:.1f} cm "
-                        "sideways to bring one in reach",
-                    q_goal=None,
-                )
+                return self._base_move_step(
+                    displacement, check,
+                    f"{limb} has no hold ahead: the base moves {100 * distance:.1f} cm "
+                    "sideways to bring one in reach")
         return f"no sideways base move brings a hold ahead within {limb}'s reach"
 
     # ---- whole plans ----------------------------------------------------------------------
