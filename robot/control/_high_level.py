@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -695,10 +695,33 @@ class HighLevelController:
         path = plan.path
         self.motion = JointPathPrimitive("move_base", None, plan.joints, [("move_base", path)],
                                          view.now_s,
-                                         compliance_rad_per_nm=self.compliance_rad_per_nm)
+                                         compliance_rad_per_nm=self.compliance_rad_per_nm,
+                                         goal_offset=self._held_offset(plan.joints, path.start))
         return CommandResult.ok(
             f"moving the base {100 * distance:.1f} cm in {path.duration_s:.1f} s"
         )
+
+    def _held_offset(
+        self, joints: Sequence[str], q_start: FloatArray
+    ) -> Offset | None:
+        """The base move as a change of the held goals: what to add to its path's angles.
+
+        A stance servo stands off its goal by the load it carries (its position loop is a
+        spring; on the 60° wall the unreduced yaws stand 30-40 mrad off). A path that started
+        from the measured angles would take that standoff out of every goal in one tick: the
+        servos race to their new goals and the load sharing of the closed chain jumps, a jerk
+        through every grip at the start of every base move. Moving the held goals by the
+        path's change keeps what each servo carries. None when a goal is not yet known (then
+        the path's angles are the goals).
+        """
+        if not all(name in self.goals for name in joints):
+            return None
+        offset = np.array([self.goals[name] for name in joints]) - np.asarray(q_start)
+
+        def held(_q: FloatArray) -> FloatArray:
+            return offset
+
+        return held
 
     def check_base_path(
         self, T_world_base: FloatArray, displacement_world: FloatArray

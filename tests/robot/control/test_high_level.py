@@ -219,6 +219,30 @@ def test_move_base_keeps_the_feet_fixed_in_the_world(description, hlc):
         assert np.linalg.norm(after - before[limb]) < 1e-6
 
 
+def test_a_base_move_starts_from_the_held_goals_and_moves_them_by_the_path(description, hlc):
+    """Loaded stance servos stand off their goals (here 35 mrad, as the yaws on the 60° wall):
+    the move must not take that standoff out of the goals at its first tick, or the chain's
+    load sharing jumps; at its end every goal has moved by the path's change only."""
+    positions = _positions(description)
+    standoff = {name: (0.035 if name.endswith("_yaw") else 0.005) * (-1) ** i
+                for i, name in enumerate(positions) if not name.endswith("_gripper")}
+    hlc.step(0.0, {n: ServoReading(q) for n, q in positions.items()})
+    hlc.goals.update({name: positions[name] + s for name, s in standoff.items()})
+    held = dict(hlc.goals)
+    view = _view(description, positions)
+    displacement = 0.02 * T_WALL[:3, 0]
+    assert hlc.submit(cmd.MoveBase(_v(displacement)), view).accepted
+    first = hlc.step(0.0, {n: ServoReading(q) for n, q in positions.items()})
+    for name, offset in standoff.items():
+        assert first[name] == pytest.approx(held[name], abs=1e-9), name
+    path = hlc.motion.segments[-1][1]
+    final = dict(zip(hlc.motion.servos, path.goal.tolist(), strict=True))
+    start = dict(zip(hlc.motion.servos, path.start.tolist(), strict=True))
+    for name in standoff:  # the move changes each goal by what the path changes, no more
+        assert hlc.motion.goal[name] - held[name] == pytest.approx(final[name] - start[name],
+                                                                    abs=1e-9), name
+
+
 def test_move_base_needs_all_four_grips(description, hlc):
     grip = {**dict.fromkeys(LIMBS, "verified"), "limb_2": "slipped"}
     view = _view(description, _positions(description), grip)

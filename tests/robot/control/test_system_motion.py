@@ -80,6 +80,35 @@ def test_move_base_keeps_the_stance_feet_on_the_rock(sim, settle):
     assert np.allclose(state.T_world_base, sim.world.base_pose_world(), atol=2e-3)
 
 
+def test_the_feet_the_encoders_show_stay_put_while_the_base_moves(
+    sim, release, settle, wait_until
+):
+    """A limb placed by a swing carries its sag offset into the stance, where its servos then
+    stand off their goals under load. A base move that dropped that standoff at its start made
+    the servos race, and the encoders showed a foot sliding 12-13 mm (a false slip, seen on a
+    loaded host). Over the move the drift the robot reports stays within a few millimetres."""
+    release(sim, "limb_0")
+    T = sim.state().T_world_base
+    target = sim.world.foot_positions_world()["limb_0"] + 0.03 * T[:3, 0]
+    assert sim.submit(cmd.SetFoothold("limb_0", target, T[:3, 2])).accepted
+    wait_until(sim, lambda s: s.primitive is not None, 2.0, "the swing to start")
+    settle(sim, 15.0)
+    assert sim.submit(cmd.Grip("limb_0")).accepted
+    wait_until(sim, lambda s: s.limbs["limb_0"].grip == "verified" and s.primitive is None,
+               20.0, "the grip and its pull test")
+    assert sim.submit(cmd.MoveBase(0.03 * T[:3, 0])).accepted
+    worst = dict.fromkeys(cmd.LIMB_NAMES, 0.0)
+    wait_until(sim, lambda s: s.primitive is not None, 5.0, "the base move to start")
+    while (state := sim.state()).primitive is not None:
+        for limb, telemetry in state.limbs.items():
+            worst[limb] = max(worst[limb], telemetry.drift_m)
+        time.sleep(0.005)
+    state = settle(sim, 15.0)
+    assert state.last_event == "", state.last_event
+    assert max(worst.values()) < 0.004, worst
+    assert all(limb.grip == "verified" for limb in state.limbs.values())
+
+
 def test_jog_stops_by_itself_half_a_second_after_the_last_renewal(
     sim, release, wait_until, settled, at_rest
 ):
