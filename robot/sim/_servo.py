@@ -252,6 +252,12 @@ class EmulatedServo:
             self._release_spring()
 
     # ---- physics -------------------------------------------------------------------------
+    def _position_loop_rate_per_s(self) -> float:
+        """How fast [1/s] the position loop closes an error: the motor's free speed per tick
+        of error at the P gain's PWM (``KPP / 885`` of full PWM per tick)."""
+        kpp = self.get("Position_P_Gain") / 128.0
+        return self.model.no_load_speed_rad_s * self._ticks_per_rad * kpp / PWM_FULL
+
     def _max_speed_tick_s(self) -> float:
         """Profile speed limit [ticks/s]: profile velocity, velocity limit and speed under load."""
         load_ratio = min(1.0, abs(self.load_torque_nm) / self.model.stall_torque_nm)
@@ -310,7 +316,11 @@ class EmulatedServo:
         if mode in (3, 4, 5):
             error = self.get("Goal_Position") - self.position_tick
             brake = math.sqrt(2.0 * accel * abs(error)) if accel != math.inf else math.inf
-            target = math.copysign(min(vmax, brake, abs(error) / dt_s), error)
+            # the P loop asks a PWM of KPP x error (885 = full), and the motor runs at that
+            # fraction of its free speed: it follows a moving goal with a lag of PWM_FULL /
+            # (KPP x free speed in ticks/s), ~70 ms for an XM540 at the factory P gain
+            follow = abs(error) * self._position_loop_rate_per_s()
+            target = math.copysign(min(vmax, brake, follow, abs(error) / dt_s), error)
         elif mode == 1:
             error = 0.0
             goal = self.get("Goal_Velocity") * RAD_S_PER_VELOCITY_UNIT * self._ticks_per_rad

@@ -167,5 +167,5 @@ def test_watchdog_stops_motion_and_refuses_goals_until_cleared(
         bus.write("Goal_Position", name, 0.5)
     bus.set_watchdog(0.0, [name])
     bus.write("Goal_Position", name, q_stop + 0.01)
-    time.sleep(0.1)
+    time.sleep(0.4)  # the position loop closes a small error in ~70 ms steps (its P gain)
     assert bus.read("Present_Position", name) == pytest.approx(q_stop + 0.01, abs=2e-3)

@@ -192,3 +192,34 @@ def test_a_failing_load_model_does_not_silence_the_chain() -> None:
     finally:
         link.close()
         chain.stop()
+
+
+def test_the_position_loop_follows_a_moving_goal_with_the_p_gains_lag() -> None:
+    """A P-only position loop needs an error to run the motor: the horn trails a goal that
+    moves at constant speed by speed x PWM_FULL / (KPP x free speed), ~70 ms for an XM540 at
+    the factory P gain, and moves smoothly (no stop-and-go between the goals). A higher P
+    gain follows closer."""
+    def lag_s(p_gain: int) -> tuple[float, list[float]]:
+        s = servo()
+        s.set("Position_P_Gain", p_gain)
+        speed_tick_s = 0.2 / RAD_PER_TICK  # 0.2 rad/s at the horn
+        speeds = []
+        goal = 2048.0
+        for i in range(1500):  # 1.5 s; a new goal every 5 ms, as the bus writes them
+            if i % 5 == 0:
+                goal = 2048.0 + speed_tick_s * (i + 5) * 0.001
+                s.set("Goal_Position", round(goal))
+            s.step(0.001, 0.0)
+            if i > 1000:
+                speeds.append(s.velocity_tick_s * RAD_PER_TICK)
+        trailing_ticks = 2048.0 + speed_tick_s * 1.5 - s.position_tick
+        return trailing_ticks / speed_tick_s, speeds
+
+    kpp = 800 / 128.0
+    expected = 885.0 / (kpp * XM540.no_load_speed_rad_s / RAD_PER_TICK)
+    factory, speeds = lag_s(800)
+    assert factory == pytest.approx(expected, rel=0.15)
+    assert 0.05 < factory < 0.1
+    assert min(speeds) > 0.1 and max(speeds) < 0.3  # smooth at about the goal's 0.2 rad/s
+    stiffer, _ = lag_s(1600)
+    assert stiffer == pytest.approx(factory / 2, rel=0.2)
