@@ -34,7 +34,12 @@ from robot.control._high_level import ControlView, HighLevelController
 from robot.control._joint_controller import clip_goals
 from robot.control._prediction import StancePredictor
 from robot.control._primitives import ServoReading
-from robot.control._snapshot import build_state, servo_power_figures, servo_torque_limits_nm
+from robot.control._snapshot import (
+    build_state,
+    servo_efficiencies,
+    servo_power_figures,
+    servo_torque_limits_nm,
+)
 from robot.control._state_estimator import StateEstimator
 from robot.control._system import START_SETTLE_S
 from robot.control._terrain import KnownSurface
@@ -109,6 +114,7 @@ class FastRobot:
         self._limits = description.joint_limits()
         self._torque_limits = servo_torque_limits_nm(description)
         self._standby_a, self._winding_ohm = servo_power_figures(description)
+        self._efficiency = servo_efficiencies(description)
         self._sent: dict[str, float] = {}
         self.now_s = 0.0
         self._sequence = 0
@@ -250,6 +256,7 @@ class FastRobot:
             swing_limb=controller.swing_limb, primitive=controller.primitive,
             now_s=now, last_event=controller.last_event,
             standby_current_a=self._standby_a, winding_ohm=self._winding_ohm,
+            efficiency=self._efficiency,
         )
 
     # ---- the RobotSystem-like API --------------------------------------------------------

@@ -46,13 +46,34 @@ def servo_power_figures(
     return standby, resistance
 
 
-def servo_supply_power_w(current_a: float, standby_current_a: float, winding_ohm: float) -> float:
-    """Supply power [W] of one servo: ``I² R`` + standby at 12 V (see ``servo_power_figures``).
+def servo_efficiencies(description: RobotDescription) -> dict[str, float]:
+    """Per servo, the efficiency of the reducer between its horn and its joint (1 without)."""
+    return {name: spec.efficiency for name, spec in description.motor_specs().items()}
+
+
+def servo_supply_power_w(
+    current_a: float,
+    standby_current_a: float,
+    winding_ohm: float,
+    *,
+    torque_nm: float = 0.0,
+    velocity_rad_s: float = 0.0,
+    efficiency: float = 1.0,
+) -> float:
+    """Supply power [W] of one servo: ``I² R`` + the mechanical power its motor delivers +
+    standby at 12 V (see ``servo_power_figures``).
 
     The present current is the motor's (what the servo reports); the horn's torque needs it.
+    A servo that drives its joint (torque and velocity [joint side] of one sign) delivers
+    ``τ ω`` to it, and its horn ``τ ω / η`` through the reducer: the supply pays for that work
+    (a base pushed up the wall); one driven back recovers nothing, the motor brakes it.
     """
-    motor = current_a * current_a * winding_ohm if math.isfinite(current_a) else 0.0
-    return motor + NOMINAL_VOLTAGE_V * standby_current_a
+    if not math.isfinite(current_a):
+        return NOMINAL_VOLTAGE_V * standby_current_a
+    motor = current_a * current_a * winding_ohm
+    work = torque_nm * velocity_rad_s
+    mechanical = work / efficiency if math.isfinite(work) and work > 0 and efficiency > 0 else 0.0
+    return motor + mechanical + NOMINAL_VOLTAGE_V * standby_current_a
 
 
 def servo_torque_limits_nm(description: RobotDescription) -> dict[str, float]:
@@ -81,17 +102,24 @@ def build_state(
     last_event: str,
     standby_current_a: Mapping[str, float] | None = None,
     winding_ohm: Mapping[str, float] | None = None,
+    efficiency: Mapping[str, float] | None = None,
 ) -> RobotState:
-    """One snapshot: per-servo telemetry (power = I²R + standby), limbs, pose, status."""
+    """One snapshot: per-servo telemetry (power = I²R + mechanical + standby), limbs, pose,
+    status."""
     joints: dict[str, JointTelemetry] = {}
     total_power = 0.0
     if standby_current_a is None or winding_ohm is None:
         standby_current_a, winding_ohm = servo_power_figures(description)
+    if efficiency is None:
+        efficiency = servo_efficiencies(description)
     for name, position in states.positions_rad.items():
         current = states.currents_a[name]
-        power = servo_supply_power_w(current, standby_current_a[name], winding_ohm[name])
-        total_power += power
         torque = states.torques_nm[name]
+        power = servo_supply_power_w(
+            current, standby_current_a[name], winding_ohm[name], torque_nm=torque,
+            velocity_rad_s=states.velocities_rad_s[name], efficiency=efficiency.get(name, 1.0),
+        )
+        total_power += power
         limit = torque_limits_nm[name]
         joints[name] = JointTelemetry(
             name=name,

@@ -43,6 +43,7 @@ from robot.control._primitives import ServoReading
 from robot.control._settings import ControlSettings
 from robot.control._snapshot import (
     build_state,
+    servo_efficiencies,
     servo_power_figures,
     servo_torque_limits_nm,
     stopped,
@@ -167,6 +168,7 @@ class RobotSystem:
         self._estimate: Estimate | None = None
         self._torque_limits = servo_torque_limits_nm(description)
         self._standby_a, self._winding_ohm = servo_power_figures(description)
+        self._efficiency = servo_efficiencies(description)
         self._ranges = position_ranges(description)
         self._lock = threading.RLock()
         self._stop = threading.Event()
@@ -458,6 +460,7 @@ class RobotSystem:
                 swing_limb=self.controller.swing_limb, primitive=self.controller.primitive,
                 now_s=now, last_event=self.controller.last_event,
                 standby_current_a=self._standby_a, winding_ohm=self._winding_ohm,
+                efficiency=self._efficiency,
             )
 
     # ---- bus requests --------------------------------------------------------------------
