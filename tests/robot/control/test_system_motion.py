@@ -109,6 +109,40 @@ def test_the_feet_the_encoders_show_stay_put_while_the_base_moves(
     assert all(limb.grip == "verified" for limb in state.limbs.values())
 
 
+def test_the_power_the_robot_reports_is_what_the_servos_draw_and_peaks_pushing_the_base(
+    sim, settle, wait_until
+):
+    """Telemetry's supply power comes from the measured currents and velocities (I²R, the work
+    a driving motor delivers, standby); the world counts the same from its servos. Standing
+    they agree; pushing the base up the wall the servos do work against gravity, and the draw
+    rises above standing (the paper's peaks are in the base moves)."""
+    def sample(seconds: float, while_moving: bool = False) -> tuple[list[float], list[float]]:
+        belief, truth = [], []
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            state = sim.state()
+            if while_moving and state.primitive is None:
+                break
+            belief.append(state.total_power_w)
+            truth.append(sim.chain.supply_power_w())
+            time.sleep(0.01)
+        return belief, truth
+
+    standing, standing_truth = sample(1.0)
+    assert 5.0 <= float(np.median(standing)) <= 30.0, standing
+    assert float(np.median(standing)) == pytest.approx(float(np.median(standing_truth)), rel=0.2)
+    T = sim.state().T_world_base
+    assert sim.submit(cmd.MoveBase(0.03 * T[:3, 0])).accepted
+    wait_until(sim, lambda s: s.primitive is not None, 5.0, "the base move to start")
+    moving, moving_truth = sample(10.0, while_moving=True)
+    settle(sim, 15.0)
+    assert len(moving) > 10
+    # the push: a draw above any standing figure, in belief and in truth alike
+    assert max(moving) > max(standing) + 2.0, (max(moving), max(standing))
+    assert max(moving_truth) > max(standing_truth) + 2.0
+    assert np.percentile(moving, 90) == pytest.approx(np.percentile(moving_truth, 90), rel=0.3)
+
+
 def test_jog_stops_by_itself_half_a_second_after_the_last_renewal(
     sim, release, wait_until, settled, at_rest
 ):
