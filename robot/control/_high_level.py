@@ -69,6 +69,35 @@ from robot.kinematics import (
 logger = logging.getLogger(__name__)
 
 FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Unload:
+    """A limb's goals moving from ``held`` [rad] to the angles it stands at plus ``offset`` of
+    them (what carries its own weight) over ``duration_s`` from ``start_s`` (smoothstep: no
+    jump in velocity at either end), before its gripper opens. The target follows the measured
+    angles: as the other grips take the load the base settles and the held foot turns the
+    limb's joints, which a target fixed at the start would then press against."""
+
+    joints: tuple[str, ...]
+    held: FloatArray
+    offset: Offset
+    start_s: float
+    duration_s: float
+
+    def goals(self, now_s: float, q_now: FloatArray) -> dict[str, float]:
+        """The goals at ``now_s`` by joint, for the limb's measured angles ``q_now`` (4,)."""
+        s = min(max((now_s - self.start_s) / self.duration_s, 0.0), 1.0)
+        blend = s * s * (3.0 - 2.0 * s)
+        relaxed = q_now + self.offset(q_now)
+        q = self.held + blend * (relaxed - self.held)
+        return dict(zip(self.joints, q.tolist(), strict=True))
+
+    def done(self, now_s: float) -> bool:
+        """True once the goals are the relaxed ones."""
+        return now_s >= self.start_s + self.duration_s
+
+
 OK = CommandResult.ok()
 
 
@@ -183,6 +212,10 @@ class HighLevelController:
         self.motion: Primitive | None = None
         self.grippers: dict[str, GripperPrimitive] = {}
         self.goals: dict[str, float] = {}
+        self.unloading: dict[str, Unload] = {}
+        """Limbs handing their load to the others before their gripper opens."""
+        self._to_relax: set[str] = set()
+        """Limbs whose gripper has just opened: relaxed at the next estimate."""
         self.bus_requests: list[BusRequest] = []
         self.last_event = ""
         self.compliance_rad_per_nm = joint_compliance_rad_per_nm(description)
@@ -215,15 +248,42 @@ class HighLevelController:
                 if isinstance(self.motion, PullTestPrimitive):
                     self._pull_finished(self.motion)
                 self.motion = None
+        for limb, unload in list(self.unloading.items()):
+            if all(name in measured for name in unload.joints):
+                q_now = np.array([measured[name].position_rad for name in unload.joints])
+                self.goals.update(unload.goals(now_s, q_now))
+            if unload.done(now_s) or limb not in self.grippers:
+                del self.unloading[limb]
         for limb, primitive in list(self.grippers.items()):
             self.goals.update(primitive.step(now_s, measured))
+            if primitive.name == "release" and primitive.phase != "unloading":
+                self.intent[limb] = "open"  # from now on the gripper opens
             if primitive.finished:
                 if primitive.failure:
                     self.last_event = f"{primitive.name} {limb} failed: {primitive.failure}"
                 elif primitive.name == "grip" and self.settings.pull_test_after_grip:
                     self.queue_pull_tests([limb])
+                elif primitive.name == "release":
+                    self._to_relax.add(limb)
                 del self.grippers[limb]
         return dict(self.goals)
+
+    def _relax_released(self, view: ControlView) -> None:
+        """A limb whose gripper has opened holds itself where it is: its goals become its
+        measured angles plus the offset that carries its own weight (``_sag``). The unload
+        before the opening used the angles of the loaded stance; as the others took the load,
+        the base settled and left the limb pressing on the rock by what it moved."""
+        for limb in sorted(self._to_relax):
+            if view.grip.get(limb) == "opening":
+                continue  # the belief follows the gripper's readings a tick later
+            self._to_relax.discard(limb)
+            if view.grip.get(limb) != "open" or limb in self.grippers or (
+                    self.motion is not None and self.motion.limb == limb):
+                continue  # gripping again, or already moving: its goals are someone's
+            names = self.description.limb(limb).joint_names
+            q = view.limb_q(self.description, limb)
+            relaxed = q + self._sag_offset(limb, view)(q)
+            self.goals.update(zip(names, relaxed.tolist(), strict=True))
 
     # ---- pull tests ------------------------------------------------------------------------
     def queue_pull_tests(self, limbs: list[str], *, not_before_s: float | None = None) -> None:
@@ -247,7 +307,9 @@ class HighLevelController:
         return ()
 
     def after_estimate(self, view: ControlView) -> None:
-        """Start the next queued pull test once nothing moves and its grip waits for one."""
+        """Relax a limb that has just opened; start the next queued pull test once nothing
+        moves and its grip waits for one."""
+        self._relax_released(view)
         if not self.pull_queue or self.motion is not None or view.now_s < self._pull_not_before_s:
             return
         limb = self.pull_queue[0]
@@ -384,8 +446,12 @@ class HighLevelController:
         elif self.motion is not None:
             logger.info("stopping %s: %s", self.motion.name, reason)
             self.motion = None
+        self.unloading.clear()  # a limb handing over its load stops where it is
         for limb, primitive in list(self.grippers.items()):
-            if primitive.name == "release":
+            if primitive.name == "release" and primitive.phase == "unloading":
+                del self.grippers[limb]  # the gripper never moved: it holds as it did
+                logger.info("%s: release stopped before its gripper opened", limb)
+            elif primitive.name == "release":
                 del self.grippers[limb]
                 if now_s is not None:
                     self._start_grip(limb, now_s)
@@ -805,13 +871,36 @@ class HighLevelController:
         )
         if not loads.accepted:
             return loads
-        self.intent[limb] = "open"
+        unload_s = self._start_unload(limb, view)
+        if unload_s == 0:
+            self.intent[limb] = "open"  # else once the load is handed over (``step``)
         self.grippers[limb] = GripperPrimitive(
             "release", limb, f"{limb}_gripper", target_rad=self.open_rad,
             speed_rad_s=self.gripper_speed_rad_s,
             tolerance_rad=self.settings.gripper_tolerance_rad, start_s=view.now_s,
+            delay_s=unload_s,
         )
         return rule
+
+    def _start_unload(self, limb: str, view: ControlView) -> float:
+        """Hand ``limb``'s load to the other grips before its gripper opens; the seconds
+        that takes (0: nothing to hand over, or no goals known yet).
+
+        A stance limb's servos stand off their goals by the load they carry (2 A in a pitch,
+        30-40 mrad in a yaw). Opened with those goals, the free palm springs towards them into
+        the rock and stays pressed there: the largest draw of a gait cycle, and a jolt through
+        the other grips as the load leaves at once. Moved first, over ``release_unload_s``, to
+        the angles it stands at plus the offset that carries its own weight (``_sag``), the
+        limb lets go of nothing but its palm.
+        """
+        duration = self.settings.release_unload_s
+        names = self.description.limb(limb).joint_names
+        if duration <= 0 or not all(n in self.goals and n in view.positions_rad for n in names):
+            return 0.0
+        held = np.array([self.goals[n] for n in names])
+        self.unloading[limb] = Unload(tuple(names), held, self._sag_offset(limb, view),
+                                      view.now_s, duration)
+        return duration
 
     # ---- stop, torque, recovery -------------------------------------------------------------
     def _stop(self, command: Stop, view: ControlView) -> CommandResult:

@@ -229,7 +229,8 @@ class GripperPrimitive(Primitive):
     Closing (``stop_current_a`` given) ends when the gripper is at the target or its current
     reaches ``stop_current_a`` (the spines have bitten): the goal is then held where it is, and
     the self-locking worm keeps the grip. Opening ends at the target. Either fails after
-    ``timeout_s`` without arriving.
+    ``timeout_s`` without arriving. With ``delay_s`` the gripper holds still that long first
+    (phase ``unloading``: its limb hands its load to the others).
     """
 
     def __init__(
@@ -244,9 +245,12 @@ class GripperPrimitive(Primitive):
         start_s: float,
         stop_current_a: float | None = None,
         timeout_s: float | None = None,
+        delay_s: float = 0.0,
     ) -> None:
         if speed_rad_s <= 0 or tolerance_rad <= 0:
             raise ValueError("gripper speed and tolerance must be > 0")
+        if not (math.isfinite(delay_s) and delay_s >= 0):
+            raise ValueError(f"delay_s must be >= 0, got {delay_s!r}")
         self.name = name
         super().__init__(limb, (gripper,), start_s)
         self.gripper = gripper
@@ -257,6 +261,7 @@ class GripperPrimitive(Primitive):
         self.timeout_s = timeout_s
         self._start_rad: float | None = None
         self._goal_rad: float | None = None
+        self.delay_s = delay_s
         self._last_s = start_s
         self._held_rad: float | None = None
 
@@ -267,7 +272,14 @@ class GripperPrimitive(Primitive):
             self._goal_rad = reading.position_rad
             travel = abs(self.target_rad - self._start_rad)
             if self.timeout_s is None:
-                self.timeout_s = 2.0 * travel / self.speed_rad_s + 2.0
+                self.timeout_s = 2.0 * travel / self.speed_rad_s + 2.0 + self.delay_s
+        assert self._goal_rad is not None
+        if now_s < self.start_s + self.delay_s:
+            self.phase = "unloading"
+            self._last_s = now_s
+            return {self.gripper: self._goal_rad}
+        if self.phase == "unloading":
+            self.phase = self.name
         assert self._goal_rad is not None
         if self._held_rad is not None:
             return {self.gripper: self._held_rad}

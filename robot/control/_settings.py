@@ -30,6 +30,9 @@ class ControlSettings:
     gripper_tolerance_rad : how close [rad, worm-wheel side] to its target a gripper counts as
         there.
     release_closure : closure (0 open .. 1 closed) a release opens to.
+    release_unload_s : before its gripper opens, a released limb's goals move over this long
+        [s] from the stance's to those that carry only its own weight (the others take its
+        load first, so the opening palm does not spring into the rock); 0 opens at once.
     slip_threshold_m : drift of a gripped foot's world position that marks it slipping [m].
     jog_expiry_s : a jog stops this long after its last renewal [s].
     stale_limit_s : servo readings older than this [s] (the chain stopped answering) stop all
@@ -60,6 +63,7 @@ class ControlSettings:
     bite_current_fraction: float = 0.08
     gripper_tolerance_rad: float = 0.02
     release_closure: float = 0.0
+    release_unload_s: float = 0.4
     slip_threshold_m: float = 0.01
     jog_expiry_s: float = JOG_EXPIRY_S
     max_goal_step_rad: float = 0.05
@@ -97,5 +101,9 @@ class ControlSettings:
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
         if self.joint_speed_fraction > 1 or self.gripper_speed_fraction > 1:
             raise ValueError("speed fractions must be at most 1 (the servo's no-load speed)")
+        if not (math.isfinite(self.release_unload_s) and 0.0 <= self.release_unload_s <= 5.0):
+            raise ValueError(
+                f"release_unload_s must be within 0..5 s, got {self.release_unload_s!r}"
+            )
         if not 0.0 <= self.release_closure < 1.0:
             raise ValueError(f"release_closure must be in [0, 1), got {self.release_closure}")

@@ -10,6 +10,7 @@ import pytest
 from robot.control import commands as cmd
 from robot.control._high_level import BusRequest, ControlView, HighLevelController
 from robot.control._primitives import ServoReading
+from robot.control._sag import free_limb_sag_offset
 from robot.control._settings import ControlSettings
 from robot.control._task_space import point_base_to_world
 from robot.control.safety import SafetyLimits
@@ -394,3 +395,56 @@ def test_a_grip_queues_its_pull_test_by_itself(description):
                              grip={**grip, "limb_0": "unverified"}))
     assert hlc.motion is not None and hlc.motion.name == "pull_test"
     assert hlc.motion.limb == "limb_0" and hlc.pull_queue == []
+
+
+def test_a_release_hands_the_limbs_load_to_the_others_before_its_gripper_opens(description,
+                                                                              hlc):
+    """The stance's goals stand off the angles by the load; the gripper holds still while
+    the limb's goals move to its angles plus what carries its own weight, then it opens."""
+    positions = _positions(description)
+    measured = {n: ServoReading(q) for n, q in positions.items()}
+    hlc.step(0.0, measured)
+    names = description.limb("limb_0").joint_names
+    standoff = np.array([0.035, -0.02, 0.015, -0.01])
+    hlc.goals.update({n: positions[n] + d for n, d in zip(names, standoff, strict=True)})
+    view = _view(description, positions)
+    assert hlc.submit(cmd.SelectSwingLimb("limb_0"), view).accepted
+    assert hlc.submit(cmd.Release("limb_0"), view).accepted
+    unload_s = hlc.settings.release_unload_s
+    gripper_start = positions["limb_0_gripper"]
+    halfway = hlc.step(0.5 * unload_s, measured)
+    assert hlc.primitive.phase == "unloading"
+    assert halfway["limb_0_gripper"] == pytest.approx(gripper_start)  # not opening yet
+    q = np.array([positions[n] for n in names])
+    gravity_base = T_WALL[:3, :3].T @ np.asarray(hlc.settings.gravity_world)
+    relaxed = q + free_limb_sag_offset(description, "limb_0", hlc.compliance_rad_per_nm,
+                                       gravity_base)(q)
+    held = q + standoff
+    mid = np.array([halfway[n] for n in names])
+    assert np.all(np.abs(mid - 0.5 * (held + relaxed)) < 1e-9)  # smoothstep's middle
+    after = hlc.step(unload_s + 0.2, measured)
+    assert np.allclose([after[n] for n in names], relaxed, atol=1e-9)
+    assert hlc.primitive.phase == "release"
+    assert after["limb_0_gripper"] != pytest.approx(gripper_start)  # opening now
+    # the other limbs' goals are untouched
+    for n in description.limb("limb_1").joint_names:
+        assert after[n] == pytest.approx(positions[n])
+
+
+def test_a_stop_while_the_limb_hands_over_its_load_keeps_the_grip_as_it_was(description, hlc):
+    """Stopped before its gripper moved, a release ends without a close: a close judged
+    from a gripper that cannot close further would read 'closed on nothing'."""
+    positions = _positions(description)
+    measured = {n: ServoReading(q) for n, q in positions.items()}
+    hlc.step(0.0, measured)
+    view = _view(description, positions)
+    intent = hlc.intent["limb_0"]
+    assert hlc.submit(cmd.SelectSwingLimb("limb_0"), view).accepted
+    assert hlc.submit(cmd.Release("limb_0"), view).accepted
+    hlc.step(0.1, measured)
+    assert hlc.primitive.phase == "unloading" and hlc.intent["limb_0"] == intent
+    assert hlc.submit(cmd.Stop(), _view(description, positions, now_s=0.1)).accepted
+    assert "limb_0" not in hlc.grippers and not hlc.unloading
+    assert hlc.intent["limb_0"] == intent
+    later = hlc.step(1.0, measured)
+    assert later["limb_0_gripper"] == pytest.approx(positions["limb_0_gripper"])
