@@ -5,7 +5,8 @@ Starts a simulated robot server in-process (uvicorn on 127.0.0.1, a free port), 
 up-slope, grip, the automatic pull test; a 3 cm base move after every four). It prints:
 
 - the supply power per phase (stand, release, swing, grip, pull test, base move): median and
-  peak of the telemetry's ``power_total_w`` (I²R + standby at 12 V, from measured currents);
+  peak of the telemetry's ``power_total_w`` (I²R + the work a driving motor delivers + standby
+  at 12 V, from measured currents and velocities);
 - the peak joint load per phase: the largest measured ``|torque| / stall torque`` and its joint;
 - belief against truth: after each pull test, every grip's belief (``verified`` or not) against
   the world's (``gripped`` or not), and before it, what the bite alone said for the new grip;

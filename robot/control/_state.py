@@ -23,7 +23,8 @@ class JointTelemetry:
 
     ``torque_nm`` is the load torque from the present current; ``torque_margin_nm`` is
     ``torque_limit_nm - |torque_nm|`` (the limit is the joint's stall torque).
-    ``power_w`` is the supply power the servo draws: I²R in its winding + its standby.
+    ``power_w`` is the supply power the servo draws: I²R in its winding + the work its motor
+    delivers when it drives the joint + its standby.
     ``fault`` names the latched hardware errors, or is empty.
     """
 
@@ -91,7 +92,8 @@ class RobotState:
     stop, a failed grip); empty if nothing happened. ``gripping`` are the verified grips (the
     only ones counted on); ``alerts`` maps a limb whose grip slipped (or ``"base"`` after a
     fall) to what happened and what to do, until it is re-gripped. ``total_power_w`` is the
-    supply power the servos draw, from their measured currents (I²R + standby at 12 V).
+    supply power the servos draw, from their measured currents and velocities (I²R + the work
+    of a driving motor + standby at 12 V).
     """
 
     sequence: int

@@ -30,8 +30,10 @@ def _idle(t: p.Telemetry) -> bool:
 
 
 def _foothold_candidates(server: RunningServer, foot: np.ndarray) -> list[np.ndarray]:
-    """Graspable map points 2-6 cm up-slope of the foot, nearest to 4 cm first; on a flat
-    wall (no map), points of the wall plane up-slope of the foot."""
+    """Graspable map points 2-8 cm up-slope of the foot and within 4 cm across, nearest to
+    4 cm first; on a flat wall (no map), points of the wall plane up-slope of the foot.
+    (Around limb_0's start hold there are none 2-6 cm up and within 3 cm across: the window
+    found some only while a released foot sprang 11 mm off its hold.)"""
     response = httpx.get(f"{server.http_url}/api/terrain/map", timeout=10)
     if response.status_code == 404:
         on_wall = foot - (foot @ np.asarray(WALL_NORMAL)) * np.asarray(WALL_NORMAL)
@@ -42,7 +44,7 @@ def _foothold_candidates(server: RunningServer, foot: np.ndarray) -> list[np.nda
     offset = graspable - foot
     along = offset @ UP_SLOPE
     lateral = np.linalg.norm(offset - np.outer(along, UP_SLOPE), axis=1)
-    keep = (along > 0.02) & (along < 0.06) & (lateral < 0.03)
+    keep = (along > 0.02) & (along < 0.08) & (lateral < 0.04)
     order = np.argsort(np.abs(along[keep] - 0.04) + lateral[keep])
     return list(graspable[keep][order])
 
@@ -70,10 +72,13 @@ def test_scripted_client_climbs_one_step(server_factory: Callable[..., RunningSe
     foot = np.asarray(_limb(released, "limb_0").foot_world_m)
 
     chosen = None
+    refusals: dict[str, int] = {}
     for point in _foothold_candidates(server, foot)[:40]:
         preview = client.preview(p.PreviewFoothold(
             id=client.next_id(), limb="limb_0", point_world_m=tuple(point),
             normal_world=WALL_NORMAL))
+        why = f"{preview.code}: {preview.message}"
+        refusals[why] = refusals.get(why, 0) + 1
         if preview.feasible:
             chosen = point
             # no terrain on a flat wall: the preview says "unknown", not "graspable"
@@ -81,7 +86,7 @@ def test_scripted_client_climbs_one_step(server_factory: Callable[..., RunningSe
             assert preview.stability_margin_m is not None and preview.stability_margin_m > 0
             assert preview.min_torque_margin_nm is not None and preview.min_torque_margin_nm > 0
             break
-    assert chosen is not None, "no feasible graspable foothold 2-6 cm up-slope"
+    assert chosen is not None, f"no feasible graspable foothold 2-8 cm up-slope: {refusals}"
 
     ack = client.send(p.SetFoothold(id=client.next_id(), limb="limb_0",
                                     point_world_m=tuple(chosen), normal_world=WALL_NORMAL))
