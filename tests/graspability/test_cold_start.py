@@ -44,5 +44,7 @@ def test_a_map_loads_no_scipy_linalg() -> None:
     result = _modules_after(_MAP)
     assert isinstance(result["graspable"], int) and result["graspable"] > 0
     modules = result["modules"]
-    assert isinstance(modules, list) and "numba.np.arraymath" in modules
+    assert isinstance(modules, list) and "numba" in modules
+    # with the kernels compiled here or loaded from numba's cache (test_kernel_cache.py checks
+    # both apart: a compile imports numba.np.arraymath, which asks for scipy.linalg)
     assert "scipy.linalg" not in modules

@@ -30,6 +30,13 @@ _REPORT = """
 import json, sys
 import numba
 import graspability
+from numba.core import codegen
+compiled_libraries = []
+_finalize = codegen.CPUCodeLibrary.finalize
+def _counting_finalize(self):
+    compiled_libraries.append(self.name)  # LLVM optimises and compiles this library now
+    return _finalize(self)
+codegen.CPUCodeLibrary.finalize = _counting_finalize
 def kernel_stats():
     hits = misses = 0
     paths = set()
@@ -43,6 +50,10 @@ def kernel_stats():
                     paths.add(value.stats.cache_path)
     return {"hits": hits, "misses": misses, "cache_paths": sorted(paths),
             "typed_containers_loaded": "numba.typed.typeddict" in sys.modules,
+            "array_overloads_loaded": [m for m in ("numba.np.arrayobj", "numba.np.arraymath",
+                                                   "numba.cpython.listobj") if m in sys.modules],
+            "scipy_linalg_loaded": "scipy.linalg" in sys.modules,
+            "compiled_libraries": compiled_libraries,
             "engine_file": graspability.__file__}
 """
 
@@ -115,8 +126,19 @@ def test_a_cold_kernel_cache_and_a_warm_one_give_the_same_map(tmp_path: Path) ->
     assert warm["hits"] and not warm["misses"]
     assert all(Path(p).is_relative_to(cache) for p in warm["cache_paths"])  # type: ignore[union-attr]
     assert any(cache.rglob("*.nbc"))
-    # loading starts only the runtime: the compiler's registries (typed containers...) stay out
+    # loading starts only the runtime: the compiler's registries (typed containers...) stay out,
+    # and so do the modules of numba's array and list overloads that the kernels' environments
+    # name (a compile imports them all; a load needs none of them); neither imports scipy.linalg
     assert cold["typed_containers_loaded"] and not warm["typed_containers_loaded"]
+    assert cold["array_overloads_loaded"] == [
+        "numba.np.arrayobj", "numba.np.arraymath", "numba.cpython.listobj"]
+    assert warm["array_overloads_loaded"] == []
+    assert not cold["scipy_linalg_loaded"] and not warm["scipy_linalg_loaded"]
+    # nor does LLVM compile anything: numba's runtime (its reference counts) loads from the
+    # same directory as the kernels
+    assert "nrt" in cold["compiled_libraries"]  # type: ignore[operator]
+    assert warm["compiled_libraries"] == []
+    assert len(list(cache.rglob("numba_runtime.*.nbo"))) == 1
     # and not one bit of the map changes, against this process's map from the tree's cache too
     assert isinstance(cold["graspable"], int) and cold["graspable"] > 0
     assert cold["digest"] == warm["digest"] == _digest_here()
@@ -142,6 +164,40 @@ def test_a_package_that_cannot_hold_the_cache_uses_the_users_cache_dir(tmp_path:
     assert first["labels"] == second["labels"]
     points = np.random.default_rng(7).uniform(0.0, 0.2, (400, 3)).astype(np.float32)
     assert first["labels"] == g.euclidean_clusters(points, 0.012).labels.tolist()
+
+
+_TEXT_HASH = """
+import json, sys
+sys.path.insert(0, sys.argv[1])
+import text_kernel
+value = text_kernel.text_hash("limbero")
+print(json.dumps({"same": value == hash("limbero"),
+                  "hits": sum(text_kernel.text_hash.stats.cache_hits.values()),
+                  "misses": sum(text_kernel.text_hash.stats.cache_misses.values())}))
+"""
+
+
+def test_a_loaded_kernel_finds_the_symbols_numbas_modules_register(tmp_path: Path) -> None:
+    # A load imports only what runs; numba's string hash reads the interpreter's hash secret
+    # through symbols that numba.cpython.hashing puts into LLVM's table when imported. Had the
+    # load left that module out, the loaded kernel would jump to a null address (a segfault).
+    (tmp_path / "text_kernel.py").write_text(
+        "from graspability._jit import njit\n\n\n@njit(cache=True)\n"
+        "def text_hash(text):\n    return hash(text)\n")
+    cache = str(tmp_path / "numba-cache")
+    runs = []
+    for _ in range(2):
+        environ = {**os.environ, "NUMBA_CACHE_DIR": cache,
+                   "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
+        done = subprocess.run([sys.executable, "-c", _TEXT_HASH, str(tmp_path)],
+                              capture_output=True, text=True, timeout=900, env=environ,
+                              check=False, cwd=REPO)
+        assert done.returncode == 0, (done.returncode, done.stderr[-3000:])
+        runs.append(json.loads(done.stdout.strip().splitlines()[-1]))
+    compiled, loaded = runs
+    assert compiled["misses"] and not compiled["hits"]
+    assert loaded["hits"] and not loaded["misses"]
+    assert compiled["same"] and loaded["same"]  # numba's hash of the text is Python's
 
 
 def test_a_cache_written_on_another_cpu_is_compiled_again_not_run(tmp_path: Path) -> None:
