@@ -233,8 +233,12 @@ def njit(**options: Any) -> Callable[[Callable[..., Any]], Any]:
     """``numba.njit(**options)``; with ``cache=True`` the cache loads as described above."""
 
     def decorate(func: Callable[..., Any]) -> Any:
-        dispatcher = numba.njit(**options)(func)
-        if options.get("cache") and _LOAD_HOOKS_PRESENT:
+        if not (options.get("cache") and _LOAD_HOOKS_PRESENT):
+            return numba.njit(**options)(func)
+        # numba's cache=True would build a FunctionCache (its locator probes the directories)
+        # only for this one to replace it: the dispatcher gets this cache alone
+        dispatcher = numba.njit(**{**options, "cache": False})(func)
+        if hasattr(dispatcher, "enable_caching"):  # not NUMBA_DISABLE_JIT's plain function
             dispatcher._cache = _LoadOnlyWhatRunsCache(dispatcher.py_func)
         return dispatcher
 
