@@ -51,6 +51,39 @@ def check_coordinates(cloud: np.ndarray) -> None:
         f"the points must be numbers (float coordinates in metres), got dtype {cloud.dtype}")
 
 
+def bulk_bounds(finite: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.percentile(finite, BULK_PERCENTILES, axis=0)``, value for value.
+
+    numpy's own (2.4) passes its partition indices through ``np.unique``, whose first call in a
+    process imports ``numpy.ma`` (~0.01 s of the first map) to ask whether they are masked.
+    This is numpy's linear method step by step: the two order statistics around
+    ``(n - 1) * q`` (``np.partition``) and numpy's ``_lerp`` between them, weighted by the
+    fraction, from the upper one when it is 0.5 or more. ``test_input_checks.py`` compares
+    the two bit for bit.
+
+    Parameters
+    ----------
+    finite : (N, 3) float, N >= 1
+        Finite points, metres.
+
+    Returns
+    -------
+    lo, hi : (3,) float64 (float32 input) or the input's float type
+        The ``BULK_PERCENTILES`` along each axis.
+    """
+    count = finite.shape[0]
+    virtual = (count - 1) * (np.asarray(BULK_PERCENTILES, dtype=np.float64) / 100.0)
+    below = np.floor(virtual).astype(np.intp)
+    above = np.minimum(below + 1, count - 1)
+    kth = sorted({int(k) for k in (*below, *above)})
+    ordered = np.partition(finite, kth, axis=0)
+    weight = (virtual - below)[:, None]
+    low, high = ordered[below], ordered[above]
+    step = high - low
+    bounds = np.where(weight >= 0.5, high - step * (1 - weight), low + step * weight)
+    return bounds[0], bounds[1]
+
+
 def check_extent(finite: np.ndarray) -> None:
     """Refuse a scan whose bulk spans more than ``MAX_SPAN_M`` (other units) or that has stray
     points far outside its bulk (they stretch the fill grid over empty space).
@@ -65,7 +98,7 @@ def check_extent(finite: np.ndarray) -> None:
     if finite.shape[0] < OUTLIER_MIN_POINTS:
         lo, hi = finite.min(axis=0), finite.max(axis=0)
     else:
-        lo, hi = np.percentile(finite, BULK_PERCENTILES, axis=0)
+        lo, hi = bulk_bounds(finite)
     span = float(np.max(hi - lo))
     if span > MAX_SPAN_M:
         raise TerrainError(

@@ -24,7 +24,7 @@ from graspability import (
     load_point_cloud,
     read_pcd_viewpoint,
 )
-from graspability._input_checks import check_extent
+from graspability._input_checks import BULK_PERCENTILES, bulk_bounds, check_extent
 
 LIMBERO = Path(sys.executable).with_name("limbero")
 
@@ -74,6 +74,29 @@ def test_a_stray_point_is_refused_not_scored(distance_m: float, shown: str) -> N
     pattern = rf"1 of 6401 points lies far outside.*{re.escape(shown)} m beyond.*crop"
     with pytest.raises(TerrainError, match=pattern):
         _score(points)
+
+
+def _bulk_cases(shared_data: Path) -> list[np.ndarray]:
+    rng = np.random.default_rng(3)
+    cases = [rng.normal(size=(count, 3)).astype(dtype)
+             for count in (50, 51, 99, 100, 101, 4999, 108_745)
+             for dtype in (np.float32, np.float64)]
+    cases.append(np.round(rng.normal(size=(5000, 3)), 2))  # ties: equal order statistics
+    cases.append(np.vstack([_ridges(), [[1e6, 0.2, 0.0]]]))  # a stray point far out
+    for file in sorted((shared_data / "terrain").glob("*.pcd")):
+        points = load_point_cloud(file)
+        cases += [points, points * 1000.0]  # metres, and the same scan in millimetres
+    return [case[np.isfinite(case).all(axis=1)] for case in cases]
+
+
+def test_the_bulk_is_numpys_percentiles_bit_for_bit(shared_data: Path) -> None:
+    # check_extent bounds the bulk without np.percentile (whose np.unique imports numpy.ma);
+    # the bounds, and so every refusal and its message, stay numpy's to the last bit
+    for case in _bulk_cases(shared_data):
+        expected = np.percentile(case, BULK_PERCENTILES, axis=0)
+        lo, hi = bulk_bounds(case)
+        assert lo.dtype == hi.dtype == expected.dtype
+        assert np.array_equal(lo, expected[0]) and np.array_equal(hi, expected[1]), case.shape
 
 
 def test_every_shared_scan_passes_the_extent_checks(shared_data: Path) -> None:
