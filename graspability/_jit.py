@@ -144,13 +144,16 @@ def _runtime_library(target_context: Any, cache_dir: str) -> Any:
 
     The NRT's own functions (atomic reference counts, the data pointer of a memory block) are
     LLVM IR that numba builds and compiles in every new process. The file is keyed by that IR
-    text, the CPU (``codegen.magic_tuple()``), the optimisation level and the numba and
-    llvmlite versions: the same inputs compile to the same code, and any other key compiles.
+    text, the CPU (``codegen.magic_tuple()``), the optimisation settings (level, loop and SLP
+    vectorisation) and the numba and llvmlite versions: the same inputs compile to the same
+    code, and any other key compiles (and writes its own file).
     """
     ir_module, library = nrtdynmod.create_nrt_module(target_context)
     codegen = target_context.codegen()
-    key = (numba.__version__, llvmlite.__version__, repr(codegen.magic_tuple()),
-           repr(getattr(config, "OPT", None)), str(ir_module))
+    passes = tuple(repr(getattr(config, name, None))
+                   for name in ("OPT", "LOOP_VECTORIZE", "SLP_VECTORIZE"))
+    key = (numba.__version__, llvmlite.__version__, repr(codegen.magic_tuple()), passes,
+           str(ir_module))
     digest = hashlib.sha256(repr(key).encode()).hexdigest()[:24]
     path = os.path.join(cache_dir, f"numba_runtime.{digest}.nbo")
     try:

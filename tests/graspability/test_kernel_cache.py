@@ -215,6 +215,10 @@ def test_a_cache_written_on_another_cpu_is_compiled_again_not_run(tmp_path: Path
     assert other_again["hits"] and not other_again["misses"]  # its own entry was
     assert here_again["hits"] and not here_again["misses"]  # both entries live side by side
     assert here["labels"] == other["labels"] == here_again["labels"]
+    # numba's runtime functions are keyed the same way: compiled once per CPU, then loaded
+    for compiled in (here, other):
+        assert "nrt" in compiled["compiled_libraries"]  # type: ignore[operator]
+    assert other_again["compiled_libraries"] == here_again["compiled_libraries"] == []
 
 
 _OTHER_MAP = _REPORT + """
