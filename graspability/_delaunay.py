@@ -389,16 +389,6 @@ def _valid(simplices: np.ndarray, xy: np.ndarray, hull: np.ndarray) -> bool:  # 
     return abs(area2 - hull_area2) <= 1e-9 * hull_area2
 
 
-@njit(cache=True, nogil=True)
-def _triangulate(  # noqa: PLR0917  # pragma: no cover - compiled
-    xy: np.ndarray, order: np.ndarray, i0: int, i1: int, i2: int, ccx: float, ccy: float
-) -> tuple[np.ndarray, bool]:
-    # the sweep and its check in one compiled entry: a new process loads one library for both
-    flat, hull = _sweep(xy, order, i0, i1, i2, ccx, ccy)
-    simplices = flat.reshape(-1, 3)
-    return simplices, _valid(simplices, xy, hull)
-
-
 def delaunay_triangles(xy: np.ndarray) -> np.ndarray:
     """Delaunay triangles of 2-D points, (T, 3) int64 vertex indices.
 
@@ -423,9 +413,10 @@ def delaunay_triangles(xy: np.ndarray) -> np.ndarray:
                     order = np.lexsort((pts[:, 1], pts[:, 0], dists))
                 else:
                     order = np.argsort(dists)
-                simplices, valid = _triangulate(pts, order, i0, i1, i2, ccx, ccy)
-                if valid:
-                    return np.asarray(simplices)
+                flat, hull = _sweep(pts, order, i0, i1, i2, ccx, ccy)
+                simplices = flat.reshape(-1, 3)
+                if _valid(simplices, pts, hull):
+                    return simplices
     logger.debug("sweep-hull check failed for %d points; using Qhull", pts.shape[0])
     # scipy only on this rare path: importing scipy.spatial costs ~0.2 s of the CLI budget
     from scipy.spatial import Delaunay, QhullError  # noqa: PLC0415

@@ -177,21 +177,6 @@ def _rasterize(  # noqa: PLR0917 - a compiled kernel takes flat arrays
     return out
 
 
-@njit(cache=True, nogil=True)
-def _interpolate(  # noqa: PLR0917 - a compiled kernel takes flat arrays
-    simplices: np.ndarray,
-    points: np.ndarray,
-    z: np.ndarray,
-    xs: np.ndarray,
-    ys: np.ndarray,
-    rcond_limit: float,
-    eps: float,
-) -> np.ndarray:  # pragma: no cover - compiled
-    # the transforms and the rasterizer in one compiled entry: a new process loads one library
-    transform = _barycentric_transforms(simplices, points, rcond_limit)
-    return _rasterize(simplices, transform, points, z, xs, ys, eps)
-
-
 def barycentric_transforms(simplices: np.ndarray, points: np.ndarray) -> np.ndarray:
     """scipy's ``Delaunay.transform`` for a 2-D triangulation, ~100x faster.
 
@@ -243,14 +228,17 @@ def interpolate_on_grid(
     (nx, ny) float64
         Interpolated values; exactly 0.0 outside the convex hull (the reference's fill).
     """
+    simplices = np.ascontiguousarray(simplices, dtype=np.int64)
+    points = np.ascontiguousarray(xy, dtype=np.float64)
+    transform = barycentric_transforms(simplices, points)
     return np.asarray(
-        _interpolate(
-            np.ascontiguousarray(simplices, dtype=np.int64),
-            np.ascontiguousarray(xy, dtype=np.float64),
+        _rasterize(
+            simplices,
+            transform,
+            points,
             np.ascontiguousarray(z, dtype=np.float64),
             np.ascontiguousarray(xs, dtype=np.float64),
             np.ascontiguousarray(ys, dtype=np.float64),
-            _RCOND_LIMIT,
             _EPS_INSIDE,
         )
     )
