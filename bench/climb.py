@@ -45,6 +45,7 @@ class _TimedPlanner:
 
     def __init__(self, planner: ClimbPlanner) -> None:
         self.planner = planner
+        self.description = planner.description
         self.wall_s: list[float] = []
         self.cpu_s: list[float] = []
 

@@ -18,7 +18,16 @@ from app.climb._runner import StepRunner, min_joint_torque_margin_nm
 from robot._description import RobotDescription
 from robot.control import CommandResult, RobotState
 from robot.errors import RobotError
-from robot.planner import ClimbGoal, ClimbPlanner, PlannerState, state_from_robot, up_slope
+from robot.planner import (
+    ClimbGoal,
+    ClimbPlanner,
+    PlannerState,
+    Stance,
+    remember,
+    stance_of,
+    state_from_robot,
+    up_slope,
+)
 from robot.sim import ClimbingModel
 
 logger = logging.getLogger(__name__)
@@ -152,6 +161,7 @@ def climb(
     goal = ClimbGoal.up_by(robot.state().T_world_base, up_m)
     report = ClimbReport(goal_m=float(up_m))
     failed_at: list[tuple[float, float, float]] = []
+    visited: list[Stance] = []  # the loop guard: every stance the climb planned from
 
     def climbed() -> float:
         return float((world.base_pose_world()[:3, 3] - start_true[:3, 3]) @ up_true)
@@ -166,7 +176,9 @@ def climb(
         if report.steps + report.base_moves >= max_steps or robot.now_s - sim_start > max_sim_s:
             report.stopped_because = "step or time limit reached"
             break
-        decision = planner.next_step(state_from_robot(state), goal, tuple(failed_at))
+        estimate = state_from_robot(state)
+        remember(visited, stance_of(planner.description, estimate))
+        decision = planner.next_step(estimate, goal, tuple(failed_at), visited)
         if decision.reached:
             report.reached = True
             report.stopped_because = "goal reached"

@@ -11,6 +11,7 @@ the decision back. The answers are exactly those of :class:`robot.planner.ClimbP
 from __future__ import annotations
 
 import multiprocessing
+from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
@@ -20,6 +21,7 @@ from robot.planner import (
     Plan,
     PlannerParams,
     PlannerState,
+    Stance,
     StepDecision,
     Suggestions,
 )
@@ -40,9 +42,10 @@ def _ready() -> bool:
 
 
 def _next_step(state: PlannerState, goal: ClimbGoal,
-               avoid: tuple[tuple[float, float, float], ...]) -> StepDecision:
+               avoid: tuple[tuple[float, float, float], ...],
+               visited: tuple[Stance, ...]) -> StepDecision:
     assert _PLANNER is not None
-    return _PLANNER.next_step(state, goal, avoid)
+    return _PLANNER.next_step(state, goal, avoid, visited)
 
 
 def _plan(state: PlannerState, goal: ClimbGoal, max_steps: int) -> Plan:
@@ -72,9 +75,11 @@ class PlannerProcess:
         assert self._pool.submit(_ready).result()
 
     def next_step(self, state: PlannerState, goal: ClimbGoal,
-                  avoid_world: tuple[tuple[float, float, float], ...] = ()) -> StepDecision:
+                  avoid_world: tuple[tuple[float, float, float], ...] = (),
+                  visited: Sequence[Stance] = ()) -> StepDecision:
         """``ClimbPlanner.next_step`` in the worker."""
-        return self._pool.submit(_next_step, state, goal, avoid_world).result()
+        return self._pool.submit(_next_step, state, goal, avoid_world,
+                                 tuple(visited)).result()
 
     def plan(self, state: PlannerState, goal: ClimbGoal, max_steps: int = 10) -> Plan:
         """``ClimbPlanner.plan`` in the worker."""

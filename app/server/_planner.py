@@ -30,6 +30,9 @@ from robot.planner import (
     ClimbGoal,
     ClimbPlanner,
     PlanStep,
+    Stance,
+    remember,
+    stance_of,
     state_from_robot,
     up_slope,
 )
@@ -78,6 +81,8 @@ class PlanExecutor:
         self._runner: StepRunner | None = None
         self._pause_reason = ""
         self._steps_done = 0
+        self._visited: list[Stance] = []
+        """The stances this execution planned from (the planner's loop guard)."""
         self._actions = 0
         self._start_T: np.ndarray | None = None
         self._confirmed = False
@@ -148,6 +153,7 @@ class PlanExecutor:
             self._mode = mode
             self._actions += 1
             self._steps_done = 0
+            self._visited = []
             self._start_T = np.asarray(self._state().T_world_base, dtype=float).copy()
             self._runner = None
             self._pause_reason = ""
@@ -240,7 +246,11 @@ class PlanExecutor:
             runner, goal = self._runner, self._goal
         state = self._state()
         if runner is None:
-            decision = self.planner.next_step(state_from_robot(state), goal)
+            estimate = state_from_robot(state)
+            with self._lock:
+                remember(self._visited, stance_of(self.planner.description, estimate))
+                visited = tuple(self._visited)
+            decision = self.planner.next_step(estimate, goal, (), visited)
             with self._lock:
                 if self._phase != "running":
                     return  # paused while planning

@@ -13,6 +13,7 @@ from robot.planner._gait import MAX_PLAN_STEPS, ClimbPlanner, Plan, PlanStep, St
 from robot.planner._goal import ClimbGoal, up_slope
 from robot.planner._holds import HoldMap, hold_map
 from robot.planner._state import PlannerState, counted_grips, state_from_robot
+from robot.planner._visited import Stance, remember, stance_of
 
 __all__ = [
     "MAX_PLAN_STEPS",
@@ -25,12 +26,15 @@ __all__ = [
     "PlanStep",
     "PlannerParams",
     "PlannerState",
+    "Stance",
     "StepChecks",
     "StepDecision",
     "Suggestions",
     "SwingCheck",
     "counted_grips",
     "hold_map",
+    "remember",
+    "stance_of",
     "state_from_robot",
     "up_slope",
 ]

@@ -16,8 +16,12 @@ rated by the poorest spot within ``placement_error_m`` (5 mm) of where the estim
 foot, and within ``height_error_m`` (3 mm) deeper or higher: a foot lands a few millimetres
 from where it was sent, and off a rock's top the bearing, so the capacity, falls steeply
 (seed 5: a foot estimated 2.6 mm higher than it was held 57 N, not the 127 N rated there,
-and slipped at 62 N). A new hold must be rated for at least half the robot's weight
-(``min_hold_fraction``), or it could not take its share when another limb lets go.
+and slipped at 62 N). A new hold must be rated for at least ``min_hold_fraction`` (0.8) of
+the robot's weight: once another limb lets go, a grip of the three left carries up to about
+two thirds of the weight (61 N of the 95 N predicted on seed 0's 3 m wall), and that must
+stay 20 % below its rating (61 N / 0.8 = 76 N = 0.8 W). With half the weight (the old bar) a
+hold rated 52 N was taken, and from then on no other limb could let go (seed 0: every
+release of limb_0 or limb_1 would have loaded it to 44-53 N).
 """
 
 from __future__ import annotations
@@ -35,6 +39,9 @@ from robot.planner._chain_load import GripLoads
 
 FloatArray = NDArray[np.float64]
 
+_MEMO_SIZE = 20_000
+"""Ratings remembered (a wall's holds, and the feet of the stances planned from)."""
+
 
 class GripCapacityMap:
     """Expected holding force [N] and moment [N·m] of a grip at a point of the map."""
@@ -42,7 +49,7 @@ class GripCapacityMap:
     def __init__(self, description: RobotDescription, terrain: Any, *,
                  bearing_depth_m: float = 0.008, load_margin: float = 0.2,
                  placement_error_m: float = 0.003, height_error_m: float = 0.003,
-                 min_hold_fraction: float = 0.5) -> None:
+                 min_hold_fraction: float = 0.8) -> None:
         if not 0.0 <= load_margin < 1.0:
             raise ValueError(f"load_margin must be in [0, 1), got {load_margin!r}")
         points = np.asarray(terrain.points_input, dtype=float)
@@ -63,8 +70,12 @@ class GripCapacityMap:
                 raise ValueError(f"{name} must be in [0, 0.05] m, got {value!r}")
         self.height_error_m = height_error_m
         self.load_margin = load_margin
+        if not 0.0 <= min_hold_fraction <= 2.0:
+            raise ValueError(f"min_hold_fraction must be in [0, 2], got {min_hold_fraction!r}")
+        self.min_hold_fraction = min_hold_fraction
         self.min_hold_n = min_hold_fraction * description.total_mass_kg * 9.81
         """The least force capacity [N] a new hold is chosen with."""
+        self._worst: dict[tuple[float, float, float], tuple[float, float, float, float]] = {}
         self.placement_error_m = placement_error_m
         """How far [m] a foot may be from where the estimate puts it: a hold is rated by the
         poorest spot within this of the foot (capacity falls steeply off a rock's top)."""
@@ -89,6 +100,10 @@ class GripCapacityMap:
         of the wall (the bearing counts the rock within a few millimetres of the palm's height,
         so a foot a little deeper or higher than estimated bears differently)."""
         foot = np.asarray(foot_world, dtype=float)
+        key = (float(foot[0]), float(foot[1]), float(foot[2]))
+        known = self._worst.get(key)
+        if known is not None:  # the same hold is rated again for every stance it is near
+            return known
         worst = self.at(foot)
         radius = self.placement_error_m
         spots = [foot + radius * (math.cos(angle) * self.axes[:, 0]
@@ -101,6 +116,9 @@ class GripCapacityMap:
             rated = self.at(spot)
             if rated[0] < worst[0]:
                 worst = rated
+        if len(self._worst) >= _MEMO_SIZE:
+            self._worst.clear()
+        self._worst[key] = worst
         return worst
 
     def too_weak(self, foot_world: ArrayLike) -> str:
@@ -110,7 +128,8 @@ class GripCapacityMap:
             return ""
         return (f"the hold (score {score:.0f}, bearing {100 * bearing:.0f} %) is rated "
                 f"{force:.0f} N within {1000 * self.placement_error_m:.0f} mm of it, under the "
-                f"{self.min_hold_n:.0f} N (half the robot's weight) a new grip needs")
+                f"{self.min_hold_n:.0f} N ({100 * self.min_hold_fraction:.0f} % of the "
+                "robot's weight) a new grip needs")
 
     def overload(
         self, loads: GripLoads, feet_world: Mapping[str, FloatArray], situation: str

@@ -31,6 +31,8 @@ FloatArray = NDArray[np.float64]
 
 AVOID_RADIUS_M = 0.03
 """Holds this close [m] to a place where a grip failed are not proposed again."""
+REVISIT_RADIUS_M = 0.015
+"""A foot this close [m] to where it stood is in the same place (for the loop guard)."""
 
 
 @dataclass(frozen=True)
@@ -157,13 +159,16 @@ def suggest_footholds(
     require_progress_m: float | None = None,
     avoid_world: tuple[tuple[float, float, float], ...] = (),
     max_extension: float | None = None,
+    exclude_world: tuple[FloatArray, ...] = (),
 ) -> Suggestions:
     """The ``count`` best feasible footholds for ``limb`` (see the module docstring).
 
     ``direction`` (3,) is the unit direction towards the goal in the wall plane.
     ``require_progress_m`` drops footholds that advance the foot less than that [m];
     ``avoid_world`` drops holds within ``AVOID_RADIUS_M`` of these points [m, W] (where a grip
-    failed its pull test: the rock there looked graspable and was not).
+    failed its pull test: the rock there looked graspable and was not); ``exclude_world``
+    drops footholds within ``REVISIT_RADIUS_M`` of these points [m, W] (where the limb stood
+    in a stance the climb was already in: the loop guard, :mod:`robot.planner._visited`).
     """
     nominal = nominal_feet_base(description)[limb]
     target = limb_target(description, nominal, state, direction, params.lead_m)
@@ -198,7 +203,9 @@ def suggest_footholds(
     limb_description = description.limb(limb)
     lower, upper = limb_description.lower_rad, limb_description.upper_rad
     screened: list[tuple[float, int, FloatArray, float, float, FloatArray]] = []
-    unreachable = 0
+    unreachable = weak = revisits = 0
+    weakest = ""
+    capacity = checks.capacity
     avoid = np.asarray(avoid_world, dtype=float).reshape(-1, 3)
     surface = checks.surface
     wall_normal = np.asarray(surface.wall.normal, dtype=float)
@@ -213,6 +220,18 @@ def suggest_footholds(
         progress = float((point - here) @ direction)
         if require_progress_m is not None and progress < require_progress_m:
             continue
+        if any(float(np.linalg.norm(point - np.asarray(p))) < REVISIT_RADIUS_M
+               for p in exclude_world):
+            revisits += 1
+            continue
+        rating = 1.0
+        if capacity is not None:
+            weak_why = capacity.too_weak(point)
+            if weak_why:  # rated before the costly checks: a weak hold takes no check's place
+                weak += 1
+                weakest = weakest or weak_why
+                continue
+            rating = min(1.0, capacity.at_worst(point)[0] / capacity.force_n)
         try:
             q = limb_inverse(limb_description, rotation.T @ (point - origin), normal_base)
         except UnreachableError:
@@ -226,12 +245,21 @@ def suggest_footholds(
         planar = planar - float(planar @ T[:3, 2]) * T[:3, 2]
         distance = float(np.linalg.norm(planar))
         bearing = 1.0 if holds.bearing is None else float(holds.bearing[index])
-        cheap = (0.5 * holds.score[index] / 100.0 + 0.5 * bearing + 0.3 * _unit_clip(reach, 0.5)
-                 - 1.0 * distance / params.search_radius_m)
+        # the hold's rating (its poorest spot within the placement error, of the gripper's
+        # 150 N) weighs most: a hold barely strong enough now blocks the next releases
+        cheap = (0.3 * holds.score[index] / 100.0 + 0.2 * bearing + 0.8 * rating
+                 + 0.3 * _unit_clip(reach, 0.5) - 1.0 * distance / params.search_radius_m)
         screened.append((cheap, index, q, reach, progress, point))
     if not screened:
-        why = (f"{unreachable} hold(s) near {limb}'s next place, none within its reach"
-               if unreachable else f"no hold ahead of {limb} within "
+        parts = []
+        if unreachable:
+            parts.append(f"{unreachable} hold(s) near {limb}'s next place out of its reach")
+        if weak:
+            parts.append(f"{weak} too weak (the best: {weakest})")
+        if revisits:
+            parts.append(f"{revisits} would return to a stance already stood in without "
+                         "progress since")
+        why = ("; ".join(parts) if parts else f"no hold ahead of {limb} within "
                f"{100 * params.search_radius_m:.0f} cm of its next place")
         return Suggestions(limb, (), why, target_t)
     screened.sort(key=lambda row: -row[0])

@@ -12,6 +12,11 @@ replans after every executed step. The rule, in order:
    ``max_base_step_m``) without leaving any foot more than ``max_lag_m`` behind;
 5. otherwise no step is possible, and the reason says, for every limb and the base, why.
 
+No step may end in a stance the climb already stood in (the loop guard,
+:mod:`robot.planner._visited`): the caller passes the stances so far (``plan`` keeps them
+itself), and a step back into one of them is not proposed; when only such steps are left, the
+reason says so.
+
 A plan is this rule applied to the predicted state after each step (the swing's joint goal
 with the limb gripping; the base move's end pose and joint angles) until the goal, a step
 limit or a dead end. Every step of it has passed the same checks as the operator's commands.
@@ -20,6 +25,7 @@ limit or a dead end. Every step of it has passed the same checks as the operator
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -30,6 +36,8 @@ from robot._description import RobotDescription
 from robot.control._settings import ControlSettings
 from robot.control._terrain import KnownSurface
 from robot.control.commands import LIMB_NAMES
+from robot.errors import UnreachableError
+from robot.kinematics import limb_inverse
 from robot.planner._capacity import GripCapacityMap
 from robot.planner._checks import BaseCheck, StepChecks
 from robot.planner._footholds import (
@@ -44,6 +52,7 @@ from robot.planner._footholds import (
 from robot.planner._goal import ClimbGoal
 from robot.planner._holds import HoldMap, hold_map
 from robot.planner._state import PlannerState
+from robot.planner._visited import LoopGuard, Stance, remember, stance_of
 
 FloatArray = NDArray[np.float64]
 
@@ -159,9 +168,11 @@ class ClimbPlanner:
     def next_step(
         self, state: PlannerState, goal: ClimbGoal,
         avoid_world: tuple[tuple[float, float, float], ...] = (),
+        visited: Sequence[Stance] = (),
     ) -> StepDecision:
         """The next step from ``state`` towards ``goal`` (the rule in the module docstring);
-        no foothold within a few cm of ``avoid_world`` [m, W] (where grips failed)."""
+        no foothold within a few cm of ``avoid_world`` [m, W] (where grips failed), and no
+        step back into one of the ``visited`` stances (the loop guard)."""
         T = state.T_world_base
         remaining = goal.remaining_m(T)
         if not state.torque_enabled:
@@ -173,6 +184,7 @@ class ClimbPlanner:
         holding = state.holding
         loose = [limb for limb in LIMB_NAMES if limb not in holding]
         direction = goal.direction(T)
+        guard = LoopGuard(visited, stance_of(self.description, state) if visited else None)
         if loose:
             if len(loose) > 1:
                 return StepDecision(
@@ -181,7 +193,8 @@ class ClimbPlanner:
             limb = loose[0]
             found = suggest_footholds(self.description, self.checks, self.holds, state=state,
                                       limb=limb, direction=direction, params=self.params,
-                                      count=1, avoid_world=avoid_world)
+                                      count=1, avoid_world=avoid_world,
+                                      exclude_world=guard.footholds(limb))
             if not found.options:
                 return StepDecision(None, reason=found.reason, remaining_m=remaining)
             return StepDecision(self._swing_step(found, f"{limb} is not gripping: re-grip"),
@@ -199,6 +212,7 @@ class ClimbPlanner:
                 direction=direction, params=self.params, count=1,
                 require_progress_m=0.5 * self.params.min_step_m, avoid_world=avoid_world,
                 max_extension=STRETCHED,  # a stretched limb would block the next base move
+                exclude_world=guard.footholds(limb),
             )
             if found.options:
                 why = f"{limb} is {100 * lags[limb]:.1f} cm behind its place"
@@ -209,18 +223,18 @@ class ClimbPlanner:
         # before moving on (going on would leave it further behind, then nothing can move)
         far = [limb for limb in stuck if lags[limb] >= 0.5 * self.params.max_lag_m]
         if far:
-            side = self._side_step(state, direction, far[0], avoid_world)
+            side = self._side_step(state, direction, far[0], avoid_world, guard)
             if isinstance(side, PlanStep):
                 return StepDecision(side, remaining_m=remaining)
-        base = self._base_step(state, direction, remaining, lags)
+        base = self._base_step(state, direction, remaining, lags, guard)
         if isinstance(base, PlanStep):
             return StepDecision(base, remaining_m=remaining)
         reasons.append(base)
-        moved = self._repositioning_step(state, direction, avoid_world)
+        moved = self._repositioning_step(state, direction, avoid_world, guard)
         if moved is not None:
             return StepDecision(moved, remaining_m=remaining)
         if stuck and not far:
-            side = self._side_step(state, direction, stuck[0], avoid_world)
+            side = self._side_step(state, direction, stuck[0], avoid_world, guard)
             if isinstance(side, PlanStep):
                 return StepDecision(side, remaining_m=remaining)
             reasons.append(side)
@@ -255,7 +269,7 @@ class ClimbPlanner:
 
     def _base_step(
         self, state: PlannerState, direction: FloatArray, remaining_m: float,
-        lags: dict[str, float],
+        lags: dict[str, float], guard: LoopGuard,
     ) -> PlanStep | str:
         params = self.params
         room = params.max_lag_m - max(lags.values())
@@ -269,6 +283,9 @@ class ClimbPlanner:
         last = ""
         for distance in tries.tolist():
             displacement = distance * direction
+            if guard.base(displacement):
+                last = "it would be back in a stance already stood in"
+                continue
             check = self.checks.base_move(state, displacement)
             if check.result.accepted:
                 return self._base_move_step(
@@ -279,7 +296,7 @@ class ClimbPlanner:
 
     def _repositioning_step(
         self, state: PlannerState, direction: FloatArray,
-        avoid_world: tuple[tuple[float, float, float], ...],
+        avoid_world: tuple[tuple[float, float, float], ...], guard: LoopGuard,
     ) -> PlanStep | None:
         """When the base cannot move: a limb far from its place in any direction (stretched
         sideways or out of reach of the next base move) steps closer to it, the furthest
@@ -306,7 +323,8 @@ class ClimbPlanner:
         for limb in [*stretched, *others]:
             found = suggest_footholds(self.description, self.checks, self.holds, state=state,
                                       limb=limb, direction=direction, params=self.params,
-                                      count=3, avoid_world=avoid_world)
+                                      count=3, avoid_world=avoid_world,
+                                      exclude_world=guard.footholds(limb))
             if limb in stretched:
                 closer = [option for option in found.options
                           if self._extension(limb, np.array(option.q_goal))
@@ -328,7 +346,7 @@ class ClimbPlanner:
 
     def _side_step(
         self, state: PlannerState, direction: FloatArray, limb: str,
-        avoid_world: tuple[tuple[float, float, float], ...],
+        avoid_world: tuple[tuple[float, float, float], ...], guard: LoopGuard,
     ) -> PlanStep | str:
         """A sideways base move (across ``direction``, in the wall plane) after which ``limb``
         has a foothold ahead, or why there is none. The side of the limb is tried first."""
@@ -340,6 +358,8 @@ class ClimbPlanner:
         for distance in self.params.side_steps_m:
             for sign in sides:
                 displacement = sign * distance * across
+                if guard.base(displacement):
+                    continue
                 check = self.checks.base_move(state, displacement)
                 if not check.result.accepted or check.T_world_base is None:
                     continue
@@ -364,14 +384,25 @@ class ClimbPlanner:
         if step.kind == "swing":
             assert step.limb is not None and step.q_goal is not None
             q_goal = np.array(step.q_goal)
-            goal = self.checks.sag_goal(state, step.limb, q_goal)
-            check = self.checks.swing(state, step.limb, np.array(step.point_world),
-                                      np.array(step.normal_world))
+            point = np.array(step.point_world)
+            normal = np.array(step.normal_world)
+            check = self.checks.swing(state, step.limb, point, normal)
             after = state
             if check.loads is not None:
                 after = state.with_base(self.description, check.loads.T_world_base,
                                         {n: q for n, q in check.loads.q.items()
                                          if n in state.holding and n != step.limb})
+                # the foot rests on the rock at the foothold, wherever the base sagged to
+                # (its goal from the unsagged base would put it millimetres into the rock,
+                # and every later rating of the hold would be made there)
+                T = after.T_world_base
+                try:
+                    q_goal = limb_inverse(self.description.limb(step.limb),
+                                          T[:3, :3].T @ (point - T[:3, 3]),
+                                          T[:3, :3].T @ normal)
+                except UnreachableError:
+                    pass
+            goal = self.checks.sag_goal(after, step.limb, q_goal)
             return after.with_limb(self.description, step.limb, q_goal, "verified",
                                    goal)  # the plan assumes its pull test passes
         assert step.displacement_world is not None
@@ -387,9 +418,11 @@ class ClimbPlanner:
             raise ValueError(f"max_steps must be 1..{MAX_PLAN_STEPS}, got {max_steps!r}")
         steps: list[PlanStep] = []
         states: list[PlannerState] = []
+        visited: list[Stance] = []
         current = state
         for _ in range(max_steps):
-            decision = self.next_step(current, goal)
+            remember(visited, stance_of(self.description, current))
+            decision = self.next_step(current, goal, visited=visited)
             if decision.step is None:
                 return Plan(tuple(steps), decision.reached, decision.reason,
                             goal.remaining_m(current.T_world_base), tuple(states))
