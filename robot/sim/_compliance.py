@@ -53,6 +53,9 @@ _MAX_REST_RAD = 0.2
 """A free foot is pushed back onto the rock by at most this much joint deflection; deeper,
 it is a limb swept through the rock (no contact model for that), and it hangs."""
 _MAX_STEP_RAD = 0.05
+_FLANK_DEPTH_M = 0.01
+"""A free foot's sag that would put it deeper than this [m] under the rock beside it ran into
+that rock's flank (a foot pressing onto the rock under it sinks a few millimetres at most)."""
 
 
 def horn_stiffness_nm_per_rad(stall_torque_nm: float, p_gain: float) -> float:
@@ -186,6 +189,9 @@ class ClosedChain:
         compliance = 1.0 / springs.stiffness
         q_sagged = q.copy()
         force = 0.0
+        touched = self._sag_stopped_by_a_flank(limb, springs, base, q_sagged)
+        if touched is not None:
+            return touched
         for _ in range(8):
             foot_w = R @ chain.foot_in_base + o
             depth = height(foot_w) - float(foot_w @ normal_w)
@@ -201,6 +207,44 @@ class ClosedChain:
             q = q_sagged + push
             chain = limb_chain(limb, q)
         return q, springs.torque(q), chain
+
+    def _sag_stopped_by_a_flank(
+        self, limb: LimbDescription, springs: JointSprings,
+        base: tuple[np.ndarray, np.ndarray], q_sagged: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, LimbChain] | None:
+        """A foot that sags sideways into the flank of a taller rock (more than
+        ``_FLANK_DEPTH_M`` under its top) from where the motors hold it above the rock stops
+        where it first touches: the sag path ``q_motor -> q_sagged`` is cut at the last point
+        on or above the rock, and the rock carries the rest of the limb's weight. (Pushing it
+        out along the wall's normal instead lifted a foot 49 mm onto the stone beside it with
+        the pitch joints at their stall torque, an overload fault, seed 0's 3 m wall.)
+        None when the foot is not in that case (the Newton push handles a foot pressing a few
+        millimetres into the rock under it)."""
+        assert self.floor is not None
+        normal_w, height = self.floor
+        R, o = base
+
+        def depth(q: np.ndarray) -> tuple[float, LimbChain]:
+            chain = limb_chain(limb, q)
+            foot_w = R @ chain.foot_in_base + o
+            return height(foot_w) - float(foot_w @ normal_w), chain
+
+        sunk, _ = depth(q_sagged)
+        if sunk <= _FLANK_DEPTH_M:
+            return None
+        start, chain = depth(springs.q_motor)
+        if start > 2e-4:
+            return None  # held inside the rock already: not a sag into a flank
+        low, high = 0.0, 1.0
+        for _ in range(12):
+            middle = 0.5 * (low + high)
+            inside, _ = depth(springs.q_motor + middle * (q_sagged - springs.q_motor))
+            if inside > 2e-4:
+                high = middle
+            else:
+                low = middle
+        q = springs.q_motor + low * (q_sagged - springs.q_motor)
+        return q, springs.torque(q), limb_chain(limb, q)
 
     def settle(
         self,
