@@ -67,6 +67,7 @@ def main() -> None:
     description = load_robot_description()
     reports = []
     plan_times: list[float] = []
+    plan_cpu: list[float] = []
     step_wall: list[float] = []
     step_cpu: list[float] = []
     loads: list[float] = []
@@ -81,9 +82,12 @@ def main() -> None:
                                 planner=planner, up_m=args.up)
         world = ClimbingModel(description, terrain=terrain, start_on_wall_m=start)
         state = start_state(world)
-        t0 = time.perf_counter()
-        plan = planner.plan(state, ClimbGoal.up_by(state.T_world_base, args.up), max_steps=10)
+        # a fresh planner: nothing of the start search is remembered
+        fresh = ClimbPlanner(description, terrain)
+        t0, c0 = time.perf_counter(), time.process_time()
+        plan = fresh.plan(state, ClimbGoal.up_by(state.T_world_base, args.up), max_steps=10)
         plan_times.append(time.perf_counter() - t0)
+        plan_cpu.append(time.process_time() - c0)
         timed = _TimedPlanner(planner)
         report = climb_fast(description, terrain, up_m=args.up, start_on_wall_m=start,
                             max_steps=args.max_steps,
@@ -93,9 +97,10 @@ def main() -> None:
         step_wall.extend(timed.wall_s)
         step_cpu.extend(timed.cpu_s)
         reports.append(report)
-        print(f"seed {seed}: wall {scored_s:.1f} s, 10-step plan {plan_times[-1]:.2f} s "
-              f"({len(plan.steps)} steps), per step median {statistics.median(timed.wall_s):.2f} s"
-              f" max {max(timed.wall_s):.2f} s (load {loads[-1]:.1f}), climb "
+        print(f"seed {seed}: wall {scored_s:.1f} s, 10-step plan {plan_times[-1]:.2f} s wall "
+              f"{plan_cpu[-1]:.2f} s CPU ({len(plan.steps)} steps), per step median "
+              f"{statistics.median(timed.wall_s):.2f} s max {max(timed.wall_s):.2f} s "
+              f"(load {loads[-1]:.1f}), climb "
               f"{json.dumps(report)}", flush=True)
     reached = [r for r in reports if r["reached"]]
     sim_h = sum(r["sim_seconds"] for r in reports) / 3600.0
@@ -114,8 +119,9 @@ def main() -> None:
     if stability and torque:
         print(f"smallest margins: stability {min(stability):.3f} m, torque {min(torque):.2f} N·m")
     print(f"wall time per seed: median {statistics.median(r['wall_seconds'] for r in reports):.0f}"
-          f" s; 10-step plan: median {statistics.median(plan_times):.2f} s, "
-          f"max {max(plan_times):.2f} s")
+          f" s; 10-step plan: wall median {statistics.median(plan_times):.2f} s, "
+          f"max {max(plan_times):.2f} s; CPU median {statistics.median(plan_cpu):.2f} s, max "
+          f"{max(plan_cpu):.2f} s")
     p90 = sorted(step_wall)[int(0.9 * len(step_wall))]
     print(f"planner per step ({len(step_wall)} decisions): wall median "
           f"{statistics.median(step_wall):.2f} s, p90 {p90:.2f} s, max {max(step_wall):.2f} s; "

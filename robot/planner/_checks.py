@@ -136,16 +136,20 @@ class StepChecks:
 
     def release_overload(self, state: PlannerState, limb: str) -> str:
         """Why letting go of ``limb`` would overload a grip left, or ``""``."""
+        return self.release_blocker(state, limb)[1]
+
+    def release_blocker(self, state: PlannerState, limb: str) -> tuple[str | None, str]:
+        """The limb whose grip letting go of ``limb`` would overload (None: none) and why."""
         if self.capacity is None:
-            return ""
+            return None, ""
         stance = [name for name in state.holding if name != limb]
         if not stance:
-            return ""
+            return None, ""
         loads = self.released_loads(state, limb)
         feet = self.loads.feet_world(state.T_world_base, state.q_by_limb(self.description),
                                      stance)
-        return self.capacity.overload(loads, {n: f for n, (f, _) in feet.items()},
-                                      f"once {limb} lets go")
+        return self.capacity.overloaded(loads, {n: f for n, (f, _) in feet.items()},
+                                        f"once {limb} lets go")
 
     def sag_goal(self, state: PlannerState, limb: str, q: FloatArray) -> FloatArray:
         """The goal the controller sends a free ``limb`` to put it at ``q``: its sag

@@ -231,7 +231,7 @@ def suggest_footholds(
                 weak += 1
                 weakest = weakest or weak_why
                 continue
-            rating = min(1.0, capacity.at_worst(point)[0] / capacity.force_n)
+            rating = min(1.0, capacity.at_worst(point, landing=True)[0] / capacity.force_n)
         try:
             q = limb_inverse(limb_description, rotation.T @ (point - origin), normal_base)
         except UnreachableError:
@@ -287,8 +287,10 @@ def suggest_footholds(
             rank=rank,
             q_goal=tuple(float(v) for v in check.q_goal),
         ))
-        if len(options) >= count and len(options) + len(refusals) >= min(params.full_checks,
-                                                                           count + 1):
+        # one step asked for: the first candidate (by the cheap ranking) that passes is taken
+        # (a second full check changed few choices and was a third of a plan's time)
+        wanted = count if count == 1 else min(params.full_checks, count + 1)
+        if len(options) >= count and len(options) + len(refusals) >= wanted:
             break
     options.sort(key=lambda option: -option.rank)
     if not options:

@@ -230,6 +230,9 @@ class ClimbPlanner:
         if isinstance(base, PlanStep):
             return StepDecision(base, remaining_m=remaining)
         reasons.append(base)
+        relieved = self._relieving_step(state, direction, avoid_world, guard)
+        if relieved is not None:
+            return StepDecision(relieved, remaining_m=remaining)
         moved = self._repositioning_step(state, direction, avoid_world, guard)
         if moved is not None:
             return StepDecision(moved, remaining_m=remaining)
@@ -293,6 +296,30 @@ class ClimbPlanner:
                     f"all four feet placed: the base moves {100 * distance:.1f} cm")
             last = check.result.message
         return f"the base cannot move even {100 * params.min_base_step_m:.1f} cm: {last}"
+
+    def _relieving_step(
+        self, state: PlannerState, direction: FloatArray,
+        avoid_world: tuple[tuple[float, float, float], ...], guard: LoopGuard,
+    ) -> PlanStep | None:
+        """When a grip too weak for what it would carry keeps the others from letting go:
+        its limb steps to a hold rated for the robot (the new hold's rating is checked as
+        every new hold's is), the weak grip most in the way first; None when none can.
+        (Seeds 1 and 2's 3 m walls: one hold rated 27-45 N blocked every other release.)"""
+        blocking: dict[str, int] = {}
+        for limb in state.holding:
+            blocker, _ = self.checks.release_blocker(state, limb)
+            if blocker is not None:
+                blocking[blocker] = blocking.get(blocker, 0) + 1
+        for limb in sorted(blocking, key=lambda name: -blocking[name]):
+            found = suggest_footholds(self.description, self.checks, self.holds, state=state,
+                                      limb=limb, direction=direction, params=self.params,
+                                      count=1, avoid_world=avoid_world,
+                                      exclude_world=guard.footholds(limb))
+            if found.options:
+                return self._swing_step(
+                    found, f"{limb}'s hold is too weak for the others to let go: it steps to "
+                    "a stronger one")
+        return None
 
     def _repositioning_step(
         self, state: PlannerState, direction: FloatArray,
