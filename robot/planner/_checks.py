@@ -148,8 +148,23 @@ class StepChecks:
         loads = self.released_loads(state, limb)
         feet = self.loads.feet_world(state.T_world_base, state.q_by_limb(self.description),
                                      stance)
-        return self.capacity.overloaded(loads, {n: f for n, (f, _) in feet.items()},
+        return self.capacity.overloaded(loads, self.on_rock({n: f for n, (f, _) in feet.items()}),
                                         f"once {limb} lets go")
+
+    def on_rock(self, feet_world: dict[str, FloatArray]) -> dict[str, FloatArray]:
+        """Gripped feet [m, W] where a hold is rated: at their estimated place along the wall,
+        on the rock under the palm (the map's highest rock within the palm's radius). A palm
+        grips where it rests on the rock (the free foot is put down onto it first), and the
+        map knows the rock's height better than the estimate does: the estimated feet drifted
+        up to 2.4 mm off along the wall's normal over a climb (seed 1's 3 m wall, limb_2,
+        14 steps), and off a rock's top 2 mm of height halve a rating (69 N there, 32 N within
+        the height error; the world held 89 N)."""
+        normal = np.asarray(self.surface.wall.normal, dtype=float)
+        placed = {}
+        for limb, foot in feet_world.items():
+            depth = self.surface.depth_below_surface(foot)
+            placed[limb] = foot if depth is None else np.asarray(foot, dtype=float) + depth * normal
+        return placed
 
     def sag_goal(self, state: PlannerState, limb: str, q: FloatArray) -> FloatArray:
         """The goal the controller sends a free ``limb`` to put it at ``q``: its sag
@@ -250,7 +265,8 @@ class StepChecks:
                 loads, feet = self.stance_loads(state, stance, q_end,
                                                 state.goals_by_limb(self.description),
                                                 released_loads.T_world_base)
-                why = self.capacity.overload(loads, feet, f"with {limb} at its foothold")
+                why = self.capacity.overload(loads, self.on_rock(feet),
+                                             f"with {limb} at its foothold")
             if why:
                 result = CommandResult.refuse("stability", why)
         return SwingCheck(
@@ -302,7 +318,7 @@ class StepChecks:
                                    (1.0, "after the base move")):
                 goals = self._path_goals(plan.joints, plan.path.sample(fraction * duration)[0])
                 loads, feet = self.stance_loads(state, stance, q_now, goals, guess)
-                why = self.capacity.overload(loads, feet, when)
+                why = self.capacity.overload(loads, self.on_rock(feet), when)
                 if why:
                     return BaseCheck(CommandResult.refuse("stability", why))
                 guess, q_now = loads.T_world_base, {**q_now, **loads.q}
