@@ -21,12 +21,13 @@ world's along the wall's normal and at most 2.3 mm along the wall over 108 grips
 and 1's 3 m walls: 3 mm and 2 mm cover that (rated within 3 mm in height, the world held at
 least 0.98 of the rating; 3 mm left 519 of seed 0's 1493 holds rated 76 N, 2 mm 715).
 
-A new hold must be rated for at least ``min_hold_fraction`` (0.8) of the robot's weight: once
-another limb lets go, a grip of the three left carries up to about two thirds of the weight
-(61 N of the 95 N predicted on seed 0's 3 m wall), and that must stay 20 % below its rating
-(61 N / 0.8 = 76 N = 0.8 W). With half the weight (the old bar) a hold rated 52 N was taken,
-and from then on no other limb could let go (seed 0: every release of limb_0 or limb_1 would
-have loaded it to 44-53 N). A new hold is rated over ``placement_error_m + landing_error_m``
+A new hold must be rated for at least ``min_hold_fraction`` (half) of the robot's weight (a
+cheap screen), and for what it would carry once any other limb lets go next, with the margin
+(:meth:`new_hold_overload`, predicted by ``StepChecks`` on the stance after the grip): a grip
+of the three left carries up to about two thirds of the weight (61 N of the 95 N predicted
+on seed 0's 3 m wall); with the bar alone a hold rated 52 N was taken, and from then on no
+other limb could let go (seed 0: every release of limb_0 or limb_1 would have loaded it to
+44-53 N). A new hold is rated over ``placement_error_m + landing_error_m``
 (6 mm) along the wall and ``height_error_m + landing_height_error_m`` (3 mm) in and out of
 it: the foot lands a millimetre or two from where it was sent and is then rated where the
 estimate puts it (seed 1: limb_2's hold, rated 76 N or more where it was chosen, was rated
@@ -59,7 +60,7 @@ class GripCapacityMap:
     def __init__(self, description: RobotDescription, terrain: Any, *,
                  bearing_depth_m: float = 0.008, load_margin: float = 0.2,
                  placement_error_m: float = 0.003, height_error_m: float = 0.002,
-                 min_hold_fraction: float = 0.8, landing_error_m: float = 0.003,
+                 min_hold_fraction: float = 0.5, landing_error_m: float = 0.003,
                  landing_height_error_m: float = 0.001) -> None:
         if not 0.0 <= load_margin < 1.0:
             raise ValueError(f"load_margin must be in [0, 1), got {load_margin!r}")
@@ -175,6 +176,22 @@ class GripCapacityMap:
                 f"{force:.0f} N within {1000 * reach:.0f} mm of it, under the "
                 f"{self.min_hold_n:.0f} N ({100 * self.min_hold_fraction:.0f} % of the "
                 "robot's weight) a new grip needs")
+
+    def new_hold_overload(
+        self, loads: GripLoads, limb: str, foothold_world: ArrayLike, situation: str
+    ) -> str:
+        """Why ``limb``'s new hold at ``foothold_world`` would carry its predicted ``loads``
+        within the margin of its rating where the foot may land, or ``""``."""
+        force_cap, moment_cap, score, bearing = self.at_worst(foothold_world, landing=True)
+        allowed = 1.0 - self.load_margin
+        load, tilt = loads.load_n(limb), loads.tilt_nm(limb)
+        if load <= allowed * force_cap and tilt <= allowed * moment_cap:
+            return ""
+        what = (f"{load:.0f} N of the ~{force_cap:.0f} N" if load / max(force_cap, 1e-9)
+                >= tilt / max(moment_cap, 1e-9) else f"{tilt:.1f} N·m of the ~{moment_cap:.1f} N·m")
+        return (f"{limb}'s new hold (score {score:.0f}, bearing {100 * bearing:.0f} %) would "
+                f"carry {what} it can hold {situation} (the stiffness-shared load must stay "
+                f"{100 * self.load_margin:.0f} % below it)")
 
     def overload(
         self, loads: GripLoads, feet_world: Mapping[str, FloatArray], situation: str

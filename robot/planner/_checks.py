@@ -32,6 +32,8 @@ from robot.control.commands import (
     SelectSwingLimb,
     SetFoothold,
 )
+from robot.errors import UnreachableError
+from robot.kinematics import limb_inverse
 from robot.planner._capacity import GripCapacityMap
 from robot.planner._chain_load import ChainLoadModel, GripLoads
 from robot.planner._state import PlannerState
@@ -267,6 +269,9 @@ class StepChecks:
                                                 released_loads.T_world_base)
                 why = self.capacity.overload(loads, self.on_rock(feet),
                                              f"with {limb} at its foothold")
+            if not why and loads is not None:
+                why = self._new_hold_overload(state, limb, point_world, normal_world,
+                                              q_goal=plan.q_goal, loads=loads)
             if why:
                 result = CommandResult.refuse("stability", why)
         return SwingCheck(
@@ -278,6 +283,52 @@ class StepChecks:
             float(sum(path.duration_s for _, path in plan.segments)),
             loads,
         )
+
+    def after_swing(
+        self, state: PlannerState, limb: str, point_world: FloatArray,
+        normal_world: FloatArray, *, q_goal: FloatArray, loads: GripLoads | None,
+    ) -> PlannerState:
+        """The state once ``limb`` grips at its foothold: the stance settled as ``loads`` (the
+        swing's check) predicts, the foot on the rock at the foothold from the sagged base (its
+        goal from the unsagged base would put it millimetres into the rock), its goal the
+        controller's (sag feed-forward); the grip counted (its pull test taken as passed)."""
+        after = state
+        q = np.asarray(q_goal, dtype=float)
+        if loads is not None:
+            after = state.with_base(self.description, loads.T_world_base,
+                                    {n: v for n, v in loads.q.items()
+                                     if n in state.holding and n != limb})
+            T = after.T_world_base
+            try:
+                q = limb_inverse(self.description.limb(limb),
+                                 T[:3, :3].T @ (np.asarray(point_world) - T[:3, 3]),
+                                 T[:3, :3].T @ np.asarray(normal_world))
+            except UnreachableError:
+                pass
+        return after.with_limb(self.description, limb, q, "verified",
+                               self.sag_goal(after, limb, q))
+
+    def _new_hold_overload(
+        self, state: PlannerState, limb: str, point_world: FloatArray,
+        normal_world: FloatArray, *, q_goal: FloatArray, loads: GripLoads,
+    ) -> str:
+        """Why the new hold would be overloaded when one of the other limbs lets go next, or
+        ``""`` (the look-ahead a fixed bar stood in for: a hold rated 52 N, taken, then
+        carried 44-53 N at every later release; seed 0's 3 m wall)."""
+        assert self.capacity is not None
+        after = self.after_swing(state, limb, point_world, normal_world, q_goal=q_goal,
+                                 loads=loads)
+        q_after, goals = after.q_by_limb(self.description), after.goals_by_limb(self.description)
+        for other in after.holding:
+            if other == limb:
+                continue
+            stance = [name for name in after.holding if name != other]
+            next_loads, _ = self.stance_loads(after, stance, q_after, goals)
+            why = self.capacity.new_hold_overload(
+                next_loads, limb, point_world, f"once {other} lets go after {limb} grips there")
+            if why:
+                return why
+        return ""
 
     def base_move(self, state: PlannerState, displacement_world: FloatArray) -> BaseCheck:
         """Would ``MoveBase(displacement_world)`` [m, W] be accepted, and where would it end?"""

@@ -36,8 +36,6 @@ from robot._description import RobotDescription
 from robot.control._settings import ControlSettings
 from robot.control._terrain import KnownSurface
 from robot.control.commands import LIMB_NAMES
-from robot.errors import UnreachableError
-from robot.kinematics import limb_inverse
 from robot.planner._capacity import GripCapacityMap
 from robot.planner._checks import BaseCheck, StepChecks
 from robot.planner._footholds import (
@@ -410,28 +408,10 @@ class ClimbPlanner:
         as the chain model says; a base move ends with the limbs settled about its goals)."""
         if step.kind == "swing":
             assert step.limb is not None and step.q_goal is not None
-            q_goal = np.array(step.q_goal)
-            point = np.array(step.point_world)
-            normal = np.array(step.normal_world)
+            point, normal = np.array(step.point_world), np.array(step.normal_world)
             check = self.checks.swing(state, step.limb, point, normal)
-            after = state
-            if check.loads is not None:
-                after = state.with_base(self.description, check.loads.T_world_base,
-                                        {n: q for n, q in check.loads.q.items()
-                                         if n in state.holding and n != step.limb})
-                # the foot rests on the rock at the foothold, wherever the base sagged to
-                # (its goal from the unsagged base would put it millimetres into the rock,
-                # and every later rating of the hold would be made there)
-                T = after.T_world_base
-                try:
-                    q_goal = limb_inverse(self.description.limb(step.limb),
-                                          T[:3, :3].T @ (point - T[:3, 3]),
-                                          T[:3, :3].T @ normal)
-                except UnreachableError:
-                    pass
-            goal = self.checks.sag_goal(after, step.limb, q_goal)
-            return after.with_limb(self.description, step.limb, q_goal, "verified",
-                                   goal)  # the plan assumes its pull test passes
+            return self.checks.after_swing(state, step.limb, point, normal,
+                                           q_goal=np.array(step.q_goal), loads=check.loads)
         assert step.displacement_world is not None
         base = self.checks.base_move(state, np.array(step.displacement_world))
         if not base.result.accepted or base.T_world_base is None:

@@ -1,13 +1,14 @@
-"""Which holds a climb may step onto: rated for the load a grip carries once another limb lets
-go, where the foot may land, and a weak grip in the way steps to a stronger hold."""
+"""Which holds a climb may step onto: rated where the foot may land, for the load the new grip
+carries once another limb lets go next, and a weak grip in the way steps to a stronger one."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from robot import RobotDescription
+from robot.control._terrain import KnownSurface
 from robot.control.commands import LIMB_NAMES
-from robot.planner import ClimbGoal, ClimbPlanner, stance_of
+from robot.planner import ClimbGoal, ClimbPlanner, StepChecks, stance_of
 from robot.planner._capacity import GripCapacityMap
 
 from .conftest import flat_terrain, foot_on_wall, standing_state, wall_axes
@@ -43,15 +44,30 @@ def test_a_new_hold_is_rated_where_the_foot_may_land(description: RobotDescripti
     assert strict.too_weak(point - 0.02 * x) == ""  # 2 cm back from the edge it is not
 
 
-def test_the_bar_for_a_new_hold_is_0_8_of_the_robots_weight(
+def test_a_new_hold_must_carry_what_it_would_once_another_limb_lets_go(
     description: RobotDescription,
 ) -> None:
-    capacity = GripCapacityMap(description, flat_terrain())
-    weight = description.total_mass_kg * 9.81
-    assert capacity.min_hold_n == np.float64(0.8 * weight)
-    # a score-62 wall rates 36 N everywhere: too weak to step on, with the words
-    weak = GripCapacityMap(description, flat_terrain(score=62.0))
-    assert "76 N (80 % of the robot's weight)" in weak.too_weak(np.zeros(3))
+    """A patch of score 62 (rated 36 N) where limb_3 would step, strong rock elsewhere. With
+    no fixed bar for new holds, the swing itself is fine (the three grips left are strong),
+    but once limb_1 let go next the new hold would carry 44 N: refused, in words. Rated 60 N
+    (score 70) it is taken."""
+    _, up, n = wall_axes()
+    point = np.array([0.28, 0.15, 0.15 * np.sqrt(3.0)])  # limb_3's first foothold here
+    for score, accepted in ((62.0, False), (70.0, True)):
+        terrain = flat_terrain()
+        patch = np.linalg.norm(terrain.points_input - point, axis=1) < 0.025
+        terrain.score_float = np.where(patch, score, 95.0)
+        terrain.score = terrain.score_float.astype(int)
+        terrain.graspable = terrain.score_float >= 60.0
+        capacity = GripCapacityMap(description, terrain, min_hold_fraction=0.0)
+        checks = StepChecks(description, surface=KnownSurface(60.0, terrain,
+                                                             palm_radius_m=0.015),
+                            capacity=capacity)
+        check = checks.swing(standing_state(description), "limb_3", point, n)
+        assert check.result.accepted is accepted, check.result.message
+        if not accepted:
+            assert "limb_3's new hold" in check.result.message
+            assert "lets go after limb_3 grips there" in check.result.message
 
 
 def test_a_weak_grip_that_blocks_every_release_steps_to_a_stronger_hold(
