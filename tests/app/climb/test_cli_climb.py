@@ -44,11 +44,6 @@ def test_bad_arguments_exit_2_without_climbing(args: list[str], needle: str | No
         assert len(lines) == 1 and lines[0].startswith("limbero climb: ") and needle in lines[0]
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "measured after merging main (free feet rest on the rock, 2026-12-17): seed 0's 1.04 m "
-    "wall stops after 4 steps and no base move, 'limb_2 cannot let go: limb_1's hold (score "
-    "94, bearing 45 %) would carry 49 N of the ~59 N it can hold' (the planner keeps every "
-    "grip 20 % below its rated capacity); before that merge it reached 3.8 of 4 cm"))
 def test_a_short_fast_climb_climbs_and_reports_every_key() -> None:
     done = _climb("--fast", "--up", "0.04", "--json")
     assert done.returncode == 0, done.stderr + done.stdout
