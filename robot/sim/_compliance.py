@@ -54,6 +54,10 @@ _MAX_REST_RAD = 0.2
 it is a limb swept through the rock (no contact model for that), and it hangs."""
 _MAX_STEP_RAD = 0.05
 _FLANK_DEPTH_M = 0.01
+_MAX_SLIDE_M = 0.005
+"""A free foot pushed back onto the rock may slide this far [m] along the wall (the rock under
+it is uneven); further, it slid off the flank of a rock it ran into (there is no friction in
+the push), and it stops where its sag first met the rock instead."""
 """A free foot's sag that would put it deeper than this [m] under the rock beside it ran into
 that rock's flank (a foot pressing onto the rock under it sinks a few millimetres at most)."""
 
@@ -206,11 +210,21 @@ class ClosedChain:
                 return q_sagged, springs.torque(q_sagged), limb_chain(limb, q_sagged)
             q = q_sagged + push
             chain = limb_chain(limb, q)
+        if force > 0.0:
+            sagged_w = R @ limb_chain(limb, q_sagged).foot_in_base + o
+            moved = R @ chain.foot_in_base + o - sagged_w
+            slide = float(np.linalg.norm(moved - float(moved @ normal_w) * normal_w))
+            if slide > _MAX_SLIDE_M:  # pushed out sideways onto other rock: it met a flank
+                touched = self._sag_stopped_by_a_flank(limb, springs, base, q_sagged,
+                                                       any_depth=True)
+                if touched is not None:
+                    return touched
         return q, springs.torque(q), chain
 
     def _sag_stopped_by_a_flank(
         self, limb: LimbDescription, springs: JointSprings,
-        base: tuple[np.ndarray, np.ndarray], q_sagged: np.ndarray,
+        base: tuple[np.ndarray, np.ndarray], q_sagged: np.ndarray, *,
+        any_depth: bool = False,
     ) -> tuple[np.ndarray, np.ndarray, LimbChain] | None:
         """A foot that sags sideways into the flank of a taller rock (more than
         ``_FLANK_DEPTH_M`` under its top) from where the motors hold it above the rock stops
@@ -219,7 +233,9 @@ class ClosedChain:
         out along the wall's normal instead lifted a foot 49 mm onto the stone beside it with
         the pitch joints at their stall torque, an overload fault, seed 0's 3 m wall.)
         None when the foot is not in that case (the Newton push handles a foot pressing a few
-        millimetres into the rock under it)."""
+        millimetres into the rock under it). ``any_depth``: at any depth (the push slid the
+        foot more than ``_MAX_SLIDE_M`` along the wall: seed 1, 40 mm with limb_1's pitch
+        joints at their stall torque, from 5.4 mm deep)."""
         assert self.floor is not None
         normal_w, height = self.floor
         R, o = base
@@ -230,7 +246,7 @@ class ClosedChain:
             return height(foot_w) - float(foot_w @ normal_w), chain
 
         sunk, _ = depth(q_sagged)
-        if sunk <= _FLANK_DEPTH_M:
+        if sunk <= (2e-4 if any_depth else _FLANK_DEPTH_M):
             return None
         start, chain = depth(springs.q_motor)
         if start > 2e-4:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from robot import load_robot_description
 from robot.kinematics import limb_chain
@@ -12,11 +13,15 @@ from robot.sim._compliance import ClosedChain
 _DESCRIPTION = load_robot_description()
 
 
-def test_a_sag_into_a_stones_flank_stops_at_the_flank_instead_of_lifting_the_foot() -> None:
+@pytest.mark.parametrize("stone_m", [0.03, 0.008])
+def test_a_sag_into_a_stones_flank_stops_at_the_flank_instead_of_lifting_the_foot(
+    stone_m: float,
+) -> None:
     """limb_0, let go on the flat 60° wall, sags about 10 mm, mostly along the wall. With a
-    stone 30 mm tall half way along that sag, the foot must stop at the stone's side: not be
-    pushed 30 mm out onto its top (the pitch joints at their stall torque: an overload fault
-    on seed 0's 3 m wall), nor be left inside it."""
+    stone ``stone_m`` tall half way along that sag, the foot must stop at the stone's side: not
+    be pushed out onto its top (30 mm: the pitch joints at their stall torque, an overload
+    fault on seed 0's 3 m wall; 8 mm: lifted 7.6 mm and slid 6 mm, as limb_1 slid 40 mm from
+    5.4 mm deep on seed 1's), nor be left inside it."""
     model = ClimbingModel(_DESCRIPTION)
     T = model.base_pose_world()
     R, o = T[:3, :3], T[:3, 3]
@@ -34,7 +39,7 @@ def test_a_sag_into_a_stones_flank_stops_at_the_flank_instead_of_lifting_the_foo
 
     def height(point: np.ndarray) -> float:
         past = float((point - held) @ along) / float(along @ along)
-        return base_height + (0.03 if past > 0.5 else 0.0)
+        return base_height + (stone_m if past > 0.5 else 0.0)
 
     stepped = ClosedChain(_DESCRIPTION, model.gravity_world, floor=(normal, height))
     q, tau, rested = stepped.swing_angles(limb, springs, R, o)
