@@ -358,9 +358,14 @@ class StepChecks:
         margins = self.predictor.margins_nm(torques)
         stability = self.predictor.margin_m(plan.T_world_base_final, plan.q_final, stance)
         settled_T, settled_q = plan.T_world_base_final, dict(plan.q_final)
+        # the controller moves the held goals by the path's change (each servo keeps the
+        # standoff of the load it carries): the path's angles plus goal - angle at the start
+        held = {limb: state.limb_goal(self.description, limb)
+                - state.limb_q(self.description, limb) for limb in LIMB_NAMES}
+        end_goals = {limb: np.asarray(q, dtype=float) + held[limb]
+                     for limb, q in plan.q_final.items()}
         if self.capacity is not None:
-            # the grips at the start, the middle and the end of the move: the goals follow
-            # the path (from the measured angles: a base move drops the old preloads)
+            # the grips at the start, the middle and the end of the move
             duration = plan.path.duration_s
             q_now = state.q_by_limb(self.description)
             guess = state.T_world_base
@@ -368,6 +373,7 @@ class StepChecks:
                                    (0.5, "half way through the base move"),
                                    (1.0, "after the base move")):
                 goals = self._path_goals(plan.joints, plan.path.sample(fraction * duration)[0])
+                goals = {limb: goal + held[limb] for limb, goal in goals.items()}
                 loads, feet = self.stance_loads(state, stance, q_now, goals, guess)
                 why = self.capacity.overload(loads, self.on_rock(feet), when)
                 if why:
@@ -376,7 +382,7 @@ class StepChecks:
             settled_T, settled_q = guess, q_now
         return BaseCheck(
             result, settled_T, settled_q, stability,
-            min(margins.values()), plan.path.duration_s, dict(plan.q_final),
+            min(margins.values()), plan.path.duration_s, end_goals,
         )
 
     def _path_goals(self, joints: tuple[str, ...], q: FloatArray) -> dict[str, FloatArray]:
