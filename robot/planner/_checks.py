@@ -32,6 +32,8 @@ from robot.control.commands import (
     SelectSwingLimb,
     SetFoothold,
 )
+from robot.errors import UnreachableError
+from robot.kinematics import limb_inverse
 from robot.planner._capacity import GripCapacityMap
 from robot.planner._chain_load import ChainLoadModel, GripLoads
 from robot.planner._state import PlannerState
@@ -136,16 +138,35 @@ class StepChecks:
 
     def release_overload(self, state: PlannerState, limb: str) -> str:
         """Why letting go of ``limb`` would overload a grip left, or ``""``."""
+        return self.release_blocker(state, limb)[1]
+
+    def release_blocker(self, state: PlannerState, limb: str) -> tuple[str | None, str]:
+        """The limb whose grip letting go of ``limb`` would overload (None: none) and why."""
         if self.capacity is None:
-            return ""
+            return None, ""
         stance = [name for name in state.holding if name != limb]
         if not stance:
-            return ""
+            return None, ""
         loads = self.released_loads(state, limb)
         feet = self.loads.feet_world(state.T_world_base, state.q_by_limb(self.description),
                                      stance)
-        return self.capacity.overload(loads, {n: f for n, (f, _) in feet.items()},
-                                      f"once {limb} lets go")
+        return self.capacity.overloaded(loads, self.on_rock({n: f for n, (f, _) in feet.items()}),
+                                        f"once {limb} lets go")
+
+    def on_rock(self, feet_world: dict[str, FloatArray]) -> dict[str, FloatArray]:
+        """Gripped feet [m, W] where a hold is rated: at their estimated place along the wall,
+        on the rock under the palm (the map's highest rock within the palm's radius). A palm
+        grips where it rests on the rock (the free foot is put down onto it first), and the
+        map knows the rock's height better than the estimate does: the estimated feet drifted
+        up to 2.4 mm off along the wall's normal over a climb (seed 1's 3 m wall, limb_2,
+        14 steps), and off a rock's top 2 mm of height halve a rating (69 N there, 32 N within
+        the height error; the world held 89 N)."""
+        normal = np.asarray(self.surface.wall.normal, dtype=float)
+        placed = {}
+        for limb, foot in feet_world.items():
+            depth = self.surface.depth_below_surface(foot)
+            placed[limb] = foot if depth is None else np.asarray(foot, dtype=float) + depth * normal
+        return placed
 
     def sag_goal(self, state: PlannerState, limb: str, q: FloatArray) -> FloatArray:
         """The goal the controller sends a free ``limb`` to put it at ``q``: its sag
@@ -246,7 +267,11 @@ class StepChecks:
                 loads, feet = self.stance_loads(state, stance, q_end,
                                                 state.goals_by_limb(self.description),
                                                 released_loads.T_world_base)
-                why = self.capacity.overload(loads, feet, f"with {limb} at its foothold")
+                why = self.capacity.overload(loads, self.on_rock(feet),
+                                             f"with {limb} at its foothold")
+            if not why and loads is not None:
+                why = self._new_hold_overload(state, limb, point_world, normal_world,
+                                              q_goal=plan.q_goal, loads=loads)
             if why:
                 result = CommandResult.refuse("stability", why)
         return SwingCheck(
@@ -258,6 +283,52 @@ class StepChecks:
             float(sum(path.duration_s for _, path in plan.segments)),
             loads,
         )
+
+    def after_swing(
+        self, state: PlannerState, limb: str, point_world: FloatArray,
+        normal_world: FloatArray, *, q_goal: FloatArray, loads: GripLoads | None,
+    ) -> PlannerState:
+        """The state once ``limb`` grips at its foothold: the stance settled as ``loads`` (the
+        swing's check) predicts, the foot on the rock at the foothold from the sagged base (its
+        goal from the unsagged base would put it millimetres into the rock), its goal the
+        controller's (sag feed-forward); the grip counted (its pull test taken as passed)."""
+        after = state
+        q = np.asarray(q_goal, dtype=float)
+        if loads is not None:
+            after = state.with_base(self.description, loads.T_world_base,
+                                    {n: v for n, v in loads.q.items()
+                                     if n in state.holding and n != limb})
+            T = after.T_world_base
+            try:
+                q = limb_inverse(self.description.limb(limb),
+                                 T[:3, :3].T @ (np.asarray(point_world) - T[:3, 3]),
+                                 T[:3, :3].T @ np.asarray(normal_world))
+            except UnreachableError:
+                pass
+        return after.with_limb(self.description, limb, q, "verified",
+                               self.sag_goal(after, limb, q))
+
+    def _new_hold_overload(
+        self, state: PlannerState, limb: str, point_world: FloatArray,
+        normal_world: FloatArray, *, q_goal: FloatArray, loads: GripLoads,
+    ) -> str:
+        """Why the new hold would be overloaded when one of the other limbs lets go next, or
+        ``""`` (the look-ahead a fixed bar stood in for: a hold rated 52 N, taken, then
+        carried 44-53 N at every later release; seed 0's 3 m wall)."""
+        assert self.capacity is not None
+        after = self.after_swing(state, limb, point_world, normal_world, q_goal=q_goal,
+                                 loads=loads)
+        q_after, goals = after.q_by_limb(self.description), after.goals_by_limb(self.description)
+        for other in after.holding:
+            if other == limb:
+                continue
+            stance = [name for name in after.holding if name != other]
+            next_loads, _ = self.stance_loads(after, stance, q_after, goals)
+            why = self.capacity.new_hold_overload(
+                next_loads, limb, point_world, f"once {other} lets go after {limb} grips there")
+            if why:
+                return why
+        return ""
 
     def base_move(self, state: PlannerState, displacement_world: FloatArray) -> BaseCheck:
         """Would ``MoveBase(displacement_world)`` [m, W] be accepted, and where would it end?"""
@@ -287,9 +358,14 @@ class StepChecks:
         margins = self.predictor.margins_nm(torques)
         stability = self.predictor.margin_m(plan.T_world_base_final, plan.q_final, stance)
         settled_T, settled_q = plan.T_world_base_final, dict(plan.q_final)
+        # the controller moves the held goals by the path's change (each servo keeps the
+        # standoff of the load it carries): the path's angles plus goal - angle at the start
+        held = {limb: state.limb_goal(self.description, limb)
+                - state.limb_q(self.description, limb) for limb in LIMB_NAMES}
+        end_goals = {limb: np.asarray(q, dtype=float) + held[limb]
+                     for limb, q in plan.q_final.items()}
         if self.capacity is not None:
-            # the grips at the start, the middle and the end of the move: the goals follow
-            # the path (from the measured angles: a base move drops the old preloads)
+            # the grips at the start, the middle and the end of the move
             duration = plan.path.duration_s
             q_now = state.q_by_limb(self.description)
             guess = state.T_world_base
@@ -297,15 +373,16 @@ class StepChecks:
                                    (0.5, "half way through the base move"),
                                    (1.0, "after the base move")):
                 goals = self._path_goals(plan.joints, plan.path.sample(fraction * duration)[0])
+                goals = {limb: goal + held[limb] for limb, goal in goals.items()}
                 loads, feet = self.stance_loads(state, stance, q_now, goals, guess)
-                why = self.capacity.overload(loads, feet, when)
+                why = self.capacity.overload(loads, self.on_rock(feet), when)
                 if why:
                     return BaseCheck(CommandResult.refuse("stability", why))
                 guess, q_now = loads.T_world_base, {**q_now, **loads.q}
             settled_T, settled_q = guess, q_now
         return BaseCheck(
             result, settled_T, settled_q, stability,
-            min(margins.values()), plan.path.duration_s, dict(plan.q_final),
+            min(margins.values()), plan.path.duration_s, end_goals,
         )
 
     def _path_goals(self, joints: tuple[str, ...], q: FloatArray) -> dict[str, FloatArray]:
