@@ -852,6 +852,11 @@ class HighLevelController:
             return selected
         if limb in self.grippers:
             return CommandResult.refuse("busy", f"{limb}'s gripper is still moving")
+        letting_go = sorted(name for name, p in self.grippers.items() if p.name == "release")
+        if letting_go:  # its grip still reads closed while it hands over its load
+            return CommandResult.refuse(
+                "busy", f"{', '.join(letting_go)} is letting go; release one limb at a time"
+            )
         holding = set(view.gripping)
         if view.grip.get(limb) in ("unverified", "slipped"):
             holding.add(limb)  # a grip not counted on may open if the verified ones suffice

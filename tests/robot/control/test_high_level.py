@@ -448,3 +448,20 @@ def test_a_stop_while_the_limb_hands_over_its_load_keeps_the_grip_as_it_was(desc
     assert hlc.intent["limb_0"] == intent
     later = hlc.step(1.0, measured)
     assert later["limb_0_gripper"] == pytest.approx(positions["limb_0_gripper"])
+
+
+def test_no_second_release_while_a_limb_hands_over_its_load(description, hlc):
+    """During the hand-over the releasing grip still reads closed and verified: a release of
+    another limb then would count it as holding and open two grips at once."""
+    positions = _positions(description)
+    measured = {n: ServoReading(q) for n, q in positions.items()}
+    hlc.step(0.0, measured)
+    view = _view(description, positions)
+    assert hlc.submit(cmd.SelectSwingLimb("limb_0"), view).accepted
+    assert hlc.submit(cmd.Release("limb_0"), view).accepted
+    hlc.step(0.1, measured)
+    assert hlc.primitive.phase == "unloading"
+    assert hlc.submit(cmd.SelectSwingLimb("limb_2"), view).accepted
+    refused = hlc.submit(cmd.Release("limb_2", override=True), view)
+    assert refused.code == "busy" and "limb_0 is letting go" in refused.message
+    assert "limb_2" not in hlc.grippers and hlc.intent["limb_2"] is None
