@@ -28,6 +28,8 @@ def _swing_back_and_grip(sim, foot, settle, wait_until):
     result = sim.submit(cmd.SetFoothold("limb_0", _v(foot), _v(normal)))
     assert result.accepted, result.message + str(
         {limb: (x.grip, x.grip_reason) for limb, x in sim.state().limbs.items()})
+    # the snapshot of the tick before the swing still shows nothing running: wait for it
+    wait_until(sim, lambda s: s.primitive is not None, 5.0, "the swing to start")
     wait_until(sim, lambda s: s.primitive is None, 15.0, "the swing to end")
     assert sim.submit(cmd.Grip("limb_0")).accepted
     wait_until(sim, lambda s: s.limbs["limb_0"].grip == "verified", 20.0,
