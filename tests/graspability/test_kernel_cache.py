@@ -57,21 +57,28 @@ def kernel_stats():
             "engine_file": graspability.__file__}
 """
 
-_MAP = _REPORT + """
+_MAP_DIGEST = """
 import hashlib
 import numpy as np
 import graspability as g
-x = np.arange(0.0, 0.4, 0.005)
-gx, gy = np.meshgrid(x, x)
-gz = 0.015 * np.sin(40 * gx) * np.cos(35 * gy)
-points = np.column_stack([gx.ravel(), gy.ravel(), gz.ravel()])
-scored = g.assess(points, g.load_gripper("limbero"), g.MatchingSettings(voxel_size_m=0.004))
-digest = hashlib.sha256()
-for array in (scored.ijk, scored.score, scored.score_float, scored.points_plane,
-              scored.graspable, scored.clusters_plane):
-    digest.update(np.ascontiguousarray(array).tobytes())
-print(json.dumps({"digest": digest.hexdigest(), "graspable": scored.counts["graspable"],
-                  **kernel_stats()}))
+def map_digest():
+    x = np.arange(0.0, 0.4, 0.005)
+    gx, gy = np.meshgrid(x, x)
+    gz = 0.015 * np.sin(40 * gx) * np.cos(35 * gy)
+    points = np.column_stack([gx.ravel(), gy.ravel(), gz.ravel()])
+    scored = g.assess(points, g.load_gripper("limbero"), g.MatchingSettings(voxel_size_m=0.004))
+    digest = hashlib.sha256()
+    for array in (scored.ijk, scored.score, scored.score_float, scored.points_plane,
+                  scored.graspable, scored.clusters_plane):
+        digest.update(np.ascontiguousarray(array).tobytes())
+    return digest.hexdigest(), scored.counts["graspable"]
+"""
+"""A small ridge field scored at 4 mm and the SHA-256 of everything the map holds: run in a
+child (``_MAP``) and in this process (``_digest_here``), one source for both."""
+
+_MAP = _REPORT + _MAP_DIGEST + """
+digest, graspable = map_digest()
+print(json.dumps({"digest": digest, "graspable": graspable, **kernel_stats()}))
 """
 
 _CLUSTERS = _REPORT + """
@@ -85,18 +92,12 @@ print(json.dumps({"labels": clusters.labels.tolist(), **kernel_stats()}))
 
 def _digest_here() -> str:
     """The same map in this process (the tree's own cache, whatever its state)."""
-    import hashlib  # noqa: PLC0415
-
-    x = np.arange(0.0, 0.4, 0.005)
-    gx, gy = np.meshgrid(x, x)
-    gz = 0.015 * np.sin(40 * gx) * np.cos(35 * gy)
-    points = np.column_stack([gx.ravel(), gy.ravel(), gz.ravel()])
-    scored = g.assess(points, g.load_gripper("limbero"), g.MatchingSettings(voxel_size_m=0.004))
-    digest = hashlib.sha256()
-    for array in (scored.ijk, scored.score, scored.score_float, scored.points_plane,
-                  scored.graspable, scored.clusters_plane):
-        digest.update(np.ascontiguousarray(array).tobytes())
-    return digest.hexdigest()
+    namespace: dict[str, object] = {}
+    exec(_MAP_DIGEST, namespace)  # noqa: S102 - the module's own source, shared with _MAP
+    map_digest = namespace["map_digest"]
+    assert callable(map_digest)
+    digest, _ = map_digest()
+    return str(digest)
 
 
 def _run(code: str, *, pythonpath: Path = REPO, **env: str | None) -> dict[str, object]:
